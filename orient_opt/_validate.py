@@ -1,0 +1,61 @@
+"""Boundary validation helpers shared by every stage.
+
+Each helper converts its input once and raises an :mod:`orient_opt.errors`
+exception whose message names the field, what was received and what is expected.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InputError, NonFiniteError, ShapeError
+
+
+def _describe(a: np.ndarray) -> str:
+    return f"shape {a.shape}"
+
+
+def as_float_array(name: str, value, *, ndim: int | None = None, shape: tuple | None = None,
+                   finite: bool = True) -> np.ndarray:
+    """Return ``value`` as a float64 array, checking dimension, shape and finiteness.
+
+    Parameters
+    ----------
+    name : str
+        Field name used in error messages.
+    value : array_like
+    ndim : int, optional
+        Required number of dimensions.
+    shape : tuple, optional
+        Required shape; ``None`` entries match any length, e.g. ``(None, 3)``.
+    finite : bool
+        Reject NaN and infinity.
+    """
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be numeric; received {value!r:.80} ({exc})") from None
+    if ndim is not None and a.ndim != ndim:
+        raise ShapeError(f"{name} must be a {ndim}-d array; received {_describe(a)}")
+    if shape is not None:
+        if a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape)):
+            want = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"
+            raise ShapeError(f"{name} must have shape {want}; received {_describe(a)}")
+    if finite and a.size and not np.all(np.isfinite(a)):
+        bad = np.argwhere(~np.isfinite(a))[0]
+        raise NonFiniteError(
+            f"{name} must be finite; received {a[tuple(bad)]} at index {tuple(int(i) for i in bad)}"
+        )
+    return a
+
+
+def positive(name: str, value: float, *, allow_zero: bool = False) -> float:
+    """Return ``value`` as float, requiring it to be finite and > 0 (>= 0 with ``allow_zero``)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number; received {value!r}") from None
+    if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        want = ">= 0" if allow_zero else "> 0"
+        raise InputError(f"{name} must be finite and {want}; received {v}")
+    return v

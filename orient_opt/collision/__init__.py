@@ -1,0 +1,1 @@
+"""orient_opt.collision"""

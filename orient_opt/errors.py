@@ -1,0 +1,135 @@
+"""The exception family of orient_opt.
+
+Every error raised because of bad input derives from :class:`OrientOptError`, so
+callers (and the CLI) can catch one type.  Each subclass also derives from the
+closest built-in (``ValueError``, ``FileNotFoundError``, ``ImportError``) so that
+generic handlers keep working.
+
+Messages name the field, what was received and what is expected, e.g.::
+
+    KnotVectorError: knots_u must be non-decreasing; received [0, 0.5, 0.2, 1]
+    at index 2 (0.2 < 0.5). Sort the knots or fix the value.
+
+Infeasible plans are *results* (a status with reasons), not exceptions; a bug or
+bad input is an exception.
+"""
+
+from __future__ import annotations
+
+
+class OrientOptError(Exception):
+    """Root of every error orient_opt raises for bad input or a missing component."""
+
+
+class InputError(OrientOptError, ValueError):
+    """A value handed to orient_opt is invalid (wrong shape, range, type...)."""
+
+
+# --- arrays and numbers -------------------------------------------------------------
+class ShapeError(InputError):
+    """An array has the wrong shape or two arrays do not match."""
+
+
+class NonFiniteError(InputError):
+    """An array contains NaN or infinity."""
+
+
+# --- NURBS ---------------------------------------------------------------------------
+class NurbsError(InputError):
+    """Base of the errors about a NURBS definition."""
+
+
+class KnotVectorError(NurbsError):
+    """A knot vector is not non-decreasing, has the wrong length, or too much multiplicity."""
+
+
+class DegreeError(NurbsError):
+    """A degree is not a positive integer or too high for the control net."""
+
+
+class WeightError(NurbsError):
+    """A weight is zero, negative or not finite."""
+
+
+class ParameterDomainError(NurbsError):
+    """A (u, v) parameter lies outside the surface's domain."""
+
+
+class DegenerateSurfaceError(NurbsError):
+    """The surface has no well-defined normal (or tangent plane) where one is needed."""
+
+
+# --- files ---------------------------------------------------------------------------
+class FileFormatError(InputError):
+    """A file exists but is not of the expected format or is corrupt."""
+
+
+class StepFileError(FileFormatError):
+    """A STEP file cannot be read, or holds no usable B-spline face."""
+
+
+class MeshError(InputError):
+    """A mesh is empty, not watertight where it must be, or cannot be loaded."""
+
+
+class MissingFileError(OrientOptError, FileNotFoundError):
+    """A file named in the input does not exist."""
+
+
+class MissingDependencyError(OrientOptError, ImportError):
+    """An optional dependency is not installed; the message names the extra to install."""
+
+
+# --- tools, toolpaths ------------------------------------------------------------------
+class ToolError(InputError):
+    """A cutter or tool assembly is geometrically impossible."""
+
+
+class ToleranceError(InputError):
+    """A tolerance is non-positive or inconsistent with the tool."""
+
+
+class ToolpathError(InputError):
+    """A toolpath setting is unknown or invalid (pattern, direction, margin...)."""
+
+
+# --- machines ------------------------------------------------------------------------
+class MachineError(InputError):
+    """A machine definition is invalid (limits, offsets, senses)."""
+
+
+class UnknownPresetError(MachineError, KeyError):
+    """A machine preset name is not known; the message lists the known ones."""
+
+    def __str__(self) -> str:  # KeyError would add quotes around the message
+        return str(self.args[0]) if self.args else ""
+
+
+class ToolAxisError(InputError):
+    """A tool axis vector is not a unit vector (or is zero)."""
+
+
+# --- optimizer -----------------------------------------------------------------------
+class OptimizerError(InputError):
+    """A smoothing problem is ill-posed (negative weights, bad cone, too few poses)."""
+
+
+class UnknownBackendError(OptimizerError, KeyError):
+    """A solver backend name is unknown or its package is missing; lists the available ones."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
+# --- collision -----------------------------------------------------------------------
+class CollisionSetupError(InputError):
+    """The collision checker cannot be built from the given meshes and tool."""
+
+
+# --- jobs, outputs -------------------------------------------------------------------
+class JobError(InputError):
+    """A job file is invalid: TOML syntax, unknown keys, wrong types, missing files."""
+
+
+class PostError(InputError):
+    """A G-code dialect is unknown or cannot express the plan."""
