@@ -1,0 +1,143 @@
+"""The ``orient-opt`` command line (also ``python -m orient_opt``).
+
+Exit codes: 0 a clean plan (or a successful command), 1 the plan is infeasible
+(collisions or limit violations remain; no G-code is written unless
+``--allow-infeasible``), 2 bad input (one line on stderr, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .errors import OrientOptError
+
+EXIT_OK, EXIT_INFEASIBLE, EXIT_INPUT = 0, 1, 2
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="orient-opt", description="Five-axis tool-orientation planner")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    pl = sub.add_parser("plan", help="plan a job and write plan.json, G-code, toolpath.csv, report.html")
+    pl.add_argument("job", nargs="?", help="job file (TOML); default: the bundled demo job")
+    pl.add_argument("--out", default="out", help="output folder (default: ./out)")
+    pl.add_argument("--dialect", help="G-code dialect (overrides the job's output.dialect)")
+    pl.add_argument("--allow-infeasible", action="store_true",
+                    help="write G-code even when collisions or limit violations remain "
+                         "(the program header then lists them)")
+    pl.add_argument("--no-report", action="store_true", help="skip report.html")
+    pl.add_argument("--quiet", action="store_true", help="no progress output")
+
+    ck = sub.add_parser("check", help="validate a job file without planning")
+    ck.add_argument("job")
+
+    rp = sub.add_parser("report", help="(re)generate report.html from a plan folder's plan.json")
+    rp.add_argument("dir")
+
+    bn = sub.add_parser("bench", help="run the benchmark suite (benchmarks/run_suite.py)")
+    bn.add_argument("--quick", action="store_true", help="reduced sizes")
+    bn.add_argument("--out", default=None, help="results folder (default benchmarks/results)")
+
+    sub.add_parser("machines", help="list the bundled machine presets")
+    sub.add_parser("dialects", help="list the G-code dialects")
+    return p
+
+
+def _cmd_plan(args) -> int:
+    from .job import load_job
+    from .planner import plan
+
+    job = load_job(args.job)
+    result = plan(job, progress=not args.quiet)
+    result.write(Path(args.out), dialect=args.dialect, allow_infeasible=args.allow_infeasible,
+                 report=not args.no_report)
+    if not args.quiet:
+        m = result.metrics
+        print(f"{job.name}: status={result.status} poses={len(result.joints)} "
+              f"collisions={m.get('collisions')} limit_violations={m.get('limit_violations')} "
+              f"cycle_time_s={m.get('cycle_time_s')} -> {args.out}")
+    if result.status != "ok":
+        reasons = "; ".join(result.reasons) or "see plan.json"
+        tail = ("" if args.allow_infeasible else " (no G-code written; --allow-infeasible to force)")
+        print(f"orient-opt: plan infeasible: {reasons}{tail}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    return EXIT_OK
+
+
+def _cmd_check(args) -> int:
+    from .job import load_job
+
+    job = load_job(args.job)
+    job.build_tool()
+    job.build_machine()
+    print(f"{job.path}: ok ({job.name})")
+    return EXIT_OK
+
+
+def _cmd_report(args) -> int:
+    import json
+
+    from .errors import MissingFileError
+    from .report import write_report
+
+    d = Path(args.dir)
+    pj = d / "plan.json"
+    if not pj.is_file():
+        raise MissingFileError(f"report: no plan.json in {d}")
+    write_report(json.loads(pj.read_text()), d / "report.html")
+    print(d / "report.html")
+    return EXIT_OK
+
+
+def _cmd_bench(args) -> int:
+    import runpy
+
+    here = Path(__file__).resolve().parent.parent / "benchmarks" / "run_suite.py"
+    if not here.is_file():
+        from .errors import MissingFileError
+        raise MissingFileError(f"bench: {here} not found (run from a source checkout)")
+    argv = [str(here)] + (["--quick"] if args.quick else []) + (["--out", args.out] if args.out else [])
+    old = sys.argv
+    try:
+        sys.argv = argv
+        runpy.run_path(str(here), run_name="__main__")
+    finally:
+        sys.argv = old
+    return EXIT_OK
+
+
+def _cmd_machines(args) -> int:
+    from .kinematics import list_presets, load_machine
+
+    for name in list_presets():
+        m = load_machine(name)
+        print(f"{name:24s} {m.kind:24s} {''.join(m.axis_names)}")
+    return EXIT_OK
+
+
+def _cmd_dialects(args) -> int:
+    from .post import DIALECTS
+
+    for name, d in DIALECTS.items():
+        print(f"{name:18s} .{d.extension:5s} {d.description}")
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    handler = {"plan": _cmd_plan, "check": _cmd_check, "report": _cmd_report, "bench": _cmd_bench,
+               "machines": _cmd_machines, "dialects": _cmd_dialects}[args.command]
+    try:
+        return handler(args)
+    except OrientOptError as exc:
+        print(f"orient-opt: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("orient-opt: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

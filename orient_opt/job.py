@@ -1,0 +1,313 @@
+"""Job files: a TOML description of one planning job, validated by a pydantic schema.
+
+A job file has one table per pipeline stage; every key is documented in the README
+("Job-file reference").  Unknown keys are errors (a typo must not be silently
+ignored), relative paths resolve against the job file's folder, and every error is
+a :class:`~orient_opt.errors.JobError` whose message names the file, the dotted
+field, what was received and what is expected, e.g.::
+
+    demo.toml: toolpath.chord_tol: must be > 0 (received -0.01)
+
+Example (the bundled demo, ``problems/demo_saddle_ac.toml``)::
+
+    [job]
+    name = "demo_saddle_ac"
+
+    [surface]
+    generator = "saddle"
+    params = { size = 60.0, height = 6.0 }
+
+    [tool]
+    type = "ball"
+    diameter = 6.0
+    ...
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from .errors import JobError, MissingFileError, OrientOptError
+
+__all__ = ["Job", "JobSpec", "load_job", "parse_job", "DEMO_JOB"]
+
+DEMO_JOB = Path(__file__).parent / "data" / "demo_saddle_ac.toml"
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class JobMeta(_Model):
+    name: str = Field(min_length=1)
+    description: str = ""
+
+
+class SurfaceSpec(_Model):
+    """Exactly one of ``generator``, ``json`` or ``step``."""
+
+    generator: Literal["saddle", "cylinder_patch", "sphere_patch", "bump", "twisted_blade"] | None = None
+    params: dict[str, Any] = Field(default_factory=dict)
+    json_file: str | None = Field(default=None, alias="json")
+    step: str | None = None
+    face: int | None = Field(default=None, ge=0)
+    trim: bool = True
+
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+    @model_validator(mode="after")
+    def _one_source(self):
+        given = [k for k, v in (("generator", self.generator), ("json", self.json_file),
+                                ("step", self.step)) if v is not None]
+        if len(given) != 1:
+            raise ValueError(
+                "give exactly one of generator, json or step; received "
+                + (", ".join(given) if given else "none"))
+        if self.step is not None and self.face is None:
+            raise ValueError("a step surface needs face = <index of the B-spline face>")
+        return self
+
+
+class MachineSpec(_Model):
+    preset: str = "xyzac-trt"
+    overrides: dict[str, Any] = Field(default_factory=dict)
+
+
+class SetupSpec(_Model):
+    """Workpiece placement on the rotary table: ``Q_table = Rz(rz) Ry(ry) Rx(rx) Q_part + origin``."""
+
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rotation_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+class ToolpathSpec(_Model):
+    direction: Literal["u", "v"] = "u"
+    pattern: Literal["zigzag", "oneway"] = "zigzag"
+    strategy: Literal["adaptive", "knots", "uniform"] = "adaptive"
+    chord_tol: float = Field(0.01, gt=0)
+    scallop_height: float = Field(0.01, gt=0)
+    max_step: float = Field(5.0, gt=0)
+    margin: float = Field(0.0, ge=0)
+
+
+class OrientationSpec(_Model):
+    lead_deg: float = Field(0.0, gt=-89, lt=89)
+    tilt_deg: float = Field(0.0, gt=-89, lt=89)
+    max_deviation_deg: float = Field(8.0, gt=0, lt=90)
+    singular_cone_deg: float = Field(2.0, ge=0, lt=45)
+
+
+class WeightsSpec(_Model):
+    deviation: float = Field(1.0, ge=0)
+    velocity: float = Field(0.0, ge=0)
+    acceleration: float = Field(0.0, ge=0)
+    jerk: float = Field(1.0, ge=0)
+
+
+class SmoothingSpec(_Model):
+    enabled: bool = True
+    backend: str = "osqp"
+    weights: WeightsSpec = WeightsSpec()
+    iterations: int = Field(4, ge=1, le=50)
+    moving_average_window: int = Field(9, ge=1)
+
+
+class CollisionSpec(_Model):
+    enabled: bool = True
+    part_mesh: str | None = None
+    fixtures: list[str] = Field(default_factory=list)
+    clearance: float = Field(0.5, ge=0)
+    gouge_tol: float = Field(0.02, ge=0)
+    mesh_tol: float = Field(0.05, gt=0)
+    motion_samples: int = Field(4, ge=0)
+
+
+class FeedSpec(_Model):
+    feed_mm_min: float = Field(1000.0, gt=0)
+    nonlinear_tol: float = Field(0.005, gt=0)
+    densify: bool = True
+
+
+class OutputSpec(_Model):
+    dialect: str = "linuxcnc-joint"
+    tool_number: int = Field(1, ge=0)
+
+
+class JobSpec(_Model):
+    """The whole job file, as validated by pydantic."""
+
+    job: JobMeta
+    surface: SurfaceSpec
+    tool: dict[str, Any]
+    machine: MachineSpec = MachineSpec()
+    setup: SetupSpec = SetupSpec()
+    toolpath: ToolpathSpec = ToolpathSpec()
+    orientation: OrientationSpec = OrientationSpec()
+    smoothing: SmoothingSpec = SmoothingSpec()
+    collision: CollisionSpec = CollisionSpec()
+    feed: FeedSpec = FeedSpec()
+    output: OutputSpec = OutputSpec()
+
+    @field_validator("tool")
+    @classmethod
+    def _tool_is_table(cls, v):
+        if not v:
+            raise ValueError("the [tool] table is empty; give at least type and diameter")
+        return v
+
+
+@dataclass(frozen=True)
+class Job:
+    """A validated job: the schema plus its resolved paths and built components.
+
+    Attributes
+    ----------
+    spec : JobSpec
+        The validated job file.
+    path : Path or None
+        The job file (None for a job built in Python).
+    base_dir : Path
+        Folder against which relative paths were resolved.
+    """
+
+    spec: JobSpec
+    path: Path | None = None
+    base_dir: Path = field(default_factory=Path.cwd)
+
+    @property
+    def name(self) -> str:
+        return self.spec.job.name
+
+    def resolve(self, p: str) -> Path:
+        """Resolve a path from the job file against :attr:`base_dir`."""
+        q = Path(p).expanduser()
+        return q if q.is_absolute() else (self.base_dir / q)
+
+    # --- builders (import the stages lazily) ---------------------------------------
+    def build_surface(self):
+        """Build the part surface; returns ``(surface, trim_loops or None)``."""
+        s = self.spec.surface
+        if s.generator is not None:
+            from .nurbs import generators
+            fn = getattr(generators, s.generator)
+            try:
+                return fn(**s.params), None
+            except TypeError as exc:
+                raise JobError(f"{self._where()}surface.params: {exc}") from None
+        if s.json_file is not None:
+            from .nurbs import NurbsSurface
+            p = self._existing("surface.json", s.json_file)
+            return NurbsSurface.from_json(p.read_text()), None
+        from .io import read_step
+        p = self._existing("surface.step", s.step)
+        faces = read_step(p)
+        if s.face >= len(faces):
+            raise JobError(f"{self._where()}surface.face: {p.name} has {len(faces)} B-spline faces "
+                           f"(0..{len(faces) - 1}); received {s.face}")
+        f = faces[s.face]
+        return f.surface, (f.trim_loops if s.trim else None)
+
+    def build_tool(self):
+        from .tools import from_dict
+        try:
+            return from_dict(dict(self.spec.tool))
+        except OrientOptError as exc:
+            raise JobError(f"{self._where()}tool: {exc}") from None
+
+    def build_machine(self):
+        from .kinematics import load_machine
+        m = self.spec.machine
+        try:
+            return load_machine(m.preset, **m.overrides)
+        except OrientOptError as exc:
+            raise JobError(f"{self._where()}machine: {exc}") from None
+
+    def setup_transform(self):
+        """Return ``(R (3,3), t (3,))`` placing workpiece coordinates on the table."""
+        import numpy as np
+        rx, ry, rz = np.radians(self.spec.setup.rotation_deg)
+        cx, sx, cy, sy, cz, sz = np.cos(rx), np.sin(rx), np.cos(ry), np.sin(ry), np.cos(rz), np.sin(rz)
+        Rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+        Ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+        Rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+        return Rz @ Ry @ Rx, np.asarray(self.spec.setup.origin, dtype=float)
+
+    def _where(self) -> str:
+        return f"{self.path.name}: " if self.path is not None else ""
+
+    def _existing(self, fieldname: str, p: str) -> Path:
+        q = self.resolve(p)
+        if not q.is_file():
+            raise MissingFileError(f"{self._where()}{fieldname}: file not found: {q}")
+        return q
+
+
+def _format_validation_error(where: str, exc: ValidationError) -> str:
+    err = exc.errors()[0]
+    loc = ".".join(str(x) for x in err["loc"]) or "(top level)"
+    msg = err["msg"]
+    if err["type"] == "extra_forbidden":
+        msg = "unknown key (check the spelling; see the README's job-file reference)"
+    elif err["type"] == "missing":
+        msg = "required key is missing"
+    inp = err.get("input")
+    received = "" if err["type"] == "missing" else f" (received {inp!r:.60})"
+    more = f" [+{len(exc.errors()) - 1} more]" if len(exc.errors()) > 1 else ""
+    return f"{where}{loc}: {msg}{received}{more}"
+
+
+def parse_job(data: dict, *, path: Path | None = None, base_dir: Path | None = None) -> Job:
+    """Validate a job given as a dict (the parsed TOML) and return a :class:`Job`.
+
+    Raises
+    ------
+    JobError
+        Naming the dotted field, what was received and what is expected.
+    """
+    where = f"{path.name}: " if path is not None else ""
+    try:
+        spec = JobSpec.model_validate(data)
+    except ValidationError as exc:
+        raise JobError(_format_validation_error(where, exc)) from None
+    job = Job(spec=spec, path=path,
+              base_dir=base_dir or (path.parent if path is not None else Path.cwd()))
+    # files named in the job must exist now, not halfway through planning
+    s = spec.surface
+    if s.json_file is not None:
+        job._existing("surface.json", s.json_file)
+    if s.step is not None:
+        job._existing("surface.step", s.step)
+    if spec.collision.part_mesh is not None:
+        job._existing("collision.part_mesh", spec.collision.part_mesh)
+    for i, fx in enumerate(spec.collision.fixtures):
+        job._existing(f"collision.fixtures[{i}]", fx)
+    return job
+
+
+def load_job(path: str | Path | None = None) -> Job:
+    """Read and validate a TOML job file (``None``: the bundled demo job).
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        The job file. Relative paths inside it resolve against its folder.
+
+    Returns
+    -------
+    Job
+    """
+    p = Path(path) if path is not None else DEMO_JOB
+    if not p.is_file():
+        raise MissingFileError(f"job file not found: {p}")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise JobError(f"{p.name}: TOML syntax error: {exc}") from None
+    except UnicodeDecodeError:
+        raise JobError(f"{p.name}: not a text (UTF-8) TOML file") from None
+    return parse_job(data, path=p.resolve())
