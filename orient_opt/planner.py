@@ -1,0 +1,694 @@
+"""The planning pipeline: a :class:`~orient_opt.job.Job` in, a :class:`Plan` out.
+
+Stages (timings in ``Plan.timings``)::
+
+    surface      build the NURBS part surface (generator, JSON or STEP face)
+    toolpath     cutter-contact points on iso-parametric passes (chord, scallop)
+    axes         nominal tool axes: surface normals + lead/tilt; CL (tip) points
+    kinematics   both inverse branches, branch/wrap selection, singular cone
+    collision    checker built once; nominal poses checked
+    smoothing    OSQP/casadi smoothing of the rotary sequences, iterated with
+                 collision avoidance (optimise -> check -> tighten)
+    densify      intermediate poses until the nonlinear error is within tolerance
+    feed         time-optimal feed schedule under every axis limit
+    metrics      DESIGN.md §8 metrics of the plan and of the baselines
+
+The plan is verified with exact geometry after the fact; a plan with collisions,
+limit violations or unreachable poses gets ``status = "infeasible"`` and the
+reasons, never a silent G-code file.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import OrientOptError
+
+__all__ = ["Plan", "plan", "nominal_axes", "atomic_write"]
+
+
+# ----------------------------------------------------------------------------------
+# small pure helpers
+# ----------------------------------------------------------------------------------
+def _rodrigues(v: np.ndarray, k: np.ndarray, angle: float | np.ndarray) -> np.ndarray:
+    """Rotate vectors ``v (N,3)`` about unit axes ``k (N,3)`` by ``angle`` (rad)."""
+    c, s = np.cos(angle), np.sin(angle)
+    c = np.broadcast_to(c, v.shape[:-1])[..., None]
+    s = np.broadcast_to(s, v.shape[:-1])[..., None]
+    kv = np.sum(k * v, axis=-1, keepdims=True)
+    return v * c + np.cross(k, v) * s + k * kv * (1 - c)
+
+
+def nominal_axes(normals: np.ndarray, feed_dirs: np.ndarray, lead_deg: float = 0.0,
+                 tilt_deg: float = 0.0) -> np.ndarray:
+    """Nominal tool axes from surface normals with a lead and a tilt angle.
+
+    Parameters
+    ----------
+    normals : (N, 3) float
+        Unit surface normals (pointing away from the material).
+    feed_dirs : (N, 3) float
+        Unit feed directions (tangent to the pass).
+    lead_deg, tilt_deg : float
+        Lead: rotation toward the feed direction, about the cross-feed axis
+        ``b = n × f`` (positive leans the spindle forward, so the tool tip trails).
+        Tilt: rotation about the feed direction (positive tilts toward ``+b``).
+
+    Returns
+    -------
+    (N, 3) float
+        Unit tool axes.
+    """
+    n = np.asarray(normals, float)
+    f = np.asarray(feed_dirs, float)
+    f = f - np.sum(f * n, axis=1, keepdims=True) * n      # keep f tangent
+    fn = np.linalg.norm(f, axis=1, keepdims=True)
+    f = np.where(fn > 1e-12, f / np.where(fn > 1e-12, fn, 1), 0.0)
+    b = np.cross(n, f)
+    a = n
+    if lead_deg:
+        a = _rodrigues(a, b, -np.radians(lead_deg))        # about b: n -> toward f
+    if tilt_deg:
+        a = _rodrigues(a, f, np.radians(tilt_deg))
+    return a / np.linalg.norm(a, axis=1, keepdims=True)
+
+
+def arc_length(points: np.ndarray) -> np.ndarray:
+    """Cumulative polyline length ``s (N,)`` of ``points (N, 3)``, ``s[0] = 0``."""
+    d = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    return np.concatenate([[0.0], np.cumsum(d)])
+
+
+def atomic_write(path: Path, data: str | bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder, then rename.
+
+    A crash or an error never leaves a half-written file at ``path``.
+    """
+    path = Path(path)
+    mode = "wb" if isinstance(data, bytes) else "w"
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, mode, **({} if mode == "wb" else {"encoding": "utf-8", "newline": ""})) as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+class _Stages:
+    """Stage timer with an optional progress line on stderr."""
+
+    def __init__(self, progress: bool):
+        self.timings: dict[str, float] = {}
+        self.progress = progress
+        self._t0 = time.perf_counter()
+
+    @contextmanager
+    def __call__(self, name: str):
+        import sys
+        if self.progress:
+            print(f"  {name:<11s} ...", end="", file=sys.stderr, flush=True)
+        t = time.perf_counter()
+        try:
+            yield
+        finally:
+            dt = time.perf_counter() - t
+            self.timings[name] = self.timings.get(name, 0.0) + dt
+            if self.progress:
+                print(f"\r  {name:<11s} {dt:7.3f} s", file=sys.stderr, flush=True)
+
+    def total(self) -> float:
+        return time.perf_counter() - self._t0
+
+
+# ----------------------------------------------------------------------------------
+# the plan
+# ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Plan:
+    """A planned five-axis toolpath and its verification.
+
+    Attributes
+    ----------
+    job_name : str
+    machine : Machine
+    status : str
+        ``"ok"`` or ``"infeasible"``.
+    reasons : list of str
+        Why the plan is infeasible (empty when ok).
+    joints : (N, 5) float
+        Machine joints X, Y, Z (mm), rotary1, rotary2 (rad), after densification.
+    tip : (N, 3) float
+        Tool tip in workpiece (part) coordinates.
+    tool_axes : (N, 3) float
+        Unit tool axes in workpiece coordinates.
+    cc_points : (N, 3) float
+        Cutter-contact points (interpolated for densified poses).
+    pass_index : (N,) int
+    retract_before : (N,) bool
+        True where the tool retracts and rapids before pose i.
+    inserted : (N,) bool
+        True for poses inserted by densification.
+    block_times : (N-1,) float
+        Seconds per block from the feed schedule.
+    metrics : dict
+        DESIGN.md §8 metrics of this plan.
+    baselines : dict
+        name -> metrics of the baselines (``normals``, ``moving-average``, ``uniform``).
+    timings : dict
+        Stage -> seconds, plus ``total``.
+    """
+
+    job_name: str
+    machine: object
+    tool: object
+    status: str
+    reasons: list
+    joints: np.ndarray
+    tip: np.ndarray
+    tool_axes: np.ndarray
+    cc_points: np.ndarray
+    pass_index: np.ndarray
+    retract_before: np.ndarray
+    inserted: np.ndarray
+    block_times: np.ndarray
+    feed_mm_min: float
+    metrics: dict
+    baselines: dict
+    timings: dict
+    collision: dict = field(default_factory=dict)
+    series: dict = field(default_factory=dict)
+    smoothing: dict = field(default_factory=dict)
+    dialect: str = "linuxcnc-joint"
+    tool_number: int = 1
+    part_mesh: object = None
+
+    # --- serialisation ---------------------------------------------------------------
+    def to_dict(self) -> dict:
+        """The ``plan.json`` content (DESIGN.md §8 key names)."""
+        return {
+            "job": self.job_name,
+            "machine": getattr(self.machine, "name", str(self.machine)),
+            "axis_names": list(self.machine.axis_names),
+            "status": self.status,
+            "reasons": list(self.reasons),
+            "timings_s": {k: round(float(v), 6) for k, v in self.timings.items()},
+            "metrics": _jsonable(self.metrics),
+            "baselines": _jsonable(self.baselines),
+            "collision": _jsonable(self.collision),
+            "smoothing": _jsonable(self.smoothing),
+            "series": _jsonable(self.series),
+        }
+
+    def toolpath_csv(self) -> str:
+        """One row a pose: pass, cc, tip, axis, joints (degrees for rotaries), feed."""
+        names = list(self.machine.axis_names)
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(["index", "pass", "inserted", "retract_before", "cc_x", "cc_y", "cc_z",
+                    "tip_x", "tip_y", "tip_z", "axis_i", "axis_j", "axis_k",
+                    *(f"{n}_mm" for n in names[:3]), *(f"{n}_deg" for n in names[3:]),
+                    "block_time_s", "feed_mm_min"])
+        seg = np.linalg.norm(np.diff(self.tip, axis=0), axis=1)
+        feeds = np.where(self.block_times > 0, seg / np.maximum(self.block_times, 1e-12) * 60, 0)
+        for i in range(len(self.joints)):
+            j = self.joints[i]
+            bt = self.block_times[i - 1] if i > 0 else 0.0
+            fd = feeds[i - 1] if i > 0 else 0.0
+            w.writerow([i, int(self.pass_index[i]), int(self.inserted[i]), int(self.retract_before[i]),
+                        *(f"{x:.5f}" for x in self.cc_points[i]), *(f"{x:.5f}" for x in self.tip[i]),
+                        *(f"{x:.7f}" for x in self.tool_axes[i]),
+                        *(f"{x:.5f}" for x in j[:3]), *(f"{np.degrees(x):.5f}" for x in j[3:]),
+                        f"{bt:.6f}", f"{fd:.3f}"])
+        return buf.getvalue()
+
+    def program(self, dialect: str | None = None, allow_infeasible: bool = False) -> tuple[str, str]:
+        """Render the G-code program; returns ``(text, extension)``.
+
+        Raises
+        ------
+        PostError
+            For an infeasible plan unless ``allow_infeasible`` (then the header says why).
+        """
+        from .errors import PostError
+        from .post import ProgramData, get_dialect, write_program
+
+        name = dialect or self.dialect
+        d = get_dialect(name)
+        if self.status != "ok" and not allow_infeasible:
+            raise PostError(f"plan is {self.status} ({'; '.join(self.reasons)}); no G-code written. "
+                            "Pass allow_infeasible=True (--allow-infeasible) to write it anyway.")
+        warnings = [] if self.status == "ok" else [f"INFEASIBLE PLAN: {r}" for r in self.reasons]
+        data = ProgramData(
+            job_name=self.job_name, machine=self.machine,
+            tool=_tool_description(self.tool), tool_number=self.tool_number,
+            tool_length=float(getattr(self.tool, "gauge_length", 0.0)),
+            joints=self.joints, tips=self.tip, tool_axes=self.tool_axes,
+            block_times=self.block_times, feed_mm_min=self.feed_mm_min,
+            passes=self.pass_index, retract_before=self.retract_before,
+            header_metrics={k: v for k, v in self.metrics.items() if v is not None},
+            warnings=warnings)
+        return write_program(data, name), d.extension
+
+    def write(self, out_dir: str | Path, dialect: str | None = None, allow_infeasible: bool = False,
+              report: bool = True) -> dict[str, Path]:
+        """Write ``plan.json``, the G-code program, ``toolpath.csv`` and ``report.html``.
+
+        Every file goes through a temporary file and a rename. The G-code program is
+        written only for a clean plan, or with ``allow_infeasible`` (its header then
+        lists what is wrong). Returns name -> path of the files written.
+        """
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        written: dict[str, Path] = {}
+        program = None
+        if self.status == "ok" or allow_infeasible:
+            program = self.program(dialect, allow_infeasible=allow_infeasible)  # render before writing anything
+        data = self.to_dict()
+        atomic_write(out / "plan.json", json.dumps(data, indent=1))
+        written["plan.json"] = out / "plan.json"
+        atomic_write(out / "toolpath.csv", self.toolpath_csv())
+        written["toolpath.csv"] = out / "toolpath.csv"
+        if program is not None:
+            text, ext = program
+            p = out / f"program.{ext}"
+            atomic_write(p, text)
+            written["program"] = p
+        if report:
+            from .report import write_report
+            p = out / "report.html"
+            write_report(data, p, part_mesh=self.part_mesh, tool=self.tool,
+                         worst_poses=self._worst_poses())
+            written["report.html"] = p
+        return written
+
+    def _worst_poses(self):
+        """(tip, axis) of up to three poses with the smallest clearance, for the report's 3-D view."""
+        clr = self.series.get("clearance_mm") if self.series else None
+        idx = self.series.get("clearance_index") if self.series else None
+        if not clr or idx is None:
+            return None
+        order = np.argsort(np.asarray(clr, float))[:3]
+        return [(self.tip[idx[k]], self.tool_axes[idx[k]]) for k in order]
+
+
+def _tool_description(tool) -> str:
+    c = getattr(tool, "cutter", None)
+    if c is None:
+        return str(tool)
+    kind = type(c).__name__
+    r = getattr(c, "radius", 0.0)
+    extra = f" r{getattr(c, 'corner_radius'):g}" if hasattr(c, "corner_radius") else ""
+    return f"{kind} D{2 * r:g}{extra} gauge {getattr(tool, 'gauge_length', 0):g} mm"
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating,)):
+        x = float(x)
+    if isinstance(x, float):
+        return x if np.isfinite(x) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    return x
+
+
+# ----------------------------------------------------------------------------------
+# the pipeline
+# ----------------------------------------------------------------------------------
+def plan(job, *, progress: bool = False) -> Plan:
+    """Plan a job end to end.
+
+    Parameters
+    ----------
+    job : Job
+        From :func:`orient_opt.load_job`.
+    progress : bool
+        Print one line per stage on stderr.
+
+    Returns
+    -------
+    Plan
+        ``status`` is ``"ok"`` or ``"infeasible"`` (with ``reasons``); bad input
+        raises an :class:`~orient_opt.errors.OrientOptError`.
+    """
+    return _Pipeline(job, progress).run()
+
+
+class _Pipeline:
+    def __init__(self, job, progress):
+        self.job = job
+        self.spec = job.spec
+        self.stage = _Stages(progress)
+
+    # ---- building blocks ---------------------------------------------------------
+    def _toolpath(self, surface, trim, strategy=None, n_points=None):
+        from .toolpath import isoparametric
+        t = self.spec.toolpath
+        kw = dict(direction=t.direction, chord_tol=t.chord_tol, scallop_height=t.scallop_height,
+                  pattern=t.pattern, trim=trim, margin=t.margin, max_step=t.max_step,
+                  strategy=strategy or t.strategy)
+        if n_points is not None:
+            kw["n_points"] = n_points
+        return isoparametric(surface, self.tool, **kw)
+
+    def _orient_normals(self, normals):
+        """Normals point away from the material: the side the spindle can reach (+Z of the table)."""
+        R, _ = self.R, self.t
+        kz = (normals @ R.T)[:, 2]
+        return -normals if np.mean(kz) < 0 else normals
+
+    def _select(self, tips_tab, axes_tab, breaks):
+        o = self.spec.orientation
+        return self.machine.select_branch(tips_tab, axes_tab, singular_cone_deg=o.singular_cone_deg,
+                                          breaks=breaks)
+
+    def _to_table(self, pts=None, vecs=None):
+        out = []
+        if pts is not None:
+            out.append(pts @ self.R.T + self.t)
+        if vecs is not None:
+            out.append(vecs @ self.R.T)
+        return out[0] if len(out) == 1 else out
+
+    def _to_part(self, pts=None, vecs=None):
+        out = []
+        if pts is not None:
+            out.append((pts - self.t) @ self.R)
+        if vecs is not None:
+            out.append(vecs @ self.R)
+        return out[0] if len(out) == 1 else out
+
+    def _joints_for(self, toolpath, axes_part, rotary):
+        tips_part = toolpath.cl_points(self.tool, axes_part)
+        tips_tab = self._to_table(pts=tips_part)
+        return tips_part, self.machine.joints_from_rotary(tips_tab, rotary)
+
+    def _check(self, tips_part, axes_part):
+        if self.checker is None:
+            return None
+        return self.checker.check(tips_part, axes_part, distances=False)
+
+    def _motion_poses(self, joints, retract_before):
+        """Sub-sample the linear joint interpolation between poses (engaged blocks only)."""
+        k = self.spec.collision.motion_samples
+        if k <= 0 or len(joints) < 2:
+            return None, None, None
+        t = (np.arange(1, k + 1) / (k + 1))[None, :, None]
+        q = joints[:-1, None, :] * (1 - t) + joints[1:, None, :] * t      # (N-1, k, 5)
+        block = np.repeat(np.arange(len(joints) - 1), k)
+        keep = ~retract_before[1:][block]
+        q = q.reshape(-1, 5)[keep]
+        tip_tab, ax_tab = self.machine.forward(q)
+        tip, ax = self._to_part(pts=tip_tab, vecs=ax_tab)
+        return tip, ax, block[keep]
+
+    # ---- run ----------------------------------------------------------------------
+    def run(self) -> Plan:
+        job, spec, stage = self.job, self.spec, self.stage
+        reasons: list[str] = []
+
+        with stage("surface"):
+            surface, trim = job.build_surface()
+            self.tool = job.build_tool()
+            self.machine = job.build_machine()
+            self.R, self.t = job.setup_transform()
+
+        with stage("toolpath"):
+            tp = self._toolpath(surface, trim)
+        n_cc = len(tp.cc_points)
+        breaks = np.asarray(tp.engaged_break, bool)
+
+        with stage("axes"):
+            normals = self._orient_normals(tp.normals)
+            o = spec.orientation
+            axes_nom = nominal_axes(normals, tp.feed_dirs, o.lead_deg, o.tilt_deg)
+            tips_nom = tp.cl_points(self.tool, axes_nom)
+            tips_tab, axes_tab = self._to_table(pts=tips_nom, vecs=axes_nom)
+
+        with stage("kinematics"):
+            sel = self._select(tips_tab, axes_tab, breaks)
+            joints_nom = sel.joints
+            if np.any(sel.unreachable):
+                bad = np.flatnonzero(sel.unreachable)
+                reasons.append(f"{bad.size} poses have no joint solution within the limits "
+                               f"(first: {bad[:5].tolist()})")
+
+        collision_info = {"components": [], "before": {}, "after": {}, "poses": []}
+        self.checker = None
+        part_mesh = None
+        with stage("collision"):
+            c = spec.collision
+            if c.enabled:
+                from .collision import CollisionChecker
+                part_mesh = self._part_mesh(surface)
+                fixtures = [self._load_mesh(job.resolve(f)) for f in c.fixtures]
+                self.checker = CollisionChecker(part_mesh, self.tool, fixtures=fixtures,
+                                                clearance=c.clearance, gouge_tol=c.gouge_tol)
+                rep0 = self._check(tips_nom, axes_nom)
+                collision_info["components"] = list(rep0.components)
+                collision_info["before"] = _counts(rep0)
+
+        s = arc_length(tips_tab)
+        smoothing_info: dict = {}
+        with stage("smoothing"):
+            rotary, axes_opt_tab, smoothing_info, halfspaces = self._smooth(
+                tp, joints_nom, axes_tab, s, breaks, reasons)
+            axes_opt = self._to_part(vecs=axes_opt_tab)
+            tips_opt, joints_opt = self._joints_for(tp, axes_opt, rotary)
+
+        with stage("densify"):
+            tip_tab_opt = self._to_table(pts=tips_opt)
+            f = spec.feed
+            idx_map = np.arange(len(joints_opt))
+            if f.densify:
+                from .kinematics import densify
+                tip_tab_d, ax_tab_d, joints_d, idx_map = densify(
+                    self.machine, tip_tab_opt, axes_opt_tab, joints_opt, f.nonlinear_tol,
+                    breaks=breaks)
+            else:
+                tip_tab_d, ax_tab_d, joints_d = tip_tab_opt, axes_opt_tab, joints_opt
+            tips_d, axes_d = self._to_part(pts=tip_tab_d, vecs=ax_tab_d)
+            idx_map = np.asarray(idx_map, float)
+            inserted = np.abs(idx_map - np.round(idx_map)) > 1e-12
+            lo = np.clip(np.floor(idx_map).astype(int), 0, n_cc - 1)
+            hi = np.clip(lo + 1, 0, n_cc - 1)
+            w = (idx_map - lo)[:, None]
+            cc_d = tp.cc_points[lo] * (1 - w) + tp.cc_points[hi] * w
+            pass_d = np.asarray(tp.pass_index)[lo]
+            retract_d = np.zeros(len(joints_d), bool)
+            retract_d[~inserted] = breaks[np.round(idx_map[~inserted]).astype(int)]
+
+        with stage("feed"):
+            from .feed import schedule
+            sched = schedule(self.machine, joints_d, tip_tab_d, f.feed_mm_min)
+
+        with stage("verify"):
+            coll = self._final_collisions(tips_d, axes_d, joints_d, retract_d, collision_info)
+            if coll["collisions"]:
+                reasons.append(f"{coll['collisions']} poses still collide after avoidance")
+            if coll["collision_moves"]:
+                reasons.append(f"{coll['collision_moves']} moves between poses collide")
+
+        with stage("metrics"):
+            from .metrics import compute_metrics
+            s_d = arc_length(tip_tab_d)
+            metrics = compute_metrics(machine=self.machine, joints=joints_d, tip=tip_tab_d,
+                                      tool_axes=ax_tab_d, s=s_d, feed_mm_min=f.feed_mm_min,
+                                      surface=surface, toolpath=tp, tool=self.tool,
+                                      collision=coll, breaks=retract_d, schedule=sched)
+            metrics["cc_points"] = int(n_cc)
+            if metrics.get("limit_violations"):
+                reasons.append(f"{metrics['limit_violations']} poses violate a joint limit")
+            baselines, series = self._baselines(surface, trim, tp, joints_nom, tips_tab, axes_tab,
+                                                breaks, s, rotary, metrics)
+
+        status = "ok" if not reasons else "infeasible"
+        timings = dict(stage.timings)
+        timings["total"] = stage.total()
+        series["clearance_mm"] = coll.pop("_clearance", [])
+        series["clearance_index"] = coll.pop("_clearance_index", [])
+        return Plan(job_name=job.name, machine=self.machine, tool=self.tool, status=status,
+                    reasons=reasons, joints=joints_d, tip=tips_d, tool_axes=axes_d, cc_points=cc_d,
+                    pass_index=pass_d, retract_before=retract_d, inserted=inserted,
+                    block_times=np.asarray(sched.block_times, float), feed_mm_min=f.feed_mm_min,
+                    metrics=metrics, baselines=baselines, timings=timings, collision=collision_info,
+                    series=series, smoothing=smoothing_info, dialect=spec.output.dialect,
+                    tool_number=spec.output.tool_number, part_mesh=part_mesh)
+
+    # ---- stages in detail ------------------------------------------------------------
+    def _part_mesh(self, surface):
+        c = self.spec.collision
+        if c.part_mesh is not None:
+            return self._load_mesh(self.job.resolve(c.part_mesh))
+        return surface.to_mesh(c.mesh_tol)
+
+    @staticmethod
+    def _load_mesh(path: Path):
+        from .errors import MeshError
+        if path.suffix.lower() in (".step", ".stp"):
+            from .io import read_step_mesh
+            return read_step_mesh(path, 0.05)
+        import trimesh
+        try:
+            m = trimesh.load(path, force="mesh")
+        except Exception as exc:  # trimesh raises many types for bad files
+            raise MeshError(f"cannot load mesh {path}: {exc}") from None
+        if len(m.faces) == 0:
+            raise MeshError(f"mesh {path} has no triangles")
+        return m
+
+    def _smooth(self, tp, joints_nom, axes_tab, s, breaks, reasons):
+        """Smooth the rotary sequence; iterate with collision avoidance. Returns
+        ``(rotary (N,2), axes_tab (N,3), info, halfspaces)``."""
+        sm, o = self.spec.smoothing, self.spec.orientation
+        rotary_nom = joints_nom[:, 3:5]
+        if not sm.enabled:
+            return rotary_nom, axes_tab, {"status": "disabled"}, []
+        from .optimize import SmoothingProblem, SmoothingWeights, rate_limits, smooth
+        w = sm.weights
+        weights = SmoothingWeights(deviation=w.deviation, velocity=w.velocity,
+                                   acceleration=w.acceleration, jerk=w.jerk)
+        m = self.machine
+        rate = rate_limits(m.velocity[3:5], s, self.spec.feed.feed_mm_min)
+        halfspaces: list = []
+        info: dict = {}
+        result = None
+        for it in range(sm.iterations):
+            problem = SmoothingProblem(rotary_nominal=rotary_nom, axis_nominal=axes_tab, s=s, machine=m,
+                                       weights=weights, rotary_min=m.position_min[3:5],
+                                       rotary_max=m.position_max[3:5], rate_max=rate,
+                                       max_deviation_deg=o.max_deviation_deg, halfspaces=halfspaces,
+                                       breaks=breaks)
+            result = smooth(problem, backend=sm.backend)
+            info = {"status": result.status, "reason": result.reason, "iterations": result.iterations,
+                    "build_time_s": result.build_time_s, "solve_time_s": result.solve_time_s,
+                    "avoidance_rounds": it, "halfspaces": len(halfspaces)}
+            if result.status not in ("optimal", "solved", "ok"):
+                reasons.append(f"smoothing: {result.status}: {result.reason}")
+                break
+            if self.checker is None:
+                break
+            axes_part = self._to_part(vecs=result.tool_axes)
+            tips_part = tp.cl_points(self.tool, axes_part)
+            rep = self._check(tips_part, axes_part)
+            colliding = np.flatnonzero(rep.any_collision)
+            if colliding.size == 0:
+                break
+            from .collision import find_admissible
+            adm = find_admissible(self.checker, tp, self.tool, axes_part, colliding,
+                                  cone_deg=o.max_deviation_deg)
+            new_hs = [type(h)(pose=h.pose, normal=self.R @ np.asarray(h.normal), offset=h.offset)
+                      for h in adm.halfspaces]
+            if adm.unreachable:
+                reasons.extend(adm.unreachable_reasons[:5])
+            if not new_hs:
+                break
+            halfspaces = halfspaces + new_hs
+        return result.joints, result.tool_axes, info, halfspaces
+
+    def _final_collisions(self, tips, axes, joints, retract, info):
+        out = {"collisions": 0, "collision_moves": 0, "min_clearance_mm": None}
+        if self.checker is None:
+            return out
+        rep = self.checker.check(tips, axes, distances=True)
+        coll = rep.any_collision
+        out["collisions"] = int(np.count_nonzero(coll))
+        info["after"] = _counts(rep)
+        clr = np.asarray(rep.min_clearance(), float) if hasattr(rep, "min_clearance") else None
+        if clr is not None and clr.size:
+            out["min_clearance_mm"] = float(np.nanmin(clr))
+            stride = max(1, len(clr) // 2000)
+            out["_clearance"] = clr[::stride].tolist()
+            out["_clearance_index"] = np.arange(len(clr))[::stride].tolist()
+        for i in np.flatnonzero(coll)[:200]:
+            for ci, name in enumerate(rep.components):
+                if rep.in_collision[i, ci]:
+                    info["poses"].append({"index": int(i), "pass": None, "component": name,
+                                          "clearance_mm": None, "resolved": False})
+        mt, ma, blk = self._motion_poses(joints, retract)
+        if mt is not None and len(mt):
+            mrep = self.checker.check(mt, ma, distances=False)
+            out["collision_moves"] = int(np.unique(blk[mrep.any_collision]).size)
+        return out
+
+    def _baselines(self, surface, trim, tp, joints_nom, tips_tab, axes_tab, breaks, s, rotary_opt,
+                   metrics_opt):
+        """Metrics of the ``normals``, ``moving-average`` and ``uniform`` baselines."""
+        from .metrics import compute_metrics
+        from .optimize.baselines import moving_average
+        f = self.spec.feed
+        m = self.machine
+        out: dict = {}
+        series = {"s_mm": s.tolist(), "methods": {}}
+
+        def evaluate(name, joints, tips, axes, toolpath, brk):
+            from .feed import schedule
+            sched = schedule(m, joints, tips, f.feed_mm_min)
+            coll = self._baseline_collisions(joints, tips, axes, brk)
+            met = compute_metrics(machine=m, joints=joints, tip=tips, tool_axes=axes, s=arc_length(tips),
+                                  feed_mm_min=f.feed_mm_min, surface=surface, toolpath=toolpath,
+                                  tool=self.tool, collision=coll, breaks=brk, schedule=sched)
+            met["cc_points"] = int(len(toolpath.cc_points))
+            out[name] = met
+
+        evaluate("normals", joints_nom, tips_tab, axes_tab, tp, breaks)
+        ma = moving_average(joints_nom[:, 3:5], self.spec.smoothing.moving_average_window, breaks)
+        ax_ma = m.axis_from_rotary(ma)
+        tips_ma_part, joints_ma = self._joints_for(tp, self._to_part(vecs=ax_ma), ma)
+        evaluate("moving-average", joints_ma, self._to_table(pts=tips_ma_part), ax_ma, tp, breaks)
+        try:
+            tpu = self._toolpath(surface, trim, strategy="uniform", n_points=len(tp.cc_points))
+            nu = self._orient_normals(tpu.normals)
+            o = self.spec.orientation
+            axu = nominal_axes(nu, tpu.feed_dirs, o.lead_deg, o.tilt_deg)
+            tipu_tab, axu_tab = self._to_table(pts=tpu.cl_points(self.tool, axu), vecs=axu)
+            bu = np.asarray(tpu.engaged_break, bool)
+            selu = self._select(tipu_tab, axu_tab, bu)
+            evaluate("uniform", selu.joints, tipu_tab, axu_tab, tpu, bu)
+        except OrientOptError as exc:
+            out["uniform"] = {"error": str(exc)}
+
+        letters = [a.lower() for a in m.axis_names[3:5]]
+        for name, rot in (("optimized", rotary_opt), ("normals", joints_nom[:, 3:5]), ("moving-average", ma)):
+            series["methods"][name] = {f"{letters[0]}_deg": np.degrees(rot[:, 0]).tolist(),
+                                       f"{letters[1]}_deg": np.degrees(rot[:, 1]).tolist()}
+        return out, series
+
+    def _baseline_collisions(self, joints, tips_tab, axes_tab, brk):
+        if self.checker is None:
+            return {"collisions": 0, "collision_moves": 0, "min_clearance_mm": None}
+        tips, axes = self._to_part(pts=tips_tab, vecs=axes_tab)
+        rep = self.checker.check(tips, axes, distances=False)
+        out = {"collisions": int(np.count_nonzero(rep.any_collision)), "collision_moves": 0,
+               "min_clearance_mm": None}
+        mt, ma, blk = self._motion_poses(joints, np.asarray(brk, bool))
+        if mt is not None and len(mt):
+            mrep = self.checker.check(mt, ma, distances=False)
+            out["collision_moves"] = int(np.unique(blk[mrep.any_collision]).size)
+        return out
+
+
+def _counts(rep) -> dict:
+    return {name: int(np.count_nonzero(rep.in_collision[:, i])) for i, name in enumerate(rep.components)}
