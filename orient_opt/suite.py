@@ -1,0 +1,154 @@
+"""The problem suite shared by tests and benchmarks (the toppra robustness-suite pattern).
+
+``problems/suite.toml`` lists the cases; each names a job file, what it stresses,
+and overrides for the reduced (``quick``) size the test run uses::
+
+    [[case]]
+    job = "demo_saddle_ac.toml"
+    stresses = "the bundled demo"
+    quick = { toolpath = { scallop_height = 0.05 } }
+
+:func:`run_suite` plans every case with the optimizer, computes the baselines on
+the same job, and returns one record per case; ``benchmarks/run_suite.py`` writes
+them as JSON and a markdown table.
+"""
+
+from __future__ import annotations
+
+import copy
+import platform
+import time
+import tomllib
+from pathlib import Path
+
+from .errors import JobError, MissingFileError
+
+__all__ = ["SUITE_FILE", "load_suite", "load_case_job", "run_case", "run_suite", "machine_info",
+           "markdown_table"]
+
+SUITE_FILE = Path(__file__).resolve().parent.parent / "problems" / "suite.toml"
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def load_suite(path: str | Path | None = None) -> list[dict]:
+    """Read the suite file; returns the list of cases (dicts with ``job``, ``stresses``...)."""
+    p = Path(path) if path is not None else SUITE_FILE
+    if not p.is_file():
+        raise MissingFileError(f"suite file not found: {p}")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise JobError(f"{p.name}: TOML syntax error: {exc}") from None
+    cases = data.get("case", [])
+    for c in cases:
+        c["_dir"] = p.parent
+    return cases
+
+
+def load_case_job(case: dict, *, quick: bool = False, overrides: dict | None = None):
+    """Build the :class:`~orient_opt.job.Job` of a suite case (quick overrides applied)."""
+    from .job import parse_job
+
+    jp = (case["_dir"] / case["job"]).resolve()
+    if not jp.is_file():
+        raise MissingFileError(f"suite case job not found: {jp}")
+    data = tomllib.loads(jp.read_text())
+    if quick and case.get("quick"):
+        data = _merge(data, case["quick"])
+    if overrides:
+        data = _merge(data, overrides)
+    return parse_job(data, path=jp)
+
+
+def run_case(case: dict, *, quick: bool = False, overrides: dict | None = None) -> dict:
+    """Plan one case; returns a record with metrics of the plan and its baselines."""
+    from .planner import plan
+
+    job = load_case_job(case, quick=quick, overrides=overrides)
+    t = time.perf_counter()
+    p = plan(job)
+    wall = time.perf_counter() - t
+    return {"case": Path(case["job"]).stem, "stresses": case.get("stresses", ""), "status": p.status,
+            "reasons": p.reasons, "wall_s": wall, "timings_s": p.timings,
+            "methods": {"optimized": p.metrics, **p.baselines}, "plan": p}
+
+
+def run_suite(path=None, *, quick: bool = False, only: list[str] | None = None) -> list[dict]:
+    """Plan every case of the suite (``only``: case names to keep)."""
+    out = []
+    for case in load_suite(path):
+        name = Path(case["job"]).stem
+        if only and name not in only:
+            continue
+        out.append(run_case(case, quick=quick))
+    return out
+
+
+def machine_info() -> dict:
+    """CPU, Python and library versions, to go with benchmark results."""
+    import importlib.metadata as md
+
+    cpu = platform.processor() or ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    libs = {}
+    for name in ("numpy", "scipy", "osqp", "casadi", "python-fcl", "trimesh", "toppra"):
+        try:
+            libs[name] = md.version(name)
+        except md.PackageNotFoundError:
+            libs[name] = None
+    import os
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "platform": platform.platform(), "libraries": libs}
+
+
+_COLS = [("cc_points", "CC pts", "{:d}"), ("chord_error_max_mm", "chord mm", "{:.4f}"),
+         ("scallop_max_mm", "scallop mm", "{:.4f}"), ("nonlinear_error_max_mm", "nonlin mm", "{:.4f}"),
+         ("{r0}_velocity_max", "{R0} vel", "{:.3g}"), ("{r0}_acceleration_max", "{R0} acc", "{:.3g}"),
+         ("{r0}_jerk_max", "{R0} jerk", "{:.3g}"), ("{r1}_velocity_max", "{R1} vel", "{:.3g}"),
+         ("{r1}_acceleration_max", "{R1} acc", "{:.3g}"), ("{r1}_jerk_max", "{R1} jerk", "{:.3g}"),
+         ("cycle_time_s", "cycle s", "{:.2f}"), ("collisions", "coll", "{:d}"),
+         ("limit_violations", "limits", "{:d}")]
+
+
+def markdown_table(records: list[dict]) -> str:
+    """One row per case and method (optimized first, then the baselines)."""
+    lines = []
+    hdr_done = False
+    for rec in records:
+        plan = rec.get("plan")
+        letters = [a.lower() for a in plan.machine.axis_names[3:5]] if plan is not None else ["a", "c"]
+        fmt = {"r0": letters[0], "r1": letters[1], "R0": letters[0].upper(), "R1": letters[1].upper()}
+        if not hdr_done:
+            heads = ["job", "method"] + [h.format(**fmt) for _, h, _ in _COLS] + ["plan s"]
+            lines.append("| " + " | ".join(heads) + " |")
+            lines.append("|" + "---|" * len(heads))
+            hdr_done = True
+        for method, m in rec["methods"].items():
+            cells = [rec["case"], method]
+            for key, _, f in _COLS:
+                v = m.get(key.format(**fmt)) if isinstance(m, dict) else None
+                if v is None:
+                    cells.append("–")
+                else:
+                    try:
+                        cells.append(f.format(int(v)) if "d}" in f else f.format(float(v)))
+                    except (TypeError, ValueError):
+                        cells.append(str(v))
+            cells.append(f"{rec['wall_s']:.2f}" if method == "optimized" else "")
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
