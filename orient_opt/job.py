@@ -215,7 +215,7 @@ class Job:
     def build_tool(self):
         from .tools import from_dict
         try:
-            return from_dict(dict(self.spec.tool))
+            return from_dict(dict(self.spec.tool), base_dir=self.base_dir)
         except OrientOptError as exc:
             raise JobError(f"{self._where()}tool: {exc}") from None
 

@@ -430,9 +430,9 @@ class _Pipeline:
         reasons: list[str] = []
 
         with stage("surface"):
-            surface, trim = job.build_surface()
-            self.tool = job.build_tool()
+            self.tool = job.build_tool()          # cheap validations first
             self.machine = job.build_machine()
+            surface, trim = job.build_surface()
             self.R, self.t = job.setup_transform()
 
         with stage("toolpath"):
