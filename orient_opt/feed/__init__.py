@@ -1,1 +1,9 @@
-"""orient_opt.feed"""
+"""orient_opt.feed — time-optimal feed scheduling under axis velocity/acceleration limits.
+
+``schedule(machine, joints, tip, feed_mm_min) -> FeedSchedule`` (see
+:mod:`orient_opt.feed.schedule` for the model and the junction rule).
+"""
+
+from .schedule import DEFAULT_SERVO_PERIOD_S, FeedSchedule, block_profile_time, schedule
+
+__all__ = ["FeedSchedule", "schedule", "block_profile_time", "DEFAULT_SERVO_PERIOD_S"]

@@ -1,0 +1,271 @@
+"""Tests of orient_opt.feed.schedule (time-optimal look-ahead feed scheduling)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from orient_opt.errors import InputError, MachineError, ShapeError
+from orient_opt.feed import schedule
+from orient_opt.feed.schedule import _minplus_forward
+
+VEL = np.array([20.0, 20.0, 20.0, np.radians(30), np.radians(30)])   # LinuxCNC xyzac-trt sim
+ACC = np.array([300.0, 300.0, 300.0, np.radians(300), np.radians(300)])
+
+
+def sim_machine(vel=VEL, acc=ACC):
+    return SimpleNamespace(velocity=np.asarray(vel, float), acceleration=np.asarray(acc, float))
+
+
+def trapezoid_time(d, v, a):
+    d = abs(d)
+    return d / v + v / a if d >= v * v / a else 2.0 * np.sqrt(d / a)
+
+
+def random_path(rng, n=120):
+    """Random joint walk with mixed block sizes, some pure-rotary blocks and a duplicate pose."""
+    steps = rng.normal(size=(n - 1, 5)) * np.array([2.0, 2.0, 1.0, 0.05, 0.1])
+    steps *= rng.uniform(0.05, 3.0, size=(n - 1, 1))
+    steps[::17, :3] = 0.0          # pure rotary blocks (tip still)
+    steps[n // 3] = 0.0            # a duplicate pose
+    q = np.vstack([np.zeros(5), np.cumsum(steps, axis=0)])
+    tip = q[:, :3].copy()          # tip moves with the linear axes (A = C = 0 stand-in)
+    return q, tip
+
+
+# --- analytic cases -------------------------------------------------------------------
+@pytest.mark.parametrize("axis,dist", [(0, 100.0), (0, 0.5), (2, -30.0), (3, 1.2), (4, 0.05)])
+def test_single_axis_line_matches_analytic_trapezoid(axis, dist):
+    q = np.zeros((2, 5))
+    q[1, axis] = dist
+    tip = q[:, :3].copy()
+    sc = schedule(sim_machine(), q, tip, 1e9)
+    assert sc.cycle_time_s == pytest.approx(trapezoid_time(dist, VEL[axis], ACC[axis]), rel=1e-12)
+
+
+def test_straight_line_split_into_collinear_blocks_keeps_trapezoid_time():
+    q = np.zeros((51, 5))
+    q[:, 1] = np.linspace(0.0, 80.0, 51) ** 1.3 / 80.0 ** 0.3   # uneven collinear blocks
+    sc = schedule(sim_machine(), q, q[:, :3], 1e9)
+    assert sc.cycle_time_s == pytest.approx(trapezoid_time(80.0, VEL[1], ACC[1]), rel=1e-9)
+
+
+def test_programmed_feed_limits_a_single_axis_line():
+    q = np.zeros((2, 5))
+    q[1, 0] = 60.0
+    sc = schedule(sim_machine(), q, q[:, :3], 600.0)            # 10 mm/s < 20 mm/s axis limit
+    assert sc.cycle_time_s == pytest.approx(trapezoid_time(60.0, 10.0, ACC[0]), rel=1e-12)
+
+
+def test_rotary_only_block_is_limited_by_rotary_axis_not_feed():
+    q = np.zeros((2, 5))
+    q[1, 4] = np.pi
+    tip = np.zeros((2, 3))                                        # tip does not move
+    sc = schedule(sim_machine(), q, tip, 100.0)
+    assert sc.cycle_time_s == pytest.approx(trapezoid_time(np.pi, VEL[4], ACC[4]), rel=1e-12)
+
+
+def test_inverse_time_is_reciprocal_block_time_in_minutes():
+    rng = np.random.default_rng(1)
+    q, tip = random_path(rng, 30)
+    sc = schedule(sim_machine(), q, tip, 800.0)
+    live = sc.block_times > 0
+    np.testing.assert_allclose(sc.inverse_time[live], 60.0 / sc.block_times[live], rtol=1e-12)
+    assert np.all(np.isinf(sc.inverse_time[~live]))
+    assert sc.cycle_time_s == pytest.approx(sc.block_times.sum(), rel=1e-12)
+    np.testing.assert_allclose(np.diff(sc.times), sc.block_times, rtol=1e-12, atol=1e-15)
+
+
+def test_duplicate_pose_gets_zero_block_time():
+    q = np.zeros((3, 5))
+    q[1, 0] = q[2, 0] = 10.0
+    sc = schedule(sim_machine(), q, q[:, :3], 1e9)
+    assert sc.block_times[1] == 0.0
+    assert sc.cycle_time_s == pytest.approx(trapezoid_time(10.0, VEL[0], ACC[0]), rel=1e-12)
+
+
+def test_stops_force_zero_speed():
+    q = np.zeros((5, 5))
+    q[:, 0] = np.linspace(0.0, 40.0, 5)
+    sc = schedule(sim_machine(), q, q[:, :3], 1e9, stops=[False, False, True, False, False])
+    assert sc.path_speed[2] == 0.0
+    assert sc.cycle_time_s == pytest.approx(2 * trapezoid_time(20.0, VEL[0], ACC[0]), rel=1e-12)
+
+
+def test_right_angle_corner_is_slower_than_straight_line():
+    corner = np.zeros((3, 5))
+    corner[1, 0] = 20.0
+    corner[2, :2] = 20.0
+    straight = np.zeros((3, 5))
+    straight[1, 0], straight[2, 0] = 20.0, 40.0
+    m = sim_machine()
+    sc_c = schedule(m, corner, corner[:, :3], 1e9)
+    sc_s = schedule(m, straight, straight[:, :3], 1e9)
+    # at the corner the X velocity drops to 0 (and Y starts) within one servo period
+    vx_in = 20.0 / sc_c.block_length[0] * sc_c.path_speed[1]
+    vy_out = 20.0 / sc_c.block_length[1] * sc_c.path_speed[1]
+    assert vx_in == pytest.approx(ACC[0] * 1e-3, rel=1e-9)
+    assert vy_out == pytest.approx(ACC[1] * 1e-3, rel=1e-9)
+    assert sc_c.cycle_time_s > sc_s.cycle_time_s
+
+
+# --- the schedule never exceeds a limit (finite differences of the output) ----------------
+def _fd_check(sc, q, tip, feed_mm_min, dt):
+    t, traj = sc.sample(dt)
+    vel_fd = np.diff(traj, axis=0) / dt
+    assert np.all(np.abs(vel_fd) <= VEL * (1 + 1e-6) + 1e-9), "velocity limit exceeded"
+    # second differences whose stencil stays inside one block: a weighted mean of q''
+    acc_fd = np.diff(traj, 2, axis=0) / dt**2
+    pose_t = sc.times[np.concatenate(([True], sc.block_times > 0))]
+    k0 = np.searchsorted(pose_t, t[:-2], side="right")
+    k2 = np.searchsorted(pose_t, t[2:], side="left")
+    inside = k0 == k2
+    assert inside.sum() > 0.8 * len(inside)
+    assert np.all(np.abs(acc_fd[inside]) <= ACC * (1 + 1e-6) + 1e-6), "acceleration limit exceeded"
+    # tip feed: tip interpolated with the same block fraction as the joints
+    _, sp, _ = sc.evaluate(t)
+    k = np.clip(np.searchsorted(sc.s, sp, side="right") - 1, 0, len(q) - 2)
+    L = np.where(sc.block_length[k] > 0, sc.block_length[k], 1.0)
+    frac = np.clip((sp - sc.s[k]) / L, 0, 1)[:, None]
+    tip_t = tip[k] + frac * (tip[k + 1] - tip[k])
+    tip_speed = np.linalg.norm(np.diff(tip_t, axis=0), axis=1) / dt
+    assert np.all(tip_speed <= feed_mm_min / 60.0 * (1 + 1e-6) + 1e-9), "programmed feed exceeded"
+
+
+def _junction_check(sc, q):
+    """Velocity jump of every joint at every corner <= a_j * min(T, Lbar / v)."""
+    live = np.flatnonzero(sc.block_length > 1e-12)
+    L = sc.block_length[live]
+    qp = np.diff(q, axis=0)[live] / L[:, None]
+    v = sc.path_speed[live[1:]]
+    jump = np.abs(np.diff(qp, axis=0)) * v[:, None]
+    with np.errstate(divide="ignore"):
+        tau = np.minimum(sc.servo_period_s, 0.5 * (L[:-1] + L[1:]) / v)
+    assert np.all(jump <= ACC * tau[:, None] * (1 + 1e-6) + 1e-12)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_random_path_never_exceeds_axis_limits_or_feed(seed):
+    rng = np.random.default_rng(seed)
+    q, tip = random_path(rng)
+    feed = 900.0
+    sc = schedule(sim_machine(), q, tip, feed)
+    _fd_check(sc, q, tip, feed, dt=2e-4)
+    _junction_check(sc, q)
+
+
+def test_dense_smooth_curve_never_exceeds_axis_limits():
+    th = np.linspace(0, 2 * np.pi, 2001)
+    q = np.column_stack([25 * np.cos(th), 25 * np.sin(th), 2 * th, 0.4 * np.sin(th), th])
+    sc = schedule(sim_machine(), q, q[:, :3], 1500.0)
+    _fd_check(sc, q, q[:, :3], 1500.0, dt=2e-4)
+    _junction_check(sc, q)
+
+
+def test_achieved_block_feed_never_exceeds_programmed_feed():
+    rng = np.random.default_rng(5)
+    q, tip = random_path(rng, 200)
+    feed = np.full(199, 700.0)
+    feed[50:80] = 300.0
+    sc = schedule(sim_machine(), q, tip, feed)
+    assert np.all(sc.block_feed_mm_min <= feed * (1 + 1e-9))
+    assert sc.block_feed_mm_min.max() > 0.5 * 700.0
+
+
+def test_vectorised_minplus_pass_matches_loop():
+    rng = np.random.default_rng(3)
+    b = rng.uniform(0, 100, 500)
+    b[rng.integers(0, 500, 50)] = np.inf
+    b[0] = 0.0
+    c = rng.uniform(0, 10, 499)
+    w = np.empty(500)
+    w[0] = b[0]
+    for k in range(499):
+        w[k + 1] = min(b[k + 1], w[k] + c[k])
+    np.testing.assert_allclose(_minplus_forward(b, c), w, rtol=1e-12, atol=1e-9)
+
+
+# --- toppra agreement ---------------------------------------------------------------------
+def _toppra_time(q, vel, acc, ss):
+    ta = pytest.importorskip("toppra")
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+    ta.setup_logging("WARNING")
+    path = ta.SplineInterpolator(ss, q)
+    cons = [constraint.JointVelocityConstraint(np.column_stack((-vel, vel))),
+            constraint.JointAccelerationConstraint(np.column_stack((-acc, acc)))]
+    inst = algo.TOPPRA(cons, path, gridpoints=np.linspace(ss[0], ss[-1], max(len(q), 501)),
+                       parametrizer="ParametrizeConstAccel")
+    return inst.compute_trajectory(0, 0).duration
+
+
+def test_single_straight_block_agrees_with_toppra():
+    q = np.zeros((2, 5))
+    q[1] = [60.0, -20.0, 5.0, 0.6, 1.5]
+    t_ours = schedule(sim_machine(), q, q[:, :3], 1e9).cycle_time_s
+    t_toppra = _toppra_time(q, VEL, ACC, np.array([0.0, 1.0]))
+    assert t_ours == pytest.approx(t_toppra, rel=0.01)
+
+
+def test_dense_smooth_curve_agrees_with_toppra_when_curvature_limits():
+    # fast linear axes, so the curvature (junction) term and the rotary limits both act
+    vel = np.array([200.0, 200.0, 200.0, 2.0, 2.0])
+    acc = np.array([300.0, 300.0, 300.0, 20.0, 20.0])
+    th = np.linspace(0, 2 * np.pi, 2001)
+    q = np.column_stack([10 * np.cos(th) + 3 * th, 10 * np.sin(th), np.zeros_like(th),
+                         0.5 * np.sin(th), 0.3 * th])
+    s = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(q[:, :3], axis=0), axis=1))))
+    # servo period longer than a block: the junction rule is the discrete |q''| v² <= a
+    sc = schedule(sim_machine(vel, acc), q, q[:, :3], 1e9, servo_period_s=1.0)
+    t_toppra = _toppra_time(q, vel, acc, s / s[-1])
+    assert sc.cycle_time_s == pytest.approx(t_toppra, rel=0.05)
+    # the junction bound is active somewhere (otherwise this would test nothing new)
+    assert np.any(sc.junction_speed[1:-1] < sc.block_vmax[:-1] * 0.999)
+
+
+def test_dense_smooth_curve_agrees_with_toppra_when_velocity_limits():
+    th = np.linspace(0, np.pi, 1001)
+    q = np.column_stack([30 * np.cos(th), 30 * np.sin(th), np.zeros_like(th), 0.5 * np.sin(th), th])
+    s = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(q[:, :3], axis=0), axis=1))))
+    t_ours = schedule(sim_machine(), q, q[:, :3], 1e9).cycle_time_s
+    assert t_ours == pytest.approx(_toppra_time(q, VEL, ACC, s / s[-1]), rel=0.02)
+
+
+# --- input validation ---------------------------------------------------------------------
+def test_wrong_joint_shape_raises_shape_error():
+    with pytest.raises(ShapeError, match="joints"):
+        schedule(sim_machine(), np.zeros((4, 4)), np.zeros((4, 3)), 100.0)
+
+
+def test_tip_length_mismatch_raises_shape_error():
+    with pytest.raises(ShapeError, match="tip"):
+        schedule(sim_machine(), np.zeros((4, 5)), np.zeros((3, 3)), 100.0)
+
+
+def test_non_positive_feed_raises_input_error():
+    with pytest.raises(InputError, match="feed_mm_min"):
+        schedule(sim_machine(), np.zeros((4, 5)), np.zeros((4, 3)), 0.0)
+
+
+def test_machine_without_positive_limits_raises_machine_error():
+    with pytest.raises(MachineError, match="acceleration"):
+        schedule(sim_machine(acc=np.zeros(5)), np.zeros((4, 5)), np.zeros((4, 3)), 100.0)
+
+
+def test_jerk_limited_profiles_are_reported_unsupported():
+    with pytest.raises(NotImplementedError, match="jerk"):
+        schedule(sim_machine(), np.zeros((4, 5)), np.zeros((4, 3)), 100.0, jerk=True)
+
+
+def test_preset_machine_schedules_when_kinematics_available():
+    kin = pytest.importorskip("orient_opt.kinematics")
+    if not hasattr(kin, "load_machine"):
+        pytest.skip("orient_opt.kinematics.load_machine not available yet")
+    m = kin.load_machine("xyzac-trt")
+    q = np.zeros((2, 5))
+    q[1, 0] = 50.0
+    sc = schedule(m, q, q[:, :3], 1e9)
+    assert sc.cycle_time_s == pytest.approx(trapezoid_time(50.0, m.velocity[0], m.acceleration[0]),
+                                            rel=1e-12)
