@@ -1,0 +1,561 @@
+"""Tool-assembly vs part collision checking with python-fcl (DESIGN.md §7).
+
+:class:`CollisionChecker` is built once per job: one ``fcl.BVHModel`` (OBBRSS) for the
+part and fixtures, one FCL object per convex checked piece of the tool
+(:mod:`.bodies`), and a conservative distance/side grid of the part (:mod:`.field`).
+Per pose only the piece transforms change.
+
+Algorithm of :meth:`CollisionChecker.check` for a batch of poses:
+
+1. Vectorised broad phase (numpy): the covering spheres of every piece are placed
+   along each tool axis; a piece whose every sphere has ``lower_bound > rho`` is
+   provably clear of the surface and skips FCL; its side (outside / inside the
+   material) is read from the grid.
+2. Narrow phase: ``fcl.collide`` (one contact, no contact data) for the remaining
+   (pose, piece) pairs, reusing request objects.
+3. Containment (FCL sees surfaces only): a component none of whose pieces touches
+   the surface is wholly outside or wholly inside (its pieces form one connected
+   body).  If no piece's side is known from step 1, the side of one axis point
+   inside the component is taken from the grid, else from ``trimesh`` ray parity
+   (``Trimesh.contains``).  A contained component is in collision.  Containment needs
+   a watertight part (fixtures too); for an open surface it is off (``solid=False``).
+4. For colliding pairs (``contacts=True``): ``fcl.collide`` again with contact data;
+   the deepest contact gives the contact point and the penetration estimate.
+5. ``distances=True``: ``fcl.distance`` of each piece not in collision, visiting the
+   pieces of a component in order of their grid lower bound and skipping any whose
+   bound already exceeds the best exact distance (exact minimum, fewer calls).
+
+Semantics of the numbers (see :mod:`.bodies` for the offsets):
+
+``in_collision[n, k]``
+    the *checked* body of component ``k`` (cutter shrunk by ``gouge_tol``; shank,
+    holder, spindle inflated by ``clearance``) touches the part or lies inside it.
+``penetration[n, k]``
+    depth of the part inside the checked body (the clearance deficit for shank /
+    holder / spindle, the gouge beyond ``gouge_tol`` for the cutter), from FCL's
+    contact ``penetration_depth``; for a contained body, the distance from its axis
+    point to the surface (a lower bound of its depth).  0 where clean.
+``clearance[n, k]``
+    ``distance(checked body, part) + offset`` where ``offset = +clearance`` or
+    ``-gouge_tol``: the distance of the nominal body for an approach along the
+    radius or the axis (exact for a plane under a cylinder), a lower bound near
+    edges.  Negative when in collision: ``offset - penetration``.  NaN unless
+    ``distances=True``.  For the cutter it is ~0 at a proper contact and
+    ``-gouge depth`` when gouging.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validate import as_float_array, positive
+from ..errors import CollisionSetupError, MeshError, ShapeError, ToolAxisError
+from .bodies import Piece, component_pieces, tool_components
+from .field import DistanceField, build_field
+
+__all__ = ["CollisionChecker", "CollisionReport", "MotionReport", "axis_quaternions",
+           "axis_rotations"]
+
+
+def axis_rotations(axes: np.ndarray) -> np.ndarray:
+    """Minimal rotations taking +Z to each unit axis; ``(N, 3)`` -> ``(N, 3, 3)``.
+
+    Rodrigues' formula for the rotation about ``z x a`` (``a = -z`` maps to a half
+    turn about X).
+    """
+    ax, ay, az = axes[:, 0], axes[:, 1], axes[:, 2]
+    den = 1.0 + az
+    safe = den > 1e-12
+    inv = np.where(safe, 1.0 / np.where(safe, den, 1.0), 0.0)
+    R = np.empty((len(axes), 3, 3))
+    R[:, 0, 0] = 1 - ax * ax * inv
+    R[:, 0, 1] = -ax * ay * inv
+    R[:, 0, 2] = ax
+    R[:, 1, 0] = -ax * ay * inv
+    R[:, 1, 1] = 1 - ay * ay * inv
+    R[:, 1, 2] = ay
+    R[:, 2, 0] = -ax
+    R[:, 2, 1] = -ay
+    R[:, 2, 2] = az
+    R[~safe] = np.diag([1.0, -1.0, -1.0])
+    return R
+
+
+def axis_quaternions(axes: np.ndarray) -> np.ndarray:
+    """Quaternions ``(w, x, y, z)`` of :func:`axis_rotations`; ``(N, 3)`` -> ``(N, 4)``."""
+    q = np.stack([1.0 + axes[:, 2], -axes[:, 1], axes[:, 0], np.zeros(len(axes))], axis=1)
+    n = np.linalg.norm(q, axis=1)
+    bad = n < 1e-9
+    q[bad] = [0.0, 1.0, 0.0, 0.0]
+    n[bad] = 1.0
+    return q / n[:, None]
+
+
+@dataclass(frozen=True, eq=False)
+class CollisionReport:
+    """Per pose, per component collision results of :meth:`CollisionChecker.check`.
+
+    Attributes
+    ----------
+    components : tuple of str
+        Column names (``"cutter"``, ``"shank"``, ``"holder"``, ``"spindle"``...).
+    in_collision : (N, K) bool
+    contained : (N, K) bool
+        In collision because the body lies wholly inside the part.
+    penetration : (N, K) float
+        Depth of the part inside the checked body (mm); 0 where clean, NaN where
+        colliding but ``contacts=False``.
+    contact_points : (N, K, 3) float
+        Deepest contact point (workpiece frame); NaN where none or not computed.
+    clearance : (N, K) float
+        Signed clearance of the nominal body (mm); NaN unless ``distances=True``.
+    checked : (K,) bool
+        Which components were checked.
+    fcl_calls : int
+        Narrow-phase ``fcl.collide`` calls made (statistics).
+    pruned : int
+        (pose, piece) pairs decided by the grid alone.
+    """
+
+    components: tuple
+    in_collision: np.ndarray
+    contained: np.ndarray
+    penetration: np.ndarray
+    contact_points: np.ndarray
+    clearance: np.ndarray
+    checked: np.ndarray
+    fcl_calls: int = 0
+    pruned: int = 0
+
+    @property
+    def pose_in_collision(self) -> np.ndarray:
+        """``(N,)`` bool: any component in collision."""
+        return self.in_collision.any(axis=1)
+
+    @property
+    def colliding_poses(self) -> np.ndarray:
+        """Indices of the poses in collision."""
+        return np.flatnonzero(self.pose_in_collision)
+
+    def counts(self) -> dict:
+        """``{component: number of poses in collision}``."""
+        return {c: int(self.in_collision[:, k].sum()) for k, c in enumerate(self.components)}
+
+    def min_clearance(self, exclude=("cutter",)) -> np.ndarray:
+        """``(N,)`` minimum clearance over the components not in ``exclude`` (NaN-aware)."""
+        keep = [k for k, c in enumerate(self.components) if c not in exclude]
+        if not keep:
+            return np.full(len(self.in_collision), np.nan)
+        sub = self.clearance[:, keep]
+        out = np.full(len(sub), np.nan)
+        ok = ~np.all(np.isnan(sub), axis=1)
+        out[ok] = np.nanmin(sub[ok], axis=1)
+        return out
+
+    def column(self, name: str) -> int:
+        """Index of component ``name``."""
+        try:
+            return self.components.index(name)
+        except ValueError:
+            raise KeyError(f"component {name!r} not in {self.components}") from None
+
+
+@dataclass(frozen=True, eq=False)
+class MotionReport:
+    """Collisions of the interpolated joint motion between consecutive poses.
+
+    Attributes
+    ----------
+    components : tuple of str
+    move_in_collision : (N-1, K) bool
+        Move ``i`` (pose ``i`` -> ``i+1``) collides at some interior sample.
+    first_t : (N-1,) float
+        Smallest colliding interpolation parameter in ``(0, 1)``; NaN if clean.
+    samples : int
+        Interior samples per move plus one (``t = j / samples``, ``j = 1..samples-1``).
+    penetration : (N-1, K) float
+        Worst penetration over the samples of each move.
+    """
+
+    components: tuple
+    move_in_collision: np.ndarray
+    first_t: np.ndarray
+    samples: int
+    penetration: np.ndarray
+
+    @property
+    def colliding_moves(self) -> np.ndarray:
+        """Indices ``i`` of the moves ``i -> i+1`` in collision."""
+        return np.flatnonzero(self.move_in_collision.any(axis=1))
+
+    def counts(self) -> dict:
+        """``{component: number of moves in collision}``."""
+        return {c: int(self.move_in_collision[:, k].sum()) for k, c in enumerate(self.components)}
+
+
+def _as_mesh(name: str, mesh):
+    import trimesh
+
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise MeshError(f"{name} must be a trimesh.Trimesh; received {type(mesh).__name__}")
+    if len(mesh.faces) == 0:
+        raise MeshError(f"{name} has no triangles; expected a non-empty mesh")
+    return mesh
+
+
+class CollisionChecker:
+    """Tool assembly vs part (and fixtures) collision checker, built once per job.
+
+    Parameters
+    ----------
+    part_mesh : trimesh.Trimesh
+        Part surface in workpiece coordinates.  Watertight -> containment is tested.
+    tool : orient_opt.tools.ToolAssembly or sequence of Component
+        Tool components in the tool frame (tip at the origin, +Z toward the spindle).
+    fixtures : sequence of trimesh.Trimesh
+        Fixture / stock meshes, checked like the part (merged into one BVH).
+    clearance : float
+        Minimum distance shank, holder and spindle must keep (mm, >= 0).
+    gouge_tol : float
+        Allowed penetration of the part into the cutter (mm, >= 0).
+    n_sides : int
+        Polygon sides for cones and bull noses (circumscribed).
+    field_nodes : int
+        Node budget of the pruning grid; 0 disables the grid (every pair goes to
+        FCL, containment by ray parity).
+    solid : bool, optional
+        Force containment tests on / off (default: all meshes watertight).
+
+    Notes
+    -----
+    Containment uses ray parity on the merged mesh, so the part and fixtures must not
+    overlap each other when ``solid`` is on.
+    """
+
+    def __init__(self, part_mesh, tool, fixtures=(), *, clearance: float = 1.0,
+                 gouge_tol: float = 0.01, n_sides: int = 16, field_nodes: int = 300_000,
+                 solid: bool | None = None):
+        import fcl
+        import trimesh
+
+        part = _as_mesh("part_mesh", part_mesh)
+        fx = [_as_mesh(f"fixtures[{i}]", m) for i, m in enumerate(fixtures)]
+        self.clearance = positive("clearance", clearance, allow_zero=True)
+        self.gouge_tol = positive("gouge_tol", gouge_tol, allow_zero=True)
+        meshes = [part, *fx]
+        self.mesh = trimesh.util.concatenate(meshes) if fx else part
+        self.solid = all(m.is_watertight for m in meshes) if solid is None else bool(solid)
+
+        self.tool_components = tool_components(tool)
+        self.pieces: list[Piece] = component_pieces(self.tool_components, clearance=self.clearance,
+                                                    gouge_tol=self.gouge_tol, n_sides=n_sides)
+        names: list[str] = []
+        for c in sorted(self.tool_components, key=lambda c: float(c.z0)):
+            if c.name not in names:
+                names.append(c.name)
+        self.components = tuple(names)
+        self._piece_comp = np.array([names.index(p.component) for p in self.pieces])
+        cutter = [c for c in self.tool_components if c.name == "cutter"]
+        self.ball_radius = (float(cutter[0].r0) if cutter and cutter[0].kind == "sphere-cylinder"
+                            else 0.0)
+
+        v = np.ascontiguousarray(self.mesh.vertices, dtype=np.float64)
+        f = np.ascontiguousarray(self.mesh.faces, dtype=np.int64)
+        bvh = fcl.BVHModel()
+        bvh.beginModel(len(v), len(f))
+        bvh.addSubModel(v, f)
+        bvh.endModel()
+        self._bvh = bvh
+        self._part = fcl.CollisionObject(bvh, fcl.Transform())
+        self._objs = [self._fcl_object(p) for p in self.pieces]
+        # nominal bodies (no clearance inflation) for distance queries; the cutter
+        # keeps its shrunk body and its distance is corrected by -gouge_tol (exact
+        # for the inward offset of a convex body).
+        nominal = component_pieces(self.tool_components, clearance=0.0,
+                                   gouge_tol=self.gouge_tol, n_sides=n_sides)
+        if [q.component for q in nominal] != [q.component for q in self.pieces]:
+            raise CollisionSetupError("internal: nominal and checked pieces differ")  # pragma: no cover
+        self._nominal_pieces = nominal
+        self._nominal_objs = [self._fcl_object(q) for q in nominal]
+        self._req = fcl.CollisionRequest(num_max_contacts=1, enable_contact=False)
+        self._req_contact = fcl.CollisionRequest(num_max_contacts=32, enable_contact=True)
+        self._dreq = fcl.DistanceRequest()
+
+        # broad phase: covering spheres of every piece, grouped by piece
+        self._cover_z = np.concatenate([p.cover_z for p in self.pieces])
+        self._cover_r = np.concatenate([p.cover_r for p in self.pieces])
+        counts = np.array([len(p.cover_z) for p in self.pieces])
+        self._cover_start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        self._zc = np.array([p.z_center for p in self.pieces])
+        self._offset = np.array([p.offset for p in self.pieces])
+        self._rotating = np.array([p.kind != "sphere" for p in self.pieces])
+        try:
+            self.field: DistanceField | None = (
+                build_field(self.mesh, max_nodes=int(field_nodes), solid=self.solid)
+                if field_nodes else None)
+        except Exception as exc:  # noqa: BLE001 - report as a setup error with the cause
+            raise CollisionSetupError(f"cannot build the pruning grid of the part: {exc}") from exc
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _fcl_object(p: Piece):
+        import fcl
+
+        if p.kind == "sphere":
+            g = fcl.Sphere(p.radius)
+        elif p.kind == "cylinder":
+            g = fcl.Cylinder(p.radius, p.length)
+        else:
+            faces = np.hstack([np.full((len(p.faces), 1), 3), p.faces]).ravel().tolist()
+            g = fcl.Convex(p.vertices, len(p.faces), faces)
+        return fcl.CollisionObject(g, fcl.Transform())
+
+    def _validate_poses(self, tips, axes):
+        tips = as_float_array("tips", tips, shape=(None, 3))
+        axes = as_float_array("axes", axes, shape=(None, 3))
+        if len(tips) != len(axes):
+            raise ShapeError(f"tips and axes must have the same length; received "
+                             f"{len(tips)} and {len(axes)}")
+        n = np.linalg.norm(axes, axis=1)
+        if len(n) and np.any(np.abs(n - 1.0) > 1e-6):
+            i = int(np.argmax(np.abs(n - 1.0)))
+            raise ToolAxisError(f"axes must be unit vectors; received norm {n[i]:.6g} at index {i}")
+        return tips, axes / np.where(n > 0, n, 1.0)[:, None]
+
+    def _contains(self, points: np.ndarray) -> np.ndarray:
+        """Exact side test (ray parity) for the points the grid cannot classify."""
+        if not len(points):
+            return np.zeros(0, dtype=bool)
+        return np.asarray(self.mesh.contains(points), dtype=bool)
+
+    def _place(self, obj, p: int, q, t):
+        if self._rotating[p]:
+            obj.setQuatRotation(q)
+        obj.setTranslation(t)
+
+    # ------------------------------------------------------------------ check
+    def check(self, tips, axes, distances: bool = False, *, contacts: bool = True,
+              components=None) -> CollisionReport:
+        """Check poses ``tips (N, 3)``, ``axes (N, 3)`` (unit, tip -> spindle).
+
+        Parameters
+        ----------
+        tips, axes : (N, 3) float
+            Tool tip and axis in workpiece coordinates.
+        distances : bool
+            Compute the signed clearance of every component (``fcl.distance``).
+        contacts : bool
+            Compute contact point and penetration for colliding pairs.
+        components : sequence of str, optional
+            Check only these components (others: False / NaN).
+
+        Returns
+        -------
+        CollisionReport
+        """
+        import fcl
+
+        tips, axes = self._validate_poses(tips, axes)
+        N, P, K = len(tips), len(self.pieces), len(self.components)
+        if components is None:
+            checked = np.ones(K, dtype=bool)
+        else:
+            unknown = [c for c in components if c not in self.components]
+            if unknown:
+                raise CollisionSetupError(f"components {unknown} unknown; expected some of "
+                                          f"{list(self.components)}")
+            checked = np.array([c in components for c in self.components])
+        piece_on = checked[self._piece_comp]
+
+        hit = np.zeros((N, P), dtype=bool)          # touches the surface (FCL)
+        inside = np.zeros((N, P), dtype=bool)       # clear of surface, inside material
+        side_known_out = np.zeros((N, P), dtype=bool)
+        piece_margin = np.full((N, P), -np.inf)     # grid lower bound - rho (min over spheres)
+        fcl_calls = 0
+        pruned = 0
+
+        quats = axis_quaternions(axes)
+        centres = tips[:, None, :] + axes[:, None, :] * self._zc[None, :, None]   # (N, P, 3)
+        need = np.broadcast_to(piece_on, (N, P)).copy()
+        if self.field is not None and N:
+            pts = tips[:, None, :] + axes[:, None, :] * self._cover_z[None, :, None]
+            margin = self.field.lower_bound(pts) - self._cover_r[None, :]
+            piece_margin = np.minimum.reduceat(margin, self._cover_start, axis=1)
+            clear = (piece_margin > 0.0) & piece_on
+            first = pts[:, self._cover_start, :]
+            side = self.field.side(first) if self.solid else np.ones((N, P), dtype=np.int8)
+            side_known_out = clear & (side == 1)
+            inside = clear & (side == -1)
+            need = piece_on & ~clear
+            pruned = int(clear.sum())
+            # pieces clear with unknown side: resolved below with the component test
+        collide = fcl.collide
+        req = self._req
+        objs = self._objs
+        part = self._part
+        qlist = quats.tolist()
+        nn, pp = np.nonzero(need)
+        for n, p in zip(nn.tolist(), pp.tolist()):
+            obj = objs[p]
+            self._place(obj, p, qlist[n], centres[n, p])
+            if collide(obj, part, req, fcl.CollisionResult()):
+                hit[n, p] = True
+        fcl_calls += len(nn)
+
+        # --- aggregate per component, containment
+        in_col = np.zeros((N, K), dtype=bool)
+        contained = np.zeros((N, K), dtype=bool)
+        pen = np.zeros((N, K))
+        cpts = np.full((N, K, 3), np.nan)
+        for k in range(K):
+            if not checked[k]:
+                continue
+            cols = np.flatnonzero(self._piece_comp == k)
+            h = hit[:, cols].any(axis=1)
+            ins = inside[:, cols].any(axis=1)
+            out_known = side_known_out[:, cols].any(axis=1)
+            contained[:, k] = ins & ~h
+            if self.solid:
+                undecided = ~h & ~ins & ~out_known
+                if undecided.any():
+                    p0 = cols[0]
+                    probe = tips[undecided] + axes[undecided] * self.pieces[p0].cover_z[0]
+                    s = self.field.side(probe) if self.field is not None else np.zeros(len(probe))
+                    unk = s == 0
+                    res = s == -1
+                    if unk.any():
+                        res[unk] = self._contains(probe[unk])
+                    contained[np.flatnonzero(undecided)[res], k] = True
+            in_col[:, k] = h | contained[:, k]
+
+        # --- contacts and penetration for colliding pairs
+        if contacts:
+            for n, p in zip(*[a.tolist() for a in np.nonzero(hit)]):
+                k = self._piece_comp[p]
+                obj = objs[p]
+                self._place(obj, p, qlist[n], centres[n, p])
+                res = fcl.CollisionResult()
+                collide(obj, part, self._req_contact, res)
+                if res.contacts:
+                    depths = [c.penetration_depth for c in res.contacts]
+                    j = int(np.argmax(depths))
+                    if depths[j] >= pen[n, k]:
+                        pen[n, k] = depths[j]
+                        cpts[n, k] = res.contacts[j].pos
+            nc, kc = np.nonzero(contained)
+            if len(nc):
+                import trimesh
+
+                probe = tips[nc] + axes[nc] * np.array(
+                    [self.pieces[np.flatnonzero(self._piece_comp == k)[0]].cover_z[0] for k in kc]
+                )[:, None]
+                closest, dist, _ = trimesh.proximity.closest_point(self.mesh, probe)
+                pen[nc, kc] = np.maximum(pen[nc, kc], dist)
+                cpts[nc, kc] = closest
+        else:
+            pen[in_col] = np.nan
+
+        # --- distances
+        clearance = np.full((N, K), np.nan)
+        if distances:
+            clearance = self._distances(tips, axes, qlist, in_col, pen, piece_margin, checked)
+        return CollisionReport(components=self.components, in_collision=in_col,
+                               contained=contained, penetration=pen, contact_points=cpts,
+                               clearance=clearance, checked=checked, fcl_calls=fcl_calls,
+                               pruned=pruned)
+
+    def _distances(self, tips, axes, qlist, in_col, pen, piece_margin, checked):
+        """Signed clearance of the nominal bodies (see the module docstring)."""
+        import fcl
+
+        N, K = in_col.shape
+        out = np.full((N, K), np.nan)
+        dist_fn, part, dreq = fcl.distance, self._part, self._dreq
+        for k in range(K):
+            if not checked[k]:
+                continue
+            cols = np.flatnonzero(self._piece_comp == k)
+            is_cutter = self.components[k] == "cutter"
+            for n in range(N):
+                if is_cutter and in_col[n, k]:
+                    depth = pen[n, k] if np.isfinite(pen[n, k]) else 0.0
+                    out[n, k] = -self.gouge_tol - depth
+                    continue
+                best = np.inf
+                touching = False
+                # lower bounds: margin of the checked body <= nominal distance
+                # (nominal inside checked); cutter: shrunk distance - t
+                for p in cols[np.argsort(piece_margin[n, cols])]:
+                    lb = piece_margin[n, p] - (self.gouge_tol if is_cutter else 0.0)
+                    if lb >= best:
+                        break
+                    obj = self._objs[p] if is_cutter else self._nominal_objs[p]
+                    piece = self.pieces[p] if is_cutter else self._nominal_pieces[p]
+                    self._place(obj, p, qlist[n], tips[n] + axes[n] * piece.z_center)
+                    d = dist_fn(obj, part, dreq, fcl.DistanceResult())
+                    if d < 0:  # FCL returns -1 for intersecting bodies
+                        touching = True
+                        break
+                    best = min(best, d - (self.gouge_tol if is_cutter else 0.0))
+                if touching:
+                    depth = pen[n, k] if np.isfinite(pen[n, k]) else 0.0
+                    best = min(0.0, self.clearance - depth)
+                out[n, k] = best
+        return out
+
+    # ------------------------------------------------------------------ motion
+    def check_motion(self, machine, joints, samples: int = 8, *, components=None) -> MotionReport:
+        """Check the linear joint interpolation between consecutive poses.
+
+        The controller moves ``q(t) = (1 - t) q_i + t q_{i+1}``; the samples
+        ``t = j / samples`` (``j = 1 .. samples-1``) of every move are mapped with
+        ``machine.forward`` and checked with :meth:`check`.
+
+        Parameters
+        ----------
+        machine : orient_opt.kinematics.Machine
+            Anything with ``forward(joints (M, 5)) -> (tip (M, 3), axis (M, 3))``.
+        joints : (N, 5) float
+            X, Y, Z (mm), rotary1, rotary2 (rad).
+        samples : int
+            Sub-division of each move (>= 2).
+        components : sequence of str, optional
+            Components to check (e.g. leave out the cutter when the chord error is
+            known to exceed ``gouge_tol``).
+
+        Returns
+        -------
+        MotionReport
+        """
+        joints = as_float_array("joints", joints, shape=(None, 5))
+        samples = int(samples)
+        if samples < 2:
+            raise CollisionSetupError(f"samples must be >= 2; received {samples}")
+        M = len(joints) - 1
+        K = len(self.components)
+        if M < 1:
+            return MotionReport(self.components, np.zeros((0, K), bool), np.zeros(0), samples,
+                                np.zeros((0, K)))
+        t = np.arange(1, samples) / samples                                   # (S,)
+        q = joints[:-1, None, :] * (1 - t)[None, :, None] + joints[1:, None, :] * t[None, :, None]
+        tip, axis = machine.forward(q.reshape(-1, 5))
+        axis = np.asarray(axis, dtype=np.float64)
+        axis = axis / np.linalg.norm(axis, axis=1, keepdims=True)
+        rep = self.check(np.asarray(tip, dtype=np.float64), axis, components=components)
+        col = rep.in_collision.reshape(M, samples - 1, K)
+        pen = np.nan_to_num(rep.penetration, nan=0.0).reshape(M, samples - 1, K).max(axis=1)
+        any_t = col.any(axis=2)
+        first = np.where(any_t.any(axis=1), t[np.argmax(any_t, axis=1)], np.nan)
+        return MotionReport(self.components, col.any(axis=1), first, samples, pen)
+
+    # ------------------------------------------------------------------ misc
+    def tips_for_axes(self, pivots, axes, pivot_z: float | None = None) -> np.ndarray:
+        """Tips that keep ``pivots`` fixed on the axis at height ``pivot_z`` above the tip.
+
+        For a ball end (default ``pivot_z = ball radius``) ``pivots`` are the ball
+        centres and tilting keeps the contact point: ``tip = pivot - pivot_z * axis``.
+        """
+        h = self.ball_radius if pivot_z is None else float(pivot_z)
+        return np.asarray(pivots, dtype=np.float64) - h * np.asarray(axes, dtype=np.float64)

@@ -1,0 +1,183 @@
+"""A conservative distance-and-side field of the part, used to prune FCL queries.
+
+FCL answers "does this body touch a triangle"; it cannot say on which side of a
+closed mesh a body lies, and a Python loop of FCL calls costs ~20 µs per call.  This
+module precomputes, once per job, a regular grid over the part that answers two
+vectorised questions for any batch of points:
+
+``lower_bound(points)``
+    a value ``<=`` the true unsigned distance from each point to the part surface
+    (never larger: it is safe to skip an FCL call when a covering sphere of radius
+    ``rho`` around ``p`` satisfies ``lower_bound(p) > rho``);
+``side(points)``
+    +1 (outside the material), -1 (inside) or 0 (unknown: near the surface).
+
+Construction (written here because no library offers a *conservative* bound):
+
+1. Surface samples: the mesh vertices after ``trimesh.remesh.subdivide_to_size`` to
+   a maximum edge ``delta``.  Every surface point lies inside a triangle all of whose
+   edges are ``<= delta``; that triangle lies in the ball of radius ``delta`` around
+   each of its vertices, so ``d_surf(p) >= d_samples(p) - delta`` (triangle
+   inequality).  ``d_samples`` comes from a ``scipy.spatial.cKDTree``.
+2. Grid nodes ``x_g`` (spacing ``h``, padded two cells beyond the mesh AABB) store
+   ``L_g = max(d_samples(x_g) - delta, 0)``.  For any point ``p`` with nearest node
+   ``g``: ``d_surf(p) >= L_g - |p - x_g|`` (1-Lipschitz).  Points outside the grid use
+   the distance to the mesh AABB (the mesh lies inside its AABB).
+3. Side labels: nodes with ``L_g > h / 2`` are "far"; a grid edge between two far
+   nodes cannot cross the surface (each point of the edge is within ``h/2`` of an
+   end).  ``scipy.ndimage.label`` (6-connectivity) splits the far nodes into
+   components of constant side; one representative per component is classified with
+   ``trimesh.Trimesh.contains`` (ray parity; the mesh must be watertight).  A point
+   ``p`` inherits the side of its nearest node when ``L_g - |p - x_g| > 0`` (the ball
+   around ``x_g`` holds no surface, so ``p`` and ``x_g`` are on the same side).
+
+For a mesh that is not watertight "inside" is undefined; every labelled node is then
+reported outside (+1) and containment is not detected (documented in
+:class:`orient_opt.collision.CollisionChecker`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["DistanceField", "build_field"]
+
+
+@dataclass(frozen=True, eq=False)
+class DistanceField:
+    """Grid lower bound of the distance to the part and the side of the material.
+
+    Attributes
+    ----------
+    origin : (3,) float
+        Coordinates of node (0, 0, 0).
+    h : float
+        Grid spacing (mm).
+    lower : (nx, ny, nz) float
+        Lower bound of the unsigned distance to the surface at each node.
+    side_grid : (nx, ny, nz) int8
+        +1 outside, -1 inside, 0 unknown (node within ``h/2`` of the surface bound).
+    aabb : (2, 3) float
+        Axis-aligned bounds of the mesh.
+    delta : float
+        Sample spacing bound used in the lower bound.
+    solid : bool
+        True when side labels come from a watertight mesh.
+    """
+
+    origin: np.ndarray
+    h: float
+    lower: np.ndarray
+    side_grid: np.ndarray
+    aabb: np.ndarray
+    delta: float
+    solid: bool
+
+    def _nearest(self, points: np.ndarray):
+        shape = np.array(self.lower.shape)
+        idx = np.rint((points - self.origin) / self.h).astype(np.int64)
+        inside = np.all((idx >= 0) & (idx < shape), axis=-1)
+        idx = np.clip(idx, 0, shape - 1)
+        node = self.origin + idx * self.h
+        gap = np.linalg.norm(points - node, axis=-1)
+        return idx, inside, gap
+
+    def aabb_distance(self, points: np.ndarray) -> np.ndarray:
+        """Distance from each point to the mesh AABB (0 inside it); ``(...)`` float."""
+        d = np.maximum(self.aabb[0] - points, 0.0) + np.maximum(points - self.aabb[1], 0.0)
+        return np.sqrt(np.sum(d * d, axis=-1))
+
+    def lower_bound(self, points: np.ndarray) -> np.ndarray:
+        """Lower bound of the unsigned distance from ``points (..., 3)`` to the surface.
+
+        Returns
+        -------
+        (...) float
+            ``max(L_g - |p - x_g|, d_AABB(p))`` inside the grid, ``d_AABB(p)`` outside.
+        """
+        points = np.asarray(points, dtype=np.float64)
+        idx, inside, gap = self._nearest(points)
+        grid_lb = self.lower[idx[..., 0], idx[..., 1], idx[..., 2]] - gap
+        grid_lb = np.where(inside, grid_lb, -np.inf)
+        return np.maximum(grid_lb, self.aabb_distance(points))
+
+    def side(self, points: np.ndarray) -> np.ndarray:
+        """+1 outside the material, -1 inside, 0 unknown, for ``points (..., 3)``; int8."""
+        points = np.asarray(points, dtype=np.float64)
+        idx, inside, gap = self._nearest(points)
+        ix, iy, iz = idx[..., 0], idx[..., 1], idx[..., 2]
+        known = inside & (self.lower[ix, iy, iz] - gap > 0.0)
+        out = np.where(known, self.side_grid[ix, iy, iz], 0).astype(np.int8)
+        out[self.aabb_distance(points) > 0.0] = 1
+        return out
+
+
+def build_field(mesh, *, cell: float | None = None, max_nodes: int = 300_000,
+                solid: bool | None = None) -> DistanceField:
+    """Build a :class:`DistanceField` for ``mesh`` (a ``trimesh.Trimesh``).
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        Part (plus fixtures) surface.
+    cell : float, optional
+        Grid spacing in mm; default: the spacing that gives about ``max_nodes`` nodes.
+    max_nodes : int
+        Node budget when ``cell`` is not given.
+    solid : bool, optional
+        Classify sides with ray parity (needs a watertight mesh); default
+        ``mesh.is_watertight``.
+    """
+    import scipy.ndimage as ndi
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    aabb = np.asarray(mesh.bounds, dtype=np.float64)
+    ext = np.maximum(aabb[1] - aabb[0], 1e-9)
+    if cell is None:
+        # nodes ~ prod(ext / h + 5): solve for h on the padded box
+        h = float(np.cbrt(np.prod(ext + 1e-9) / max_nodes))
+        for _ in range(20):
+            n = np.prod(np.ceil(ext / h) + 5)
+            if n <= max_nodes:
+                break
+            h *= 1.1
+        h = max(h, float(ext.max()) / 400.0)
+    else:
+        h = float(cell)
+    origin = aabb[0] - 2.0 * h
+    shape = (np.ceil((aabb[1] + 2.0 * h - origin) / h).astype(int) + 1)
+
+    delta = h
+    v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=delta,
+                                            max_iter=20)
+    edges = v[f[:, [1, 2, 0]]] - v[f]
+    delta = float(np.sqrt((edges ** 2).sum(-1)).max()) if len(f) else 0.0
+    tree = cKDTree(v)
+
+    axes = [origin[k] + h * np.arange(shape[k]) for k in range(3)]
+    nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    d, _ = tree.query(nodes, workers=1)
+    lower = np.maximum(d - delta, 0.0).reshape(tuple(shape))
+
+    far = lower > 0.5 * h
+    labels, nlab = ndi.label(far)
+    side_grid = np.zeros(tuple(shape), dtype=np.int8)
+    solid = bool(mesh.is_watertight) if solid is None else bool(solid)
+    if nlab:
+        # one representative node per component: the first one in C order
+        flat = labels.ravel()
+        order = np.argsort(flat, kind="stable")
+        sorted_lab = flat[order]
+        first = order[np.searchsorted(sorted_lab, np.arange(1, nlab + 1))]
+        lab_side = np.ones(nlab + 1, dtype=np.int8)
+        if solid:
+            reps = nodes[first]
+            inside = np.asarray(mesh.contains(reps), dtype=bool)
+            lab_side[1:] = np.where(inside, -1, 1)
+        lab_side[0] = 0
+        side_grid = lab_side[labels]
+    return DistanceField(origin=origin, h=h, lower=lower, side_grid=side_grid, aabb=aabb,
+                         delta=delta, solid=solid)
