@@ -1,1 +1,14 @@
-"""orient_opt.kinematics"""
+"""orient_opt.kinematics — five-axis machine kinematics (paper §4, DESIGN.md §5).
+
+Public API (ARCHITECTURE.md): :class:`Machine` and its families, :func:`load_machine`,
+:func:`list_presets`, :func:`select_branch` / :class:`BranchSelection`,
+:func:`nonlinear_error`, :func:`densify`.
+"""
+
+from .machine import (AXIS_NORM_TOL, FAMILIES, HeadHeadAC, HeadHeadBC, HeadTableAC,
+                      HeadTableBC, Machine, TableTableAC, TableTableBC, wrap_angle)
+from .presets import list_presets, load_machine, machine_from_dict, preset_data
+
+__all__ = ["AXIS_NORM_TOL", "FAMILIES", "HeadHeadAC", "HeadHeadBC", "HeadTableAC", "HeadTableBC",
+           "Machine", "TableTableAC", "TableTableBC", "wrap_angle", "list_presets",
+           "load_machine", "machine_from_dict", "preset_data"]

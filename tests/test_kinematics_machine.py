@@ -1,0 +1,240 @@
+"""Machine families: inverse/forward round trips, DESIGN.md §5 formulas, Jacobian, presets, bad input."""
+
+import numpy as np
+import pytest
+
+from orient_opt.errors import (MachineError, NonFiniteError, OrientOptError, ShapeError,
+                               ToolAxisError, UnknownPresetError)
+from orient_opt.kinematics import (FAMILIES, TableTableAC, list_presets, load_machine,
+                                   wrap_angle)
+
+PRESETS = list_presets()
+SENSES = [(1, 1), (1, -1), (-1, 1), (-1, -1)]
+
+
+def random_poses(n, seed=0):
+    rng = np.random.default_rng(seed)
+    tip = rng.uniform(-60, 60, (n, 3))
+    ax = rng.normal(size=(n, 3))
+    ax /= np.linalg.norm(ax, axis=1)[:, None]
+    return tip, ax
+
+
+def test_bundled_presets_include_every_family():
+    fams = {load_machine(n).family for n in PRESETS}
+    assert {"table-table-ac", "table-table-bc", "head-head-ac", "head-head-bc",
+            "head-table-bc"} <= fams
+    assert "xyzac-trt-production" in PRESETS
+
+
+@pytest.mark.parametrize("name", PRESETS)
+@pytest.mark.parametrize("sense", SENSES)
+def test_forward_inverse_round_trip_both_branches(name, sense):
+    m = load_machine(name, rotary_sense=sense, tool_length=37.5)
+    tip, ax = random_poses(300, seed=hash((name, sense)) % 1000)
+    sols = m.inverse(tip, ax)
+    assert sols.shape == (300, 2, 5)
+    for b in range(2):
+        t2, a2 = m.forward(sols[:, b])
+        np.testing.assert_allclose(t2, tip, atol=1e-9, rtol=0)
+        np.testing.assert_allclose(a2, ax, atol=1e-9, rtol=0)
+
+
+@pytest.mark.parametrize("fam", sorted(FAMILIES))
+def test_family_with_random_offsets_round_trips(fam):
+    cls = FAMILIES[fam]
+    m = cls(name="t", axis_names=("X", "Y", "Z", cls.tilt_letter, "C"),
+            position_min=-np.ones(5) * 1e3, position_max=np.ones(5) * 1e3,
+            velocity=np.ones(5), acceleration=np.ones(5), offsets=(3.0, -7.0, 11.0),
+            tool_length=5.0, rotary_sense=(-1, 1))
+    tip, ax = random_poses(200, seed=3)
+    sols = m.inverse(tip, ax)
+    for b in range(2):
+        t2, a2 = m.forward(sols[:, b])
+        np.testing.assert_allclose(t2, tip, atol=1e-9)
+        np.testing.assert_allclose(a2, ax, atol=1e-12)
+
+
+def test_branches_are_mirror_solutions():
+    m = load_machine("xyzac-trt")
+    _, ax = random_poses(100, seed=1)
+    sols = m.inverse(np.zeros((100, 3)), ax)
+    np.testing.assert_allclose(sols[:, 1, 3], -sols[:, 0, 3])
+    np.testing.assert_allclose(wrap_angle(sols[:, 1, 4] - sols[:, 0, 4] - np.pi), 0, atol=1e-12)
+    assert np.all(sols[:, 0, 3] >= 0)
+
+
+def test_xyzac_trt_matches_design_expanded_formulas():
+    m = load_machine("xyzac-trt", offsets_mm=(0.0, 23.0, -14.0), tool_length=6.0)
+    Dy, Dz = 23.0, -14.0 + 6.0
+    rng = np.random.default_rng(5)
+    Q = rng.uniform(-80, 80, (200, 3))
+    A = rng.uniform(-np.pi, np.pi, 200)
+    C = rng.uniform(-np.pi, np.pi, 200)
+    P = m.joints_from_rotary(Q, np.stack([A, C], 1))[:, :3]
+    cA, sA, cC, sC = np.cos(A), np.sin(A), np.cos(C), np.sin(C)
+    Qx, Qy, Qz = Q.T
+    Px = cC * Qx - sC * Qy
+    Py = sC * cA * Qx + cC * cA * Qy - sA * Qz - cA * Dy + sA * Dz + Dy
+    Pz = sC * sA * Qx + cC * sA * Qy + cA * Qz - sA * Dy - cA * Dz + Dz
+    np.testing.assert_allclose(P, np.stack([Px, Py, Pz], 1), atol=1e-10)
+    K = m.axis_from_rotary(np.stack([A, C], 1))
+    np.testing.assert_allclose(K, np.stack([sC * sA, cC * sA, cA], 1), atol=1e-14)
+
+
+def test_xyzac_trt_inverse_angles_match_design():
+    m = load_machine("xyzac-trt")
+    _, K = random_poses(100, seed=7)
+    sols = m.inverse(np.zeros((100, 3)), K)
+    np.testing.assert_allclose(sols[:, 0, 3], np.arccos(K[:, 2]))
+    np.testing.assert_allclose(sols[:, 0, 4], np.arctan2(K[:, 0], K[:, 1]), atol=1e-12)
+
+
+def test_negative_sense_negates_joint_angles():
+    m = load_machine("xyzac-trt")
+    mn = load_machine("xyzac-trt", rotary_sense=(-1, -1))
+    tip, ax = random_poses(50, seed=9)
+    a, b = m.inverse(tip, ax), mn.inverse(tip, ax)
+    np.testing.assert_allclose(b[:, :, 3], -a[:, :, 3])
+    np.testing.assert_allclose(wrap_angle(b[:, :, 4] + a[:, :, 4]), 0, atol=1e-12)
+    np.testing.assert_allclose(b[:, :, :3], a[:, :, :3], atol=1e-10)
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_axis_equals_spindle_direction_of_rigid_transform(name):
+    # Independent of the closed form for K: a point 1 mm up the spindle maps to tip + K.
+    m = load_machine(name, tool_length=10.0)
+    rng = np.random.default_rng(2)
+    q = np.concatenate([rng.uniform(-50, 50, (40, 3)), rng.uniform(-3, 3, (40, 2))], 1)
+    tip, K = m.forward(q)
+    if m.kind == "table-table":      # spindle fixed along machine +Z
+        up = m.forward(q + [0, 0, 1.0, 0, 0])[0]
+    else:                            # one tool-length unit shorter tool: tip 1 mm up the axis
+        up = load_machine(name, tool_length=9.0).forward(q)[0]
+    np.testing.assert_allclose(up - tip, K, atol=1e-10)
+
+
+@pytest.mark.parametrize("name", PRESETS)
+@pytest.mark.parametrize("sense", [(1, 1), (-1, -1), (1, -1)])
+def test_axis_jacobian_matches_finite_differences(name, sense):
+    m = load_machine(name, rotary_sense=sense)
+    r = np.random.default_rng(4).uniform(-3, 3, (30, 2))
+    J = m.axis_jacobian(r)
+    h = 1e-6
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = h
+        fd = (m.axis_from_rotary(r + e) - m.axis_from_rotary(r - e)) / (2 * h)
+        np.testing.assert_allclose(J[:, :, j], fd, atol=1e-8)
+
+
+def test_jacobian_gram_matrix_is_diag_1_sin2_tilt():
+    m = load_machine("xyzac-trt")
+    r = np.random.default_rng(8).uniform(-3, 3, (20, 2))
+    J = m.axis_jacobian(r)
+    G = np.einsum("nki,nkj->nij", J, J)
+    np.testing.assert_allclose(G[:, 0, 0], 1, atol=1e-12)
+    np.testing.assert_allclose(G[:, 1, 1], np.sin(r[:, 0]) ** 2, atol=1e-12)
+    np.testing.assert_allclose(G[:, 0, 1], 0, atol=1e-12)
+
+
+def test_joints_from_rotary_then_forward_returns_tip():
+    m = load_machine("xyzbc-ht", tool_length=20)
+    tip, _ = random_poses(30, seed=11)
+    r = np.random.default_rng(1).uniform(-2, 2, (30, 2))
+    q = m.joints_from_rotary(tip, r)
+    t2, a2 = m.forward(q)
+    np.testing.assert_allclose(t2, tip, atol=1e-10)
+    np.testing.assert_allclose(a2, m.axis_from_rotary(r), atol=1e-14)
+
+
+def test_head_head_tool_length_enters_linear_axes():
+    m0 = load_machine("xyzac-hh", tool_length=0.0)
+    m1 = load_machine("xyzac-hh", tool_length=50.0)
+    tip = np.zeros((1, 3))
+    ax = np.array([[0.0, np.sin(0.3), np.cos(0.3)]])
+    d = m1.inverse(tip, ax)[0, 0, :3] - m0.inverse(tip, ax)[0, 0, :3]
+    np.testing.assert_allclose(d, 50.0 * ax[0], atol=1e-12)
+
+
+def test_presets_load_sim_values_in_internal_units():
+    m = load_machine("xyzac-trt")
+    assert isinstance(m, TableTableAC)
+    assert m.axis_names == ("X", "Y", "Z", "A", "C")
+    np.testing.assert_allclose(m.position_min_deg, [-200, -100, -120, -100, -36000])
+    np.testing.assert_allclose(m.position_max_deg, [200, 100, 120, 50, 36000])
+    np.testing.assert_allclose(m.velocity, [20, 20, 20, np.radians(30), np.radians(30)])
+    np.testing.assert_allclose(m.acceleration[3:], np.radians(300))
+    np.testing.assert_allclose(m.offsets, [0, 20, 10])
+    assert m.continuous.tolist() == [False, True]
+
+
+def test_overrides_change_the_preset():
+    m = load_machine("xyzac-trt", rotary_min_deg=(-90, -36000), rotary_sense=(1, -1))
+    assert m.position_min_deg[3] == pytest.approx(-90)
+    assert m.rotary_sense.tolist() == [1, -1]
+
+
+# ---- bad input ------------------------------------------------------------------------
+def test_unknown_preset_lists_known_ones():
+    with pytest.raises(UnknownPresetError) as e:
+        load_machine("xyzac-nope")
+    assert "xyzac-trt" in str(e.value) and "xyzac-nope" in str(e.value)
+
+
+def test_unknown_override_key_is_a_machine_error():
+    with pytest.raises(MachineError, match="rotary_mni_deg"):
+        load_machine("xyzac-trt", rotary_mni_deg=(0, 0))
+
+
+def test_offsets_of_wrong_shape_rejected():
+    with pytest.raises(MachineError, match="offsets"):
+        load_machine("xyzac-trt", offsets_mm=(1.0, 2.0))
+
+
+def test_min_greater_than_max_rejected_and_names_axis():
+    with pytest.raises(MachineError, match="A"):
+        load_machine("xyzac-trt", rotary_min_deg=(60, -36000))
+
+
+def test_bad_sense_rejected():
+    with pytest.raises(MachineError, match="rotary_sense"):
+        load_machine("xyzac-trt", rotary_sense=(1, 0.5))
+
+
+def test_non_positive_velocity_rejected():
+    with pytest.raises(MachineError, match="velocity"):
+        load_machine("xyzac-trt", rotary_velocity_deg_s=(0, 30))
+
+
+def test_nearly_unit_axis_is_normalised():
+    m = load_machine("xyzac-trt")
+    ax = np.array([[0.0, 0.0, 1.0 + 5e-7]])
+    sols = m.inverse(np.zeros((1, 3)), ax)
+    assert np.isfinite(sols).all()
+
+
+def test_non_unit_axis_raises_tool_axis_error():
+    m = load_machine("xyzac-trt")
+    with pytest.raises(ToolAxisError, match="row 1"):
+        m.inverse(np.zeros((2, 3)), [[0, 0, 1], [0, 0, 1.01]])
+    with pytest.raises(ToolAxisError):
+        m.inverse(np.zeros((1, 3)), [[0, 0, 0]])
+
+
+def test_nan_inputs_raise_non_finite():
+    m = load_machine("xyzac-trt")
+    with pytest.raises(NonFiniteError):
+        m.inverse([[np.nan, 0, 0]], [[0, 0, 1]])
+    with pytest.raises(NonFiniteError):
+        m.forward([[0, 0, 0, np.nan, 0]])
+
+
+def test_shape_errors():
+    m = load_machine("xyzac-trt")
+    with pytest.raises(ShapeError):
+        m.forward(np.zeros((3, 4)))
+    with pytest.raises(ShapeError):
+        m.inverse(np.zeros((3, 3)), np.tile([0, 0, 1.0], (2, 1)))
+    with pytest.raises(OrientOptError):
+        m.axis_from_rotary(np.zeros((3, 3)))
