@@ -1,0 +1,344 @@
+"""The data every G-code post renders, and the motion sequence the posts share.
+
+:class:`ProgramData` is the post stage's input: the plan's poses in both joint
+space and workpiece space, the feed schedule's block times, the pass structure
+(where the tool retracts) and the text that goes into the header.
+
+:func:`build_motion` turns it into the ordered list of moves every dialect writes
+(safe start, approach, plunge, cut blocks, retract/link between passes, final
+retract), so that the dialects differ only in how a move is spelled.  The motion
+model is documented once here:
+
+* **Safe start.**  The spindle goes to the machine-coordinate height ``safe_z``
+  (tool length compensation off), the rotary axes turn to the first pose's angles,
+  the tool moves horizontally (constant machine Z) above the first approach point,
+  then down to it.
+* **Approach / plunge.**  The approach point of pose *i* is ``tips[i] + retract *
+  tool_axes[i]`` with pose *i*'s orientation; the plunge from it to pose *i* is a
+  feed move at ``feed_mm_min`` along the tool axis.
+* **Cut blocks.**  Pose *i-1* to pose *i* at feed; in inverse-time dialects the
+  block lasts ``block_times[i-1]`` seconds (the feed schedule's time).
+* **Retract / link** (where ``retract_before[i]``): rapid from pose *i-1* along
+  its tool axis by ``retract``, rapid to the approach point of pose *i* (the rotary
+  axes move during this link), plunge.  The link is a straight rapid at the
+  retract distance: the planner must choose ``retract`` so that it clears the part.
+* **End.**  Rapid retract along the last tool axis by ``retract``, tool centre
+  point control off, spindle to ``safe_z`` in machine coordinates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .._validate import as_float_array, positive
+from ..errors import InputError, PostError, ShapeError, ToolAxisError
+
+#: How far from unit length a tool axis may be (the plan's axes are normalised).
+AXIS_UNIT_TOL = 1e-6
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, copy=True)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class ProgramData:
+    """Everything a G-code post needs about one plan.
+
+    Parameters
+    ----------
+    job_name : str
+        Name of the job (header, program name).
+    machine : orient_opt.kinematics.Machine
+        The machine the joints belong to; the posts use ``name``, ``axis_names``,
+        ``forward``, ``joints_from_rotary`` and ``position_max`` (for the default
+        ``safe_z``).
+    tool : str
+        Human description of the tool assembly (header only).
+    tool_number : int
+        Tool / offset number (``T``, ``H``, ``D``, ``TOOL CALL``), >= 0.
+    tool_length : float
+        Gauge length in mm (header; the controller's tool table must agree).
+    joints : (N, 5) float
+        Machine joints per pose, X Y Z in mm then the two rotaries in radians.
+    tips : (N, 3) float
+        Tool tip per pose in workpiece coordinates, mm.
+    tool_axes : (N, 3) float
+        Unit tool axis per pose (tip -> spindle) in workpiece coordinates.
+    block_times : (N-1,) float
+        Duration of the block from pose i to pose i+1 in seconds (feed schedule), > 0.
+    feed_mm_min : float
+        Programmed tip feed, mm/min, > 0.
+    passes : (N,) int
+        Pass index per pose.
+    retract_before : (N,) bool
+        True where the tool retracts and rapids before pose i (pose 0 is always
+        approached from the safe start whatever its flag).
+    header_metrics : dict
+        The plan's verified metrics, printed in the header (key = value).
+    warnings : sequence of str
+        Printed prominently at the top of the header (and as operator messages
+        where the dialect has them), followed by a program stop ``M0``.
+    retract : float
+        Retract / approach distance along the tool axis, mm, > 0.
+    safe_z : float or None
+        Machine-coordinate Z of the spindle at the start and the end, mm; None uses
+        ``machine.position_max[2]`` (top of Z travel).
+    spindle_rpm : float or None
+        If given, ``S... M3`` after the tool change and ``M5`` at the end.
+    program_number : int
+        Program number for dialects that have one (Fanuc ``O....``), 1..9999.
+    """
+
+    job_name: str
+    machine: Any
+    tool: str
+    tool_number: int
+    tool_length: float
+    joints: np.ndarray
+    tips: np.ndarray
+    tool_axes: np.ndarray
+    block_times: np.ndarray
+    feed_mm_min: float
+    passes: np.ndarray
+    retract_before: np.ndarray
+    header_metrics: dict = field(default_factory=dict)
+    warnings: tuple = ()
+    retract: float = 5.0
+    safe_z: float | None = None
+    spindle_rpm: float | None = None
+    program_number: int = 1
+
+    def __post_init__(self):
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
+        if not isinstance(self.job_name, str) or not self.job_name.strip():
+            raise InputError(f"job_name must be a non-empty string; received {self.job_name!r}")
+        for attr in ("name", "axis_names", "forward"):
+            if not hasattr(self.machine, attr):
+                raise InputError(f"machine must be an orient_opt.kinematics Machine (needs .{attr}); "
+                                 f"received {type(self.machine).__name__}")
+        if len(tuple(self.machine.axis_names)) != 5:
+            raise InputError(f"machine.axis_names must name 5 axes; received {self.machine.axis_names!r}")
+        set_("tool", str(self.tool))
+        if isinstance(self.tool_number, bool) or not isinstance(self.tool_number, (int, np.integer)) \
+                or self.tool_number < 0:
+            raise InputError(f"tool_number must be an integer >= 0; received {self.tool_number!r}")
+        set_("tool_number", int(self.tool_number))
+        set_("tool_length", positive("tool_length", self.tool_length, allow_zero=True))
+
+        joints = as_float_array("joints", self.joints, shape=(None, 5))
+        n = len(joints)
+        if n < 1:
+            raise ShapeError("joints must hold at least one pose; received shape (0, 5)")
+        tips = as_float_array("tips", self.tips, shape=(n, 3))
+        axes = as_float_array("tool_axes", self.tool_axes, shape=(n, 3))
+        norms = np.linalg.norm(axes, axis=1)
+        bad = np.flatnonzero(np.abs(norms - 1.0) > AXIS_UNIT_TOL)
+        if bad.size:
+            raise ToolAxisError(f"tool_axes must be unit vectors; received length {norms[bad[0]]:.9g} "
+                                f"at pose {bad[0]} ({bad.size} poses off by more than {AXIS_UNIT_TOL})")
+        bt = as_float_array("block_times", self.block_times, shape=(n - 1,))
+        badt = np.flatnonzero(bt <= 0)
+        if badt.size:
+            raise InputError(f"block_times must be > 0 s; received {bt[badt[0]]} at block {badt[0]} "
+                             f"(pose {badt[0]} -> {badt[0] + 1})")
+        passes_f = as_float_array("passes", self.passes, shape=(n,))
+        if np.any(passes_f != np.round(passes_f)):
+            i = int(np.flatnonzero(passes_f != np.round(passes_f))[0])
+            raise InputError(f"passes must be integers; received {passes_f[i]} at pose {i}")
+        rb = np.asarray(self.retract_before)
+        if rb.shape != (n,):
+            raise ShapeError(f"retract_before must have shape ({n},); received shape {rb.shape}")
+        if rb.dtype != bool and not np.all(np.isin(rb, (0, 1))):
+            raise InputError(f"retract_before must be booleans; received dtype {rb.dtype}")
+        set_("joints", _readonly(joints))
+        set_("tips", _readonly(tips))
+        set_("tool_axes", _readonly(axes / norms[:, None]))
+        set_("block_times", _readonly(bt))
+        set_("passes", _readonly(passes_f.astype(np.int64)))
+        set_("retract_before", _readonly(rb.astype(bool)))
+        set_("feed_mm_min", positive("feed_mm_min", self.feed_mm_min))
+        set_("retract", positive("retract", self.retract))
+        if not isinstance(self.header_metrics, dict):
+            raise InputError(f"header_metrics must be a dict; received {type(self.header_metrics).__name__}")
+        if isinstance(self.warnings, str):
+            raise InputError("warnings must be a sequence of strings; received a single string")
+        set_("warnings", tuple(str(w) for w in self.warnings))
+        if self.safe_z is None:
+            pmax = getattr(self.machine, "position_max", None)
+            if pmax is None or not np.isfinite(np.asarray(pmax, float)[2]):
+                raise InputError("safe_z must be given when the machine has no finite position_max[2]")
+            set_("safe_z", float(np.asarray(pmax, float)[2]))
+        else:
+            v = float(self.safe_z)
+            if not np.isfinite(v):
+                raise InputError(f"safe_z must be finite; received {self.safe_z!r}")
+            set_("safe_z", v)
+        if self.spindle_rpm is not None:
+            set_("spindle_rpm", positive("spindle_rpm", self.spindle_rpm))
+        if isinstance(self.program_number, bool) or not isinstance(self.program_number, (int, np.integer)) \
+                or not 1 <= self.program_number <= 9999:
+            raise InputError(f"program_number must be an integer in 1..9999; received {self.program_number!r}")
+        set_("program_number", int(self.program_number))
+
+    @property
+    def n_poses(self) -> int:
+        return len(self.joints)
+
+    @property
+    def starts(self) -> np.ndarray:
+        """(k,) int: poses approached from above (pose 0 and every ``retract_before`` pose)."""
+        flags = self.retract_before.copy()
+        flags[0] = True
+        return np.flatnonzero(flags)
+
+
+# --- the shared motion sequence --------------------------------------------------------
+#: Move kinds.  Rapid moves: START_LIFT (machine Z to safe_z, no TCP), START_ROTATE
+#: (rotaries to the first pose, no TCP), ABOVE, APPROACH, RETRACT, END_LIFT.
+#: Feed moves: PLUNGE (approach point -> pose), CUT (pose -> pose).
+START_LIFT, START_ROTATE, ABOVE, APPROACH, PLUNGE, CUT, RETRACT, END_LIFT = range(8)
+KIND_NAMES = ("start-lift", "start-rotate", "above", "approach", "plunge", "cut", "retract", "end-lift")
+FEED_KINDS = (PLUNGE, CUT)
+
+
+@dataclass(frozen=True, eq=False)
+class Motion:
+    """The ordered moves of a program (all arrays share the first dimension M).
+
+    Attributes
+    ----------
+    kind : (M,) int
+        One of the move-kind constants of this module.
+    joints : (M, 5) float
+        Machine joints at the end of the move (rotaries in radians).
+    tips : (M, 3) float
+        Tool tip at the end of the move, workpiece coordinates.
+    axes : (M, 3) float
+        Unit tool axis at the end of the move, workpiece coordinates.
+    pose : (M,) int
+        Pose index the move ends on, -1 for auxiliary points.
+    time_s : (M,) float
+        Duration of feed moves (CUT: the schedule's block time; PLUNGE:
+        ``retract / feed``), NaN for rapids.
+    """
+
+    kind: np.ndarray
+    joints: np.ndarray
+    tips: np.ndarray
+    axes: np.ndarray
+    pose: np.ndarray
+    time_s: np.ndarray
+
+    @property
+    def is_feed(self) -> np.ndarray:
+        return np.isin(self.kind, FEED_KINDS)
+
+
+def _joints_at(machine, tips: np.ndarray, rotary: np.ndarray) -> np.ndarray:
+    """Linear axes that put the tip at ``tips`` with the given rotary angles, (k, 5)."""
+    if len(tips) == 0:
+        return np.zeros((0, 5))
+    if not hasattr(machine, "joints_from_rotary"):
+        raise PostError(f"machine {machine.name!r} has no joints_from_rotary(); the post needs it "
+                        "for the retract and approach points")
+    return np.asarray(machine.joints_from_rotary(tips, rotary), dtype=float).reshape(len(tips), 5)
+
+
+def build_motion(program: ProgramData) -> Motion:
+    """The move sequence of ``program`` (see the module docstring for the motion model).
+
+    Vectorised: the auxiliary points of all passes are computed in a few batched
+    kinematics calls, then interleaved with the poses by index arithmetic.
+    """
+    p = program
+    n = p.n_poses
+    m = p.machine
+    starts = p.starts
+    ends = np.append(starts[1:] - 1, n - 1)            # last pose of each pass
+    rot = p.joints[:, 3:]
+
+    # approach points of every start, retract points after every pass end
+    app_tip = p.tips[starts] + p.retract * p.tool_axes[starts]
+    app_j = _joints_at(m, app_tip, rot[starts])
+    ret_tip = p.tips[ends] + p.retract * p.tool_axes[ends]
+    ret_j = _joints_at(m, ret_tip, rot[ends])
+
+    # safe start: lift, rotate, above the first approach point (machine Z = safe_z)
+    j0 = p.joints[0]
+    lift_j = np.array([np.nan, np.nan, p.safe_z, np.nan, np.nan])   # only Z is commanded
+    rot_j = np.array([np.nan, np.nan, p.safe_z, j0[3], j0[4]])
+    above_j = np.array([app_j[0, 0], app_j[0, 1], p.safe_z, j0[3], j0[4]])
+    above_tip, above_axis = (np.asarray(a, float).reshape(1, 3) for a in m.forward(above_j[None]))
+
+    # Sequence: [lift, rotate, above] + per pass k: [retract(k-1) if k>0, approach(k), plunge(k),
+    # cuts (starts[k]+1 .. ends[k])] + [retract(last), end lift].
+    npass = len(starts)
+    cuts_per_pass = ends - starts                        # poses after the plunge pose
+    group = 3 + cuts_per_pass                            # retract/approach/plunge + cuts (first has no retract)
+    group[0] -= 1
+    total = 3 + int(group.sum()) + 2
+    kind = np.empty(total, dtype=np.int64)
+    joints = np.full((total, 5), np.nan)
+    tips = np.full((total, 3), np.nan)
+    axes = np.full((total, 3), np.nan)
+    pose = np.full(total, -1, dtype=np.int64)
+    time_s = np.full(total, np.nan)
+
+    kind[:3] = (START_LIFT, START_ROTATE, ABOVE)
+    joints[0], joints[1], joints[2] = lift_j, rot_j, above_j
+    tips[2], axes[2] = above_tip[0], above_axis[0]
+
+    offs = 3 + np.concatenate(([0], np.cumsum(group)[:-1]))   # first slot of each pass group
+    has_ret = np.arange(npass) > 0
+    ret_slot = offs[has_ret]
+    app_slot = offs + has_ret
+    plunge_slot = app_slot + 1
+    kind[ret_slot] = RETRACT
+    joints[ret_slot], tips[ret_slot] = ret_j[:-1], ret_tip[:-1]   # retract after pass k-1
+    axes[ret_slot] = p.tool_axes[ends[:-1]]
+    kind[app_slot], joints[app_slot] = APPROACH, app_j
+    tips[app_slot], axes[app_slot] = app_tip, p.tool_axes[starts]
+    kind[plunge_slot], pose[plunge_slot] = PLUNGE, starts
+    time_s[plunge_slot] = p.retract / p.feed_mm_min * 60.0
+    # cut slots: pose i (not a start) goes right after its predecessor's slot
+    cut_pose = np.setdiff1d(np.arange(n), starts)
+    pass_of = np.searchsorted(starts, cut_pose, side="right") - 1
+    cut_slot = plunge_slot[pass_of] + (cut_pose - starts[pass_of])
+    kind[cut_slot], pose[cut_slot] = CUT, cut_pose
+    time_s[cut_slot] = p.block_times[cut_pose - 1]
+    posed = pose >= 0
+    joints[posed], tips[posed], axes[posed] = p.joints[pose[posed]], p.tips[pose[posed]], p.tool_axes[pose[posed]]
+
+    kind[-2], joints[-2], tips[-2], axes[-2] = RETRACT, ret_j[-1], ret_tip[-1], p.tool_axes[ends[-1]]
+    kind[-1], joints[-1] = END_LIFT, lift_j
+    return Motion(kind=kind, joints=joints, tips=tips, axes=axes, pose=pose, time_s=time_s)
+
+
+def verify_consistency(program: ProgramData, tol_mm: float = 1e-3, tol_deg: float = 1e-3) -> None:
+    """Check that ``machine.forward(joints)`` reproduces ``tips`` and ``tool_axes``.
+
+    Joint-space and workpiece-space dialects must describe the same motion, so a
+    plan whose joints and tips disagree is refused rather than written.
+
+    Raises
+    ------
+    PostError
+        Naming the first pose off by more than ``tol_mm`` / ``tol_deg``.
+    """
+    tip, axis = (np.asarray(a, float) for a in program.machine.forward(program.joints))
+    dp = np.linalg.norm(tip - program.tips, axis=1)
+    cosang = np.clip(np.sum(axis * program.tool_axes, axis=1)
+                     / np.linalg.norm(axis, axis=1), -1.0, 1.0)
+    da = np.degrees(np.arccos(cosang))
+    bad = np.flatnonzero((dp > tol_mm) | (da > tol_deg))
+    if bad.size:
+        i = int(bad[0])
+        raise PostError(f"joints and tips/tool_axes disagree at pose {i}: machine.forward(joints) is "
+                        f"{dp[i]:.6g} mm / {da[i]:.6g} deg away (tolerance {tol_mm} mm / {tol_deg} deg; "
+                        f"{bad.size} poses off); the program would not be the plan")
