@@ -1,0 +1,164 @@
+"""All DESIGN.md §8 metrics of one plan in one dict (``plan.json`` ``metrics``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._validate import as_float_array
+from .limits import limit_violations
+from .smoothness import rotary_smoothness, segment_ids
+
+__all__ = ["METRIC_KEYS", "compute_metrics", "compute", "metric_keys"]
+
+
+def metric_keys(letters=("a", "c")) -> tuple[str, ...]:
+    """The DESIGN.md §8 metric names for a machine whose rotary letters are ``letters``."""
+    rot = tuple(f"{l.lower()}_{n}_max" for l in letters for n in ("velocity", "acceleration", "jerk"))
+    return ("cc_points", "chord_error_max_mm", "scallop_max_mm", "nonlinear_error_max_mm",
+            "orientation_error_max_deg", *rot, "cycle_time_s", "collisions", "collision_moves",
+            "min_clearance_mm", "limit_violations")
+
+
+METRIC_KEYS = metric_keys()
+
+
+def _plain(v):
+    """Plain JSON-friendly Python value; NaN becomes None."""
+    if v is None:
+        return None
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    v = float(v)
+    return None if math.isnan(v) else v
+
+
+def _max_of(result):
+    """Max of a measurement that may be a number, an array or an object with ``max``-like fields."""
+    if result is None:
+        return None
+    for attr in ("max_mm", "max", "maximum"):
+        if hasattr(result, attr) and not callable(getattr(result, attr)):
+            return _plain(getattr(result, attr))
+    if isinstance(result, tuple) and result:
+        result = result[0]
+    a = np.asarray(result, float)
+    if a.size == 0:
+        return None
+    return _plain(np.nanmax(a)) if np.any(np.isfinite(a)) else None
+
+
+def _engaged_blocks(n: int, breaks) -> np.ndarray:
+    """(n-1,) bool: blocks inside one segment (not the linking move into a break pose)."""
+    seg = segment_ids(n, breaks)
+    return seg[1:] == seg[:-1]
+
+
+def _nonlinear(machine, joints, breaks, samples):
+    from ..kinematics import nonlinear_error
+    tip_dev, orient_dev = nonlinear_error(machine, joints, samples=samples)
+    keep = _engaged_blocks(len(joints), breaks)
+    tip_dev = np.asarray(tip_dev, float)[keep]
+    orient_dev = np.asarray(orient_dev, float)[keep]
+    tmax = _plain(np.nanmax(tip_dev)) if tip_dev.size else None
+    omax = _plain(np.degrees(np.nanmax(orient_dev))) if orient_dev.size else None
+    return tmax, omax
+
+
+def _schedule_with_breaks(machine, joints, tip, feed_mm_min, breaks):
+    """Feed schedule where each linking move into a break pose is a stop-to-stop rapid."""
+    from ..feed import schedule
+    n = len(joints)
+    f = np.broadcast_to(np.asarray(feed_mm_min, float), (n - 1,)).copy()
+    engaged = _engaged_blocks(n, breaks)
+    f[~engaged] = np.inf
+    stops = np.zeros(n, bool)
+    link = np.flatnonzero(~engaged)
+    stops[link] = True
+    stops[link + 1] = True
+    return schedule(machine, joints, tip, f, stops=stops)
+
+
+def compute_metrics(*, machine, joints, tip, tool_axes, s, feed_mm_min, surface=None, toolpath=None,
+                    tool=None, collision=None, breaks=None, schedule=None, trim=None,
+                    nonlinear_samples: int = 16) -> dict:
+    """Every DESIGN.md §8 metric of a planned joint path.
+
+    Parameters
+    ----------
+    machine : Machine
+    joints : (N, 5) float
+        Planned joints (mm, rad).
+    tip : (N, 3) float
+        Tool tips in workpiece coordinates.
+    tool_axes : (N, 3) float
+        Unit tool axes (carried for the record; the orientation error is measured from
+        the joints by :func:`orient_opt.kinematics.nonlinear_error`).
+    s : (N,) float
+        Tip arc length (mm).
+    feed_mm_min : float or (N-1,) float
+        Programmed feed.
+    surface, toolpath, tool : optional
+        Needed for the chord error (``surface``, ``toolpath``) and the scallop height
+        (``surface``, ``toolpath``, ``tool``), measured by
+        ``orient_opt.toolpath.measure``; ``None`` metrics otherwise.
+    collision : dict, optional
+        ``{"collisions", "collision_moves", "min_clearance_mm"}`` from the collision stage.
+    breaks : (N,) bool, optional
+        True where the tool retracts before pose ``i``: no smoothness difference and no
+        nonlinear error spans it; without a ``schedule`` the linking block is timed as a
+        rapid between two stops.
+    schedule : FeedSchedule, optional
+        Reused for ``cycle_time_s`` and the rate-limit check; computed when omitted.
+    trim : optional
+        Trim loops passed to ``measure_scallop`` (only samples inside are measured).
+    nonlinear_samples : int
+        Samples per block for the nonlinear error (DESIGN.md §8: >= 16).
+
+    Returns
+    -------
+    dict
+        The keys of :func:`metric_keys` for the machine's rotary letters, plus the RMS
+        companions ``{l}_velocity_rms``, ``{l}_acceleration_rms``, ``{l}_jerk_rms``.
+        Plain ints / floats; ``None`` where an input needed for the metric is missing.
+    """
+    q = as_float_array("joints", joints, shape=(None, 5))
+    n = len(q)
+    p = as_float_array("tip", tip, shape=(n, 3))
+    as_float_array("tool_axes", tool_axes, shape=(n, 3))
+    sv = as_float_array("s", s, shape=(n,))
+    letters = tuple(a.lower() for a in machine.axis_names[3:5])
+
+    out: dict = {k: None for k in metric_keys(letters)}
+    out["cc_points"] = int(len(toolpath.cc_points)) if toolpath is not None else int(n)
+
+    if surface is not None and toolpath is not None:
+        from ..toolpath.measure import measure_chord_error
+        out["chord_error_max_mm"] = _max_of(measure_chord_error(surface, toolpath))
+        if tool is not None:
+            from ..toolpath.measure import measure_scallop
+            out["scallop_max_mm"] = _max_of(measure_scallop(surface, toolpath, tool, trim=trim))
+
+    if n > 1:
+        out["nonlinear_error_max_mm"], out["orientation_error_max_deg"] = _nonlinear(
+            machine, q, breaks, nonlinear_samples)
+
+    out.update(rotary_smoothness(q[:, 3:5], sv, letters=letters, breaks=breaks))
+
+    if schedule is None and n > 1:
+        schedule = _schedule_with_breaks(machine, q, p, feed_mm_min, breaks)
+    out["cycle_time_s"] = _plain(schedule.cycle_time_s) if schedule is not None else 0.0
+
+    if collision is not None:
+        for k in ("collisions", "collision_moves", "min_clearance_mm"):
+            if collision.get(k) is not None:
+                out[k] = _plain(collision[k])
+
+    out["limit_violations"] = limit_violations(machine, q, schedule)[0]
+    return {k: _plain(v) for k, v in out.items()}
+
+
+compute = compute_metrics
