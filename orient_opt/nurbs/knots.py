@@ -111,7 +111,7 @@ def curve_refine_knots(knots: np.ndarray, degree: int, ctrl: np.ndarray,
             if alfa == 0.0:
                 qw[ind - 1] = qw[ind]
             else:
-                alfa = alfa / (ub[k + l] - knots[i - l + 1])
+                alfa = alfa / (ub[k + l] - knots[i - p + l])  # book errata: U[i-p+l]
                 qw[ind - 1] = alfa * qw[ind - 1] + (1.0 - alfa) * qw[ind]
         ub[k] = x[j]
         k -= 1

@@ -598,8 +598,9 @@ class NurbsSurface:
         if np.any(over):
             i = int(np.flatnonzero(over)[0])
             raise KnotVectorError(
-                f"refining {direction} would give the knot {vals[i]} multiplicity {counts[i]} > "
-                f"degree_{direction} = {p}; insert it fewer times.")
+                f"refining {direction} would give the knot {vals[i]} multiplicity {counts[i]}; "
+                f"at most degree_{direction} = {p} is allowed inside the domain "
+                f"({p + 1} at its ends). Insert it fewer times.")
         net = self._net_along(axis)
         k2, q = curve_refine_knots(knots, p, net.reshape(n, -1), x)
         return self._with_net(axis, k2, q.reshape(n + x.size, net.shape[1], 4))
