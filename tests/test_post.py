@@ -1,0 +1,517 @@
+"""G-code posts: each dialect's output is read back by a small reader here and must
+equal the ProgramData (positions 1e-3 mm, angles 1e-3 deg, vectors 1e-6, block times
+from the G93 F words); the joint-space program replayed through the machine's
+forward kinematics reproduces the tips and tool axes.
+
+The readers are deliberately independent of orient_opt.post: they parse the words
+of the text with regular expressions and keep their own modal state.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+
+import numpy as np
+import pytest
+
+from orient_opt.errors import InputError, PostError, ShapeError, ToolAxisError
+from orient_opt.kinematics import load_machine
+from orient_opt.post import DIALECTS, ProgramData, build_motion, get_dialect, write_program
+from orient_opt.post import program as pg
+
+TOL_MM = 1e-3
+TOL_DEG = 1e-3
+TOL_VEC = 1e-6
+
+METRICS = {"chord_error_max_mm": 0.00123, "scallop_max_mm": 0.0041, "nonlinear_error_max_mm": 0.0007,
+           "cycle_time_s": 12.5, "collisions": 0, "limit_violations": 0}
+
+
+# --- fixture: three passes on an arc, C crossing +-180 deg and unwrapped past 360 --------
+def make_program(machine=None, *, n_per_pass=8, passes=3, warnings=(), seed=7, **kw) -> ProgramData:
+    """A synthetic plan built with the real machine's inverse kinematics."""
+    m = machine if machine is not None else load_machine("xyzac-trt", tool_length=50.0)
+    rng = np.random.default_rng(seed)
+    n = n_per_pass * passes
+    s = np.linspace(0.0, 1.0, n)
+    phi = np.radians(-40 + 80 * s)
+    tips = np.c_[40 * np.cos(phi) - 20, 40 * np.sin(phi), 5 + 3 * np.sin(2 * phi)]
+    tilt = np.radians(15 + 25 * s)                 # away from the A = 0 singularity
+    azim = np.radians(150 + 100 * s)               # crosses 180 deg -> C wraps in atan2
+    axes = np.c_[np.sin(tilt) * np.cos(azim), np.sin(tilt) * np.sin(azim), np.cos(tilt)]
+    inv = m.inverse(tips, axes)                    # (n, 2, 5)
+    ok = (inv[:, :, 3] >= m.position_min[3]) & (inv[:, :, 3] <= m.position_max[3])
+    b = np.argmax(ok & (inv[:, :, 3] <= 0), axis=1)
+    rot = inv[np.arange(n), b, 3:].copy()
+    rot[:, 1] = np.unwrap(rot[:, 1]) + 2 * np.pi   # unwrapped, beyond 360 deg
+    joints = m.joints_from_rotary(tips, rot)
+    seg = np.linalg.norm(np.diff(tips, axis=0), axis=1)
+    feed = 1500.0
+    block_times = seg / feed * 60 * (1 + 0.5 * rng.random(n - 1))
+    pass_idx = np.repeat(np.arange(passes), n_per_pass)
+    retract = np.r_[False, np.diff(pass_idx) != 0]
+    args = dict(job_name="arc-fixture", machine=m, tool="ball end mill R3 on a shrink-fit holder",
+                tool_number=3, tool_length=50.0, joints=joints, tips=tips, tool_axes=axes,
+                block_times=block_times, feed_mm_min=feed, passes=pass_idx, retract_before=retract,
+                header_metrics=dict(METRICS), warnings=list(warnings), retract=6.0, safe_z=110.0)
+    args.update(kw)
+    return ProgramData(**args)
+
+
+@pytest.fixture(scope="module")
+def prog():
+    return make_program()
+
+
+# --- readers ---------------------------------------------------------------------------
+# Multi-letter addresses (Siemens A3=) need "="; single letters are followed by the number.
+_WORD = re.compile(r"([A-Z]+\d*)=([-+]?(?:\d+\.?\d*|\.\d+))|([A-Z])\s*([-+]?(?:\d+\.?\d*|\.\d+))")
+
+
+def words(line: str) -> list[tuple[str, float]]:
+    out = []
+    for m in _WORD.finditer(line):
+        if m.group(1):
+            out.append((m.group(1), float(m.group(2))))
+        else:
+            out.append((m.group(3), float(m.group(4))))
+    return out
+
+
+@dataclasses.dataclass
+class Move:
+    rapid: bool
+    machine: bool            # G53 / SUPA / M91: machine coordinates
+    pos: dict                # modal position after the move (program words)
+    given: dict              # words given on this line
+    feed: float | None       # F in force
+    inverse_time: bool
+    line: str
+
+
+def read_iso(text: str) -> list[Move]:
+    """LinuxCNC / Fanuc reader: parenthesis comments, modal G0/G1, G93/G94, F."""
+    motion, g93, feed, pos, moves = None, False, None, {}, []
+    for raw in text.splitlines():
+        line = re.sub(r"\([^)]*\)", "", raw).strip()
+        if not line or line == "%" or re.fullmatch(r"O\d+", line):
+            continue
+        ws = words(line)
+        gs = [v for k, v in ws if k == "G"]
+        for g in gs:
+            if g in (0, 1):
+                motion = int(g)
+            elif g == 93:
+                g93 = True
+            elif g == 94:
+                g93 = False
+        f = [v for k, v in ws if k == "F"]
+        if f:
+            feed = f[0]
+        given = {k: v for k, v in ws if k in ("X", "Y", "Z", "A", "B", "C", "I", "J", "K")}
+        if given:
+            pos = {**pos, **given}
+            moves.append(Move(motion == 0, 53 in gs, pos, given, feed, g93, line))
+    return moves
+
+
+def read_siemens(text: str) -> list[Move]:
+    motion, feed, pos, moves = None, None, {}, []
+    for raw in text.splitlines():
+        line = raw.split(";", 1)[0].strip()
+        if not line or line.startswith("MSG("):
+            continue
+        ws = words(line)
+        for k, v in ws:
+            if k == "G" and v in (0, 1):
+                motion = int(v)
+            if k == "F":
+                feed = v
+        given = {k: v for k, v in ws if k in ("X", "Y", "Z", "A", "C", "A3", "B3", "C3")}
+        if given:
+            pos = {**pos, **given}
+            moves.append(Move(motion == 0, "SUPA" in line, pos, given, feed, False, line))
+    return moves
+
+
+def read_heidenhain(text: str) -> list[Move]:
+    feed, pos, moves = None, {}, []
+    lines = text.splitlines()
+    for i, raw in enumerate(lines):
+        num, _, rest = raw.partition(" ")
+        assert int(num) == i, f"block numbers must count from 0: line {i} is {raw!r}"
+        if rest.startswith(";") or not rest.startswith("L "):
+            continue
+        body = rest[2:]
+        ws = words(body.replace("FMAX", ""))
+        rapid = "FMAX" in body
+        f = [v for k, v in ws if k == "F"]
+        if f:
+            feed = f[0]
+        given = {k: v for k, v in ws if k in ("X", "Y", "Z", "A", "C")}
+        pos = {**pos, **given}
+        moves.append(Move(rapid, "M91" in body, pos, given, feed, False, rest))
+    return moves
+
+
+READERS = {"linuxcnc-joint": read_iso, "linuxcnc-tcp": read_iso, "fanuc-g43.4": read_iso,
+           "fanuc-g43.5": read_iso, "siemens-traori": read_siemens, "heidenhain-tcpm": read_heidenhain}
+ANGLE_DIALECTS = ("linuxcnc-tcp", "fanuc-g43.4", "heidenhain-tcpm")     # tip + A C
+VECTOR_DIALECTS = {"fanuc-g43.5": ("I", "J", "K"), "siemens-traori": ("A3", "B3", "C3")}
+
+
+def parsed(prog, dialect):
+    return READERS[dialect](write_program(prog, dialect))
+
+
+def feed_moves(moves):
+    return [m for m in moves if not m.rapid]
+
+
+def _xyz(m: Move) -> np.ndarray:
+    return np.array([m.pos["X"], m.pos["Y"], m.pos["Z"]])
+
+
+def _angle_deg(u, v):
+    u = np.asarray(u, float) / np.linalg.norm(u, axis=-1, keepdims=True)
+    v = np.asarray(v, float) / np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.degrees(np.arccos(np.clip(np.sum(u * v, axis=-1), -1, 1)))
+
+
+# --- registry --------------------------------------------------------------------------
+def test_registry_holds_the_six_dialects_with_extensions():
+    assert {k: d.extension for k, d in DIALECTS.items()} == {
+        "linuxcnc-joint": "ngc", "linuxcnc-tcp": "ngc", "fanuc-g43.4": "nc", "fanuc-g43.5": "nc",
+        "siemens-traori": "mpf", "heidenhain-tcpm": "h"}
+    for name, d in DIALECTS.items():
+        assert d.name == name and d.description and callable(d.render)
+
+
+def test_unknown_dialect_raises_post_error_listing_known_ones(prog):
+    with pytest.raises(PostError) as exc:
+        get_dialect("haas-ish")
+    msg = str(exc.value)
+    assert "haas-ish" in msg and all(name in msg for name in DIALECTS)
+    with pytest.raises(PostError):
+        write_program(prog, "haas-ish")
+
+
+def test_each_dialect_module_documents_its_assumptions():
+    import importlib
+
+    for mod in ("linuxcnc_joint", "linuxcnc_tcp", "fanuc_g43_4", "fanuc_g43_5", "siemens_traori",
+                "heidenhain_tcpm"):
+        doc = importlib.import_module(f"orient_opt.post.{mod}").__doc__
+        assert "Assumptions" in doc and "feed" in doc.lower() and "safe start" in doc.lower()
+
+
+# --- every dialect: poses read back equal the ProgramData ------------------------------
+@pytest.mark.parametrize("dialect", list(DIALECTS))
+def test_feed_moves_are_the_poses_in_order(prog, dialect):
+    fm = feed_moves(parsed(prog, dialect))
+    assert len(fm) == prog.n_poses
+    if dialect == "linuxcnc-joint":
+        got = np.array([[m.pos[a] for a in "XYZAC"] for m in fm])
+        np.testing.assert_allclose(got[:, :3], prog.joints[:, :3], atol=TOL_MM)
+        np.testing.assert_allclose(got[:, 3:], np.degrees(prog.joints[:, 3:]), atol=TOL_DEG)
+    else:
+        got = np.array([_xyz(m) for m in fm])
+        np.testing.assert_allclose(got, prog.tips, atol=TOL_MM)
+
+
+@pytest.mark.parametrize("dialect", ANGLE_DIALECTS)
+def test_rotary_words_are_the_plans_joint_angles_in_degrees(prog, dialect):
+    fm = feed_moves(parsed(prog, dialect))
+    got = np.array([[m.pos["A"], m.pos["C"]] for m in fm])
+    np.testing.assert_allclose(got, np.degrees(prog.joints[:, 3:]), atol=TOL_DEG)
+    assert got[:, 1].max() > 360.0          # unwrapped C is written as is, not wrapped
+
+
+@pytest.mark.parametrize("dialect", list(VECTOR_DIALECTS))
+def test_vector_words_are_the_unit_tool_axes(prog, dialect):
+    keys = VECTOR_DIALECTS[dialect]
+    fm = feed_moves(parsed(prog, dialect))
+    got = np.array([[m.given[k] for k in keys] for m in fm])    # written on every block
+    np.testing.assert_allclose(got, prog.tool_axes, atol=TOL_VEC)
+
+
+@pytest.mark.parametrize("dialect", [d for d in DIALECTS if d != "linuxcnc-joint"])
+def test_tcp_dialects_feed_at_the_programmed_tip_feed(prog, dialect):
+    fm = feed_moves(parsed(prog, dialect))
+    assert all(m.feed == pytest.approx(prog.feed_mm_min, abs=1e-3) for m in fm)
+
+
+def test_joint_program_inverse_time_words_give_the_block_times(prog):
+    fm = feed_moves(parsed(prog, "linuxcnc-joint"))
+    assert all(m.inverse_time for m in fm)
+    times = 60.0 / np.array([m.given_f for m in _with_line_f(fm)])
+    starts = np.flatnonzero(np.r_[True, prog.retract_before[1:]])
+    cut = np.setdiff1d(np.arange(prog.n_poses), starts)
+    np.testing.assert_allclose(times[cut], prog.block_times[cut - 1], rtol=1e-7)
+    # the plunges take retract / feed
+    np.testing.assert_allclose(times[starts], prog.retract / prog.feed_mm_min * 60, rtol=1e-7)
+
+
+def _with_line_f(moves):
+    """Attach the F word written on each line (G93 needs one on every G1)."""
+    out = []
+    for m in moves:
+        f = [v for k, v in words(m.line) if k == "F"]
+        assert f, f"G93 feed block without an F word: {m.line!r}"
+        m.given_f = f[0]
+        out.append(m)
+    return out
+
+
+# --- joint program replayed through the forward kinematics -----------------------------
+@pytest.mark.parametrize("sense", [(1, 1), (-1, -1), (1, -1)])
+def test_joint_program_replayed_through_forward_kinematics_reproduces_tips_and_axes(sense):
+    m = load_machine("xyzac-trt", tool_length=50.0, rotary_sense=sense)
+    p = make_program(m)
+    fm = feed_moves(read_iso(write_program(p, "linuxcnc-joint")))
+    q = np.array([[mv.pos[a] for a in "XYZAC"] for mv in fm])
+    q[:, 3:] = np.radians(q[:, 3:])
+    tip, axis = m.forward(q)
+    assert np.max(np.linalg.norm(tip - p.tips, axis=1)) < TOL_MM
+    assert np.max(_angle_deg(axis, p.tool_axes)) < TOL_DEG
+
+
+def test_joint_program_retract_and_approach_points_lie_on_the_tool_axis(prog):
+    m = prog.machine
+    moves = read_iso(write_program(prog, "linuxcnc-joint"))
+    idx_feed = [i for i, mv in enumerate(moves) if not mv.rapid]
+    for k in range(1, prog.n_poses):
+        between = moves[idx_feed[k - 1] + 1: idx_feed[k]]
+        assert bool(between) == bool(prog.retract_before[k])
+        if between:
+            q = np.array([[mv.pos[a] for a in "XYZAC"] for mv in (between[0], between[-1])])
+            q[:, 3:] = np.radians(q[:, 3:])
+            tip, _ = m.forward(q)
+            np.testing.assert_allclose(tip[0], prog.tips[k - 1] + prog.retract * prog.tool_axes[k - 1],
+                                       atol=TOL_MM)
+            np.testing.assert_allclose(tip[1], prog.tips[k] + prog.retract * prog.tool_axes[k], atol=TOL_MM)
+
+
+@pytest.mark.parametrize("dialect", [d for d in DIALECTS if d != "linuxcnc-joint"])
+def test_tcp_dialects_retract_and_link_along_the_tool_axis(prog, dialect):
+    moves = parsed(prog, dialect)
+    idx_feed = [i for i, mv in enumerate(moves) if not mv.rapid]
+    for k in range(1, prog.n_poses):
+        between = moves[idx_feed[k - 1] + 1: idx_feed[k]]
+        assert bool(between) == bool(prog.retract_before[k]), (dialect, k)
+        if between:
+            np.testing.assert_allclose(_xyz(between[0]),
+                                       prog.tips[k - 1] + prog.retract * prog.tool_axes[k - 1], atol=TOL_MM)
+            np.testing.assert_allclose(_xyz(between[-1]),
+                                       prog.tips[k] + prog.retract * prog.tool_axes[k], atol=TOL_MM)
+
+
+@pytest.mark.parametrize("dialect", list(DIALECTS))
+def test_program_starts_and_ends_at_safe_machine_z(prog, dialect):
+    moves = parsed(prog, dialect)
+    first, last = moves[0], moves[-1]
+    assert first.machine and first.rapid and first.given == {"Z": pytest.approx(prog.safe_z)}
+    assert last.machine and last.rapid and last.given == {"Z": pytest.approx(prog.safe_z)}
+    # the move before the first plunge is the approach point of pose 0 (tip + retract * axis)
+    i0 = next(i for i, mv in enumerate(moves) if not mv.rapid)
+    app = moves[i0 - 1]
+    if dialect == "linuxcnc-joint":
+        q = np.array([[app.pos[a] for a in "XYZAC"]])
+        q[:, 3:] = np.radians(q[:, 3:])
+        tip = prog.machine.forward(q)[0][0]
+    else:
+        tip = _xyz(app)
+    np.testing.assert_allclose(tip, prog.tips[0] + prog.retract * prog.tool_axes[0], atol=TOL_MM)
+
+
+def test_start_moves_above_the_approach_point_at_safe_machine_z(prog):
+    """Before descending, the tool is at machine Z = safe_z above the approach point."""
+    moves = read_iso(write_program(prog, "linuxcnc-joint"))
+    i0 = next(i for i, mv in enumerate(moves) if not mv.rapid)
+    above, app = moves[i0 - 2], moves[i0 - 1]
+    assert above.pos["Z"] == pytest.approx(prog.safe_z)
+    assert (above.pos["X"], above.pos["Y"]) == pytest.approx((app.pos["X"], app.pos["Y"]))
+    # the same point in the TCP dialect, in workpiece coordinates
+    tcp = read_iso(write_program(prog, "linuxcnc-tcp"))
+    j0 = next(i for i, mv in enumerate(tcp) if not mv.rapid)
+    q = np.array([[above.pos[a] for a in "XYZAC"]])
+    q[:, 3:] = np.radians(q[:, 3:])
+    np.testing.assert_allclose(_xyz(tcp[j0 - 2]), prog.machine.forward(q)[0][0], atol=TOL_MM)
+
+
+# --- dialect specifics -----------------------------------------------------------------
+def test_fanuc_programs_activate_and_cancel_tool_centre_point_control(prog):
+    for dialect, code in (("fanuc-g43.4", "G43.4"), ("fanuc-g43.5", "G43.5")):
+        text = write_program(prog, dialect)
+        lines = text.splitlines()
+        assert lines[0] == "%" and lines[-1] == "%" and re.fullmatch(r"O0001 \(.*\)", lines[1])
+        tcp_on = [i for i, ln in enumerate(lines) if code in ln and not ln.startswith("(")]
+        assert len(tcp_on) == 1 and f"{code} H3" in lines[tcp_on[0]]
+        first_feed = next(i for i, ln in enumerate(lines) if ln.startswith("G1 "))
+        last_feed = max(i for i, ln in enumerate(lines) if ln.startswith("G1 "))
+        g49 = [i for i, ln in enumerate(lines) if ln == "G49"]
+        assert tcp_on[0] < first_feed and g49 and g49[-1] > last_feed
+        assert "G21" in text and "G90" in text and "G94" in text and "T3 M06" in text
+
+
+def test_siemens_program_uses_traori_oriwks_orivect_in_that_order(prog):
+    lines = write_program(prog, "siemens-traori").splitlines()
+    order = [lines.index(k) for k in ("D1", "TRAORI", "ORIWKS", "ORIVECT", "TRAFOOF")]
+    first_feed = next(i for i, ln in enumerate(lines) if ln.startswith("G1 "))
+    assert order == sorted(order) and order[3] < first_feed < order[4]
+    assert "G71" in lines[[i for i, ln in enumerate(lines) if not ln.startswith(";")][0]]
+
+
+def test_heidenhain_program_is_a_numbered_tcpm_program(prog):
+    lines = write_program(prog, "heidenhain-tcpm").splitlines()
+    assert lines[0] == "0 BEGIN PGM arc_fixture MM" and lines[-1].endswith("END PGM arc_fixture MM")
+    body = [ln.split(" ", 1)[1] for ln in lines]
+    on = body.index("FUNCTION TCPM F TCP AXIS POS PATHCTRL AXIS")
+    off = body.index("FUNCTION RESET TCPM")
+    feeds = [i for i, b in enumerate(body) if b.startswith("L ") and "FMAX" not in b]
+    assert on < feeds[0] and feeds[-1] < off and "TOOL CALL 3 Z" in body
+    assert all(re.fullmatch(r"L( [XYZAC][+-]\d+\.\d{4}){5} R0 F1500\.000", body[i]) for i in feeds)
+
+
+def test_linuxcnc_joint_program_uses_inverse_time_and_no_length_compensation(prog):
+    lines = write_program(prog, "linuxcnc-joint").splitlines()
+    code = [ln for ln in lines if not ln.startswith("(")]
+    assert code[0].split() == ["G21", "G90", "G17", "G40", "G49", "G80", "G94", "G54"]
+    assert not any(re.search(r"G43\b", ln) for ln in code)
+    g1 = [ln for ln in code if ln.startswith("G1 ")]
+    assert all(" F" in ln for ln in g1)
+    assert code.index("G93") < code.index(g1[0]) and code[-1] == "M2"
+
+
+def test_linuxcnc_tcp_program_applies_tool_length_before_the_first_tcp_move(prog):
+    code = [ln for ln in write_program(prog, "linuxcnc-tcp").splitlines() if not ln.startswith("(")]
+    g43 = code.index("G43 H3")
+    first_xyz = next(i for i, ln in enumerate(code) if ln.startswith("G0 X"))
+    assert code.index("G53 G0 Z110.0000") < g43 < first_xyz and "G93" not in code
+
+
+@pytest.mark.parametrize("dialect", list(DIALECTS))
+def test_numbers_have_no_exponent_and_no_negative_zero(dialect):
+    p = make_program()
+    # force values that format to zero from the negative side and tiny block times
+    tips = p.tips.copy()
+    tips[0, 0] = -1e-9
+    joints = p.joints.copy()
+    joints[0, 0] = -1e-9
+    text = write_program(dataclasses.replace(p, tips=tips, joints=joints, block_times=p.block_times * 1e-3),
+                         dialect, verify=False)
+    code = "\n".join(re.sub(r"\([^)]*\)|;.*", "", ln) for ln in text.splitlines())
+    assert not re.search(r"\d[eE][-+]?\d", code)
+    assert not re.search(r"-0\.0+(?!\d*[1-9])", code)
+
+
+@pytest.mark.parametrize("dialect", list(DIALECTS))
+def test_header_names_job_machine_tool_and_metrics(prog, dialect):
+    text = write_program(prog, dialect).lower()
+    head = text[: text.index("assumptions")]
+    assert "arc-fixture" in head and "xyzac-trt" in head and "ball end mill r3" in head
+    assert "t3" in head and "50.000 mm" in head
+    for key, value in METRICS.items():
+        assert f"{key} = {value:.6g}".lower() in head
+    assert "warning" not in text and "m0\n" not in text and "stop\n" not in text
+
+
+@pytest.mark.parametrize("dialect", list(DIALECTS))
+def test_header_warnings_come_first_and_stop_the_program(dialect):
+    warn = ["INFEASIBLE PLAN: 3 poses collide (holder)", "INFEASIBLE PLAN: 1 A limit violation"]
+    text = write_program(make_program(warnings=warn), dialect)
+    lines = text.splitlines()
+    first_code = next(i for i, ln in enumerate(lines)
+                      if not re.match(r"^(%|O\d+ |\d+ BEGIN PGM|\(|;|\d+ ;)", ln))
+    head = "\n".join(lines[:first_code]).upper()
+    assert head.index("WARNING") < head.index("JOB:")        # before everything else
+    assert "3 POSES COLLIDE" in head and "1 A LIMIT VIOLATION" in head
+    stop = next(i for i, ln in enumerate(lines) if re.search(r"\b(M0|M00|STOP)$", ln))
+    first_move = next(i for i, ln in enumerate(lines)
+                      if re.match(r"^(\d+ )?(G0|G1|L|G53 G0|G90 G53 G0|SUPA G0) ", ln))
+    assert stop < first_move
+    if dialect.startswith("linuxcnc"):
+        assert "(MSG, WARNING: INFEASIBLE PLAN: 3 poses collide [holder])" in lines
+
+
+def test_comments_cannot_break_the_parenthesis_syntax():
+    p = make_program(job_name="job (v2) msg, 100%", warnings=["bad (nested) text"])
+    for dialect in ("linuxcnc-joint", "fanuc-g43.4"):
+        for ln in write_program(p, dialect).splitlines():
+            if ln.startswith("("):
+                assert ln.endswith(")") and ln.count("(") == 1 and ln.count(")") == 1, ln
+                assert "%" not in ln
+
+
+def test_spindle_speed_is_started_and_stopped_when_given():
+    p = make_program(spindle_rpm=12000)
+    assert "S12000 M3" in write_program(p, "linuxcnc-joint").splitlines()
+    assert "TOOL CALL 3 Z S12000" in write_program(p, "heidenhain-tcpm")
+    assert "M5" in write_program(p, "siemens-traori").splitlines()
+
+
+def test_single_pose_program_renders():
+    p = make_program(n_per_pass=1, passes=1)
+    for dialect in DIALECTS:
+        assert len(feed_moves(parsed(p, dialect))) == 1
+
+
+# --- motion model ----------------------------------------------------------------------
+def test_motion_sequence_kinds(prog):
+    mo = build_motion(prog)
+    k = mo.kind.tolist()
+    assert k[:4] == [pg.START_LIFT, pg.START_ROTATE, pg.ABOVE, pg.APPROACH]
+    assert k[-2:] == [pg.RETRACT, pg.END_LIFT]
+    assert k.count(pg.PLUNGE) == 3 and k.count(pg.CUT) == prog.n_poses - 3
+    assert k.count(pg.RETRACT) == 3 and k.count(pg.APPROACH) == 3
+    assert mo.pose[mo.pose >= 0].tolist() == list(range(prog.n_poses))
+
+
+# --- validation ------------------------------------------------------------------------
+def test_inconsistent_joints_and_tips_are_refused(prog):
+    bad = prog.joints.copy()
+    bad[5, 0] += 0.01
+    with pytest.raises(PostError, match="pose 5"):
+        write_program(dataclasses.replace(prog, joints=bad), "linuxcnc-joint")
+
+
+@pytest.mark.parametrize("field,value,exc,match", [
+    ("tips", np.zeros((3, 3)), ShapeError, "tips"),
+    ("joints", np.zeros((24, 4)), ShapeError, "joints"),
+    ("block_times", np.ones(5), ShapeError, "block_times"),
+    ("tool_axes", np.tile([0.0, 0.0, 2.0], (24, 1)), ToolAxisError, "tool_axes"),
+    ("feed_mm_min", -5.0, InputError, "feed_mm_min"),
+    ("retract", 0.0, InputError, "retract"),
+    ("tool_number", 1.5, InputError, "tool_number"),
+    ("job_name", "", InputError, "job_name"),
+    ("warnings", "one string", InputError, "warnings"),
+    ("program_number", 0, InputError, "program_number"),
+])
+def test_bad_program_data_raises_naming_the_field(prog, field, value, exc, match):
+    with pytest.raises(exc, match=match):
+        dataclasses.replace(prog, **{field: value})
+
+
+def test_non_positive_block_time_names_the_block(prog):
+    bt = prog.block_times.copy()
+    bt[4] = 0.0
+    with pytest.raises(InputError, match="block 4"):
+        dataclasses.replace(prog, block_times=bt)
+
+
+def test_program_data_is_frozen_and_its_arrays_read_only(prog):
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        prog.feed_mm_min = 1.0
+    with pytest.raises(ValueError):
+        prog.joints[0, 0] = 1.0
+
+
+def test_safe_z_defaults_to_the_top_of_z_travel(prog):
+    p = dataclasses.replace(prog, safe_z=None)
+    assert p.safe_z == pytest.approx(prog.machine.position_max[2])
+
+
+def test_write_program_rejects_other_types():
+    with pytest.raises(PostError, match="ProgramData"):
+        write_program({"joints": []}, "linuxcnc-joint")
