@@ -11,7 +11,7 @@ import pytest
 from orient_opt.errors import ShapeError
 from orient_opt.feed import schedule
 from orient_opt.metrics import (METRIC_KEYS, compute_metrics, divided_differences, limit_violations,
-                                metric_keys, rotary_smoothness)
+                                metric_keys, rotary_smoothness, rotary_smoothness_time)
 
 # the names exactly as written in DESIGN.md §8
 DESIGN_KEYS = ["cc_points", "chord_error_max_mm", "scallop_max_mm", "nonlinear_error_max_mm",
@@ -19,6 +19,8 @@ DESIGN_KEYS = ["cc_points", "chord_error_max_mm", "scallop_max_mm", "nonlinear_e
                "c_velocity_max", "c_acceleration_max", "c_jerk_max", "cycle_time_s", "collisions",
                "collision_moves", "min_clearance_mm", "limit_violations"]
 RMS_KEYS = [f"{l}_{n}_rms" for l in "ac" for n in ("velocity", "acceleration", "jerk")]
+TIME_KEYS = [f"{l}_{n}_{stat}_{u}" for l in "ac" for n, u in (("velocity", "deg_s"), ("acceleration", "deg_s2"),
+                                                              ("jerk", "deg_s3")) for stat in ("max", "rms")]
 
 
 def stand_in_machine(names=("X", "Y", "Z", "A", "C")):
@@ -122,6 +124,16 @@ def test_letters_name_the_keys():
     assert "b_jerk_max" in m and "a_jerk_max" not in m
 
 
+def test_per_time_rates_use_pose_times():
+    t = np.cumsum(np.random.default_rng(6).uniform(0.01, 0.2, 25))
+    t = np.concatenate(([0.0], t, [t[-1]]))            # a zero-time duplicate block at the end
+    rot = np.radians(np.column_stack([3.0 * t, 0.5 * t**2]))
+    m = rotary_smoothness_time(rot, t)
+    assert m["a_velocity_max_deg_s"] == pytest.approx(3.0)
+    assert m["c_acceleration_max_deg_s2"] == pytest.approx(1.0)
+    assert m["c_jerk_max_deg_s3"] == pytest.approx(0.0, abs=1e-6)
+
+
 # --- limit violations -------------------------------------------------------------------
 def test_position_limit_violations_are_counted_per_pose():
     m = stand_in_machine()
@@ -176,7 +188,7 @@ def test_compute_metrics_returns_design_keys_and_rms_companions(fake_nonlinear):
     q, tip, s = _helix()
     out = compute_metrics(machine=stand_in_machine(), joints=q, tip=tip, tool_axes=np.tile([0, 0, 1.0], (60, 1)),
                           s=s, feed_mm_min=800.0)
-    assert set(out) == set(DESIGN_KEYS) | set(RMS_KEYS)
+    assert set(out) == set(DESIGN_KEYS) | set(RMS_KEYS) | set(TIME_KEYS)
     json.dumps(out, allow_nan=False)
     assert all(type(v) in (int, float, type(None)) for v in out.values())
 

@@ -292,12 +292,15 @@ def schedule(machine, joints, tip, feed_mm_min, *, jerk: bool = False, stops=Non
         return FeedSchedule(np.zeros(1), zeros_n1, zeros_n1, zeros_n1, 0.0, np.zeros(1), np.zeros(1),
                             zeros_n1, zeros_n1, zeros_n1, zeros_n1, np.full(1, np.inf), T, q.copy())
 
+    # Joint-wise arrays are kept as (5, N-1) rows: reductions over the 5 joints are then
+    # element-wise ops on contiguous rows (much faster than axis=1 reductions of (N, 5)).
     dq = np.diff(q, axis=0)                                   # (N-1, 5)
+    dqT = np.ascontiguousarray(dq.T)                          # (5, N-1)
     chord = np.linalg.norm(np.diff(p, axis=0), axis=1)        # (N-1,)
     f_s = f / 60.0                                            # mm/s
     finite_f = f_s[np.isfinite(f_s)]
     f_ref = float(finite_f.min()) if finite_f.size else float(np.min(vel[:3]))
-    t_joint = np.max(np.abs(dq) / vel, axis=1)                # min block time by velocity
+    t_joint = _rowmax(np.abs(dqT) / vel[:, None])             # min block time by velocity
     L_all = np.hypot(chord, f_ref * t_joint)
     live = L_all > 1e-12 * max(1.0, float(L_all.max()))       # drop duplicate poses
     # Compressed problem over the live blocks: vertex m = pose where live block m-1 ends.
@@ -309,21 +312,21 @@ def schedule(machine, joints, tip, feed_mm_min, *, jerk: bool = False, stops=Non
         return FeedSchedule(np.zeros(n), T_block, zeros_n1, np.full(n - 1, np.inf), 0.0, s_all,
                             np.zeros(n), L_all, zeros_n1, zeros_n1, zeros_n1, np.full(n, np.inf), T, q.copy())
     L = L_all[blk]
-    qp = dq[blk] / L[:, None]                                 # (m, 5) dq/ds per block
+    qp = dqT[:, blk] / L                                      # (5, m) dq/ds per block
     aqp = np.abs(qp)
     with np.errstate(divide="ignore"):
-        vmax = np.min(np.where(aqp > 0, vel / aqp, np.inf), axis=1)
-        vfeed = np.where(chord[blk] > 0, f_s[blk] * L / np.where(chord[blk] > 0, chord[blk], 1.0), np.inf)
+        # min_j v_j / |q'_j| = 1 / max_j (|q'_j| / v_j)  (inf for a block no joint moves in)
+        vmax = 1.0 / _rowmax(aqp / vel[:, None])
+        ch = chord[blk]
+        vfeed = np.where(ch > 0, f_s[blk] * L / np.where(ch > 0, ch, 1.0), np.inf)
         vmax = np.minimum(vmax, vfeed)
-        alpha = np.min(np.where(aqp > 0, acc / aqp, np.inf), axis=1)
+        alpha = 1.0 / _rowmax(aqp / acc[:, None])
 
-    # junction bound at the m-1 interior vertices
-    jump = np.abs(np.diff(qp, axis=0))                        # (m-1, 5)
-    lbar = 0.5 * (L[:-1] + L[1:])
-    with np.errstate(divide="ignore"):
-        v_servo = np.where(jump > 0, acc * T / jump, np.inf)
-        v_blend = np.where(jump > 0, np.sqrt(acc * lbar[:, None] / np.where(jump > 0, jump, 1.0)), np.inf)
-    vj = np.min(np.minimum(v_servo, v_blend), axis=1)
+        # junction bound at the m-1 interior vertices; both branches decrease in
+        # |dq'_j| / a_j, so the binding joint is the one with the largest ratio
+        r = _rowmax(np.abs(np.diff(qp, axis=1)) / acc[:, None])   # (m-1,)
+        lbar = 0.5 * (L[:-1] + L[1:])
+        vj = np.minimum(T / r, np.sqrt(lbar / r))
     vj_all = np.concatenate(([np.inf], vj, [np.inf]))          # (m+1,)
 
     vb = np.minimum(np.concatenate(([np.inf], vmax)), np.concatenate((vmax, [np.inf])))
@@ -361,6 +364,14 @@ def schedule(machine, joints, tip, feed_mm_min, *, jerk: bool = False, stops=Non
         block_vmax=full(vmax, np.inf), block_accel=full(alpha, np.inf),
         block_peak_speed=full(peak, 0.0), junction_speed=junction_pose, servo_period_s=T,
         joints=q.copy())
+
+
+def _rowmax(a: np.ndarray) -> np.ndarray:
+    """Max over the 5 joint rows of a (5, M) array, as element-wise maxima of rows."""
+    out = a[0].copy()
+    for row in a[1:]:
+        np.maximum(out, row, out=out)
+    return out
 
 
 def _scatter(size: int, idx: np.ndarray, values: np.ndarray, fill: float) -> np.ndarray:

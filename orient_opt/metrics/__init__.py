@@ -9,7 +9,7 @@ cycle time from ``orient_opt.feed.schedule`` (all imported lazily).
 
 from .compute import METRIC_KEYS, compute, compute_metrics, metric_keys
 from .limits import limit_violations
-from .smoothness import divided_differences, rotary_smoothness, segment_ids
+from .smoothness import divided_differences, rotary_smoothness, rotary_smoothness_time, segment_ids
 
 __all__ = ["METRIC_KEYS", "compute", "compute_metrics", "metric_keys", "limit_violations",
-           "divided_differences", "rotary_smoothness", "segment_ids"]
+           "divided_differences", "rotary_smoothness", "rotary_smoothness_time", "segment_ids"]

@@ -8,7 +8,7 @@ import numpy as np
 
 from .._validate import as_float_array
 from .limits import limit_violations
-from .smoothness import rotary_smoothness, segment_ids
+from .smoothness import rotary_smoothness, rotary_smoothness_time, segment_ids
 
 __all__ = ["METRIC_KEYS", "compute_metrics", "compute", "metric_keys"]
 
@@ -122,7 +122,10 @@ def compute_metrics(*, machine, joints, tip, tool_axes, s, feed_mm_min, surface=
     -------
     dict
         The keys of :func:`metric_keys` for the machine's rotary letters, plus the RMS
-        companions ``{l}_velocity_rms``, ``{l}_acceleration_rms``, ``{l}_jerk_rms``.
+        companions ``{l}_velocity_rms``, ``{l}_acceleration_rms``, ``{l}_jerk_rms``, and
+        the per-time rates of :func:`rotary_smoothness_time` (``{l}_velocity_max_deg_s``,
+        ``..._rms_deg_s``, ``_deg_s2``, ``_deg_s3``) once a schedule exists (DESIGN.md
+        §8: "the same per time once a feed schedule exists").
         Plain ints / floats; ``None`` where an input needed for the metric is missing.
     """
     q = as_float_array("joints", joints, shape=(None, 5))
@@ -151,6 +154,8 @@ def compute_metrics(*, machine, joints, tip, tool_axes, s, feed_mm_min, surface=
     if schedule is None and n > 1:
         schedule = _schedule_with_breaks(machine, q, p, feed_mm_min, breaks)
     out["cycle_time_s"] = _plain(schedule.cycle_time_s) if schedule is not None else 0.0
+    if schedule is not None:
+        out.update(rotary_smoothness_time(q[:, 3:5], schedule.times, letters=letters, breaks=breaks))
 
     if collision is not None:
         for k in ("collisions", "collision_moves", "min_clearance_mm"):

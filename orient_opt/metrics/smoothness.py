@@ -17,7 +17,7 @@ import numpy as np
 from .._validate import as_float_array, positive
 from ..errors import ShapeError
 
-__all__ = ["divided_differences", "rotary_smoothness", "segment_ids"]
+__all__ = ["divided_differences", "rotary_smoothness", "rotary_smoothness_time", "segment_ids"]
 
 _ORDER_NAMES = ((1, "velocity"), (2, "acceleration"), (3, "jerk"))
 
@@ -110,13 +110,46 @@ def rotary_smoothness(rotary, s, letters=("a", "c"), breaks=None, min_ds: float 
     if len(letters) != 2:
         raise ShapeError(f"letters must name the two rotary axes; received {letters!r}")
     positive("min_ds", min_ds, allow_zero=True)
+    return _smoothness(r, sv, letters, breaks, min_ds, ("", "", ""))
+
+
+def _smoothness(r, sv, letters, breaks, min_ds, suffixes) -> dict:
     deg = np.degrees(r)
     out: dict = {}
     for col, letter in enumerate(letters):
         letter = str(letter).lower()
-        for k, name in _ORDER_NAMES:
+        for (k, name), suf in zip(_ORDER_NAMES, suffixes):
             d = np.abs(divided_differences(deg[:, col], sv, k, breaks, min_ds))
             d = d[np.isfinite(d)]
-            out[f"{letter}_{name}_max"] = float(d.max()) if d.size else None
-            out[f"{letter}_{name}_rms"] = float(np.sqrt(np.mean(d**2))) if d.size else None
+            out[f"{letter}_{name}_max{suf}"] = float(d.max()) if d.size else None
+            out[f"{letter}_{name}_rms{suf}"] = float(np.sqrt(np.mean(d**2))) if d.size else None
     return out
+
+
+def rotary_smoothness_time(rotary, times, letters=("a", "c"), breaks=None, min_dt: float = 1e-9) -> dict:
+    """The same divided-difference rates per time, over the pose times of a feed schedule.
+
+    Parameters
+    ----------
+    rotary : (N, 2) float
+        Rotary joint values (rad).
+    times : (N,) float
+        ``FeedSchedule.times`` (s), non-decreasing.
+    letters, breaks
+        As in :func:`rotary_smoothness`.
+    min_dt : float
+        Windows spanning ``<= min_dt`` s (zero-time duplicate blocks) are skipped.
+
+    Returns
+    -------
+    dict
+        ``{l}_velocity_max_deg_s``, ``{l}_acceleration_max_deg_s2``,
+        ``{l}_jerk_max_deg_s3`` and the ``_rms`` companions (e.g.
+        ``a_velocity_rms_deg_s``).  These are rates between poses (block averages), so
+        they stay below the axis limits; the in-block extremes are the schedule's.
+    """
+    r = as_float_array("rotary", rotary, shape=(None, 2))
+    tv = as_float_array("times", times, shape=(len(r),))
+    if len(tv) > 1 and np.any(np.diff(tv) < -1e-12):
+        raise ShapeError("times must be non-decreasing (FeedSchedule.times)")
+    return _smoothness(r, tv, letters, breaks, min_dt, ("_deg_s", "_deg_s2", "_deg_s3"))
