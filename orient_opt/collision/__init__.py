@@ -1,1 +1,23 @@
-"""orient_opt.collision"""
+"""orient_opt.collision — tool assembly vs part collision checking and avoidance (issue 6).
+
+- :class:`CollisionChecker` ``(part_mesh, tool, fixtures=(), clearance=, gouge_tol=)``,
+  built once per job; :meth:`~CollisionChecker.check` ``(tips, axes, distances=False)``
+  -> :class:`CollisionReport`; :meth:`~CollisionChecker.check_motion`
+  ``(machine, joints, samples=8)`` -> :class:`MotionReport`.
+- :func:`find_admissible` (lead/tilt cone search, nearest to nominal first) ->
+  admissible axes and ``AxisHalfSpace`` constraints for the optimizer;
+  :func:`avoid` (optimise -> check -> tighten loop around any ``plan_fn``).
+
+python-fcl and trimesh are imported only when a checker is built.
+"""
+
+from .avoid import (AdmissibleResult, AvoidResult, AxisHalfSpace, Unreachable, avoid,
+                    find_admissible, halfspace_class, lead_tilt_grid)
+from .checker import (CollisionChecker, CollisionReport, MotionReport, axis_quaternions,
+                      axis_rotations)
+from .field import DistanceField, build_field
+
+__all__ = ["CollisionChecker", "CollisionReport", "MotionReport", "find_admissible", "avoid",
+           "AxisHalfSpace", "AdmissibleResult", "AvoidResult", "Unreachable", "lead_tilt_grid",
+           "halfspace_class", "axis_rotations", "axis_quaternions", "DistanceField",
+           "build_field"]

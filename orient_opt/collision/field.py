@@ -20,7 +20,11 @@ Construction (written here because no library offers a *conservative* bound):
    each of its vertices, so ``d_surf(p) >= d_samples(p) - delta`` (triangle
    inequality).  ``d_samples`` comes from a ``scipy.spatial.cKDTree``.
 2. Grid nodes ``x_g`` (spacing ``h``, padded two cells beyond the mesh AABB) store
-   ``L_g = max(d_samples(x_g) - delta, 0)``.  For any point ``p`` with nearest node
+   ``L_g = max(d_samples(x_g) - delta, 0)`` for nodes within four cells of a sample
+   (k-d tree), and ``max(EDT_g - delta - h sqrt(3)/2, 0)`` elsewhere, where ``EDT_g``
+   is the ``scipy.ndimage.distance_transform_edt`` distance to the nearest node that
+   is the rounding of some sample (each surface point is within
+   ``delta + h sqrt(3)/2`` of such a node).  For any point ``p`` with nearest node
    ``g``: ``d_surf(p) >= L_g - |p - x_g|`` (1-Lipschitz).  Points outside the grid use
    the distance to the mesh AABB (the mesh lies inside its AABB).
 3. Side labels: nodes with ``L_g > h / 2`` are "far"; a grid edge between two far
@@ -158,9 +162,19 @@ def build_field(mesh, *, cell: float | None = None, max_nodes: int = 300_000,
     tree = cKDTree(v)
 
     axes = [origin[k] + h * np.arange(shape[k]) for k in range(3)]
-    nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    d, _ = tree.query(nodes, workers=1)
-    lower = np.maximum(d - delta, 0.0).reshape(tuple(shape))
+    # far nodes: Euclidean distance transform to the nodes nearest to a sample
+    # (|surface point - its marked node| <= delta + h sqrt(3)/2); near nodes
+    # (within 4 cells): exact k-d tree distance to the samples minus delta.
+    marked = np.zeros(tuple(shape), dtype=bool)
+    mi = np.clip(np.rint((v - origin) / h).astype(np.int64), 0, shape - 1)
+    marked[mi[:, 0], mi[:, 1], mi[:, 2]] = True
+    edt = ndi.distance_transform_edt(~marked) * h
+    lower = np.maximum(edt - (delta + 0.5 * np.sqrt(3.0) * h), 0.0)
+    near = np.flatnonzero(edt.ravel() <= 4.0 * h)
+    ii = np.stack(np.unravel_index(near, tuple(shape)), axis=1)
+    d, _ = tree.query(origin + ii * h, distance_upper_bound=6.0 * h, workers=1)
+    lower.ravel()[near] = np.maximum(lower.ravel()[near], np.where(np.isfinite(d), d - delta, 0.0))
+    nodes = None
 
     far = lower > 0.5 * h
     labels, nlab = ndi.label(far)
@@ -174,7 +188,7 @@ def build_field(mesh, *, cell: float | None = None, max_nodes: int = 300_000,
         first = order[np.searchsorted(sorted_lab, np.arange(1, nlab + 1))]
         lab_side = np.ones(nlab + 1, dtype=np.int8)
         if solid:
-            reps = nodes[first]
+            reps = origin + np.stack(np.unravel_index(first, tuple(shape)), axis=1) * h
             inside = np.asarray(mesh.contains(reps), dtype=bool)
             lab_side[1:] = np.where(inside, -1, 1)
         lab_side[0] = 0

@@ -1,0 +1,418 @@
+"""Collision avoidance: admissible orientations and the optimise -> check -> tighten loop.
+
+:func:`find_admissible` searches, for each colliding pose, a lead/tilt grid inside the
+orientation cone around the nominal axis, nearest to the nominal first, and returns
+the first clean axis ``a*`` together with a linear constraint on the tool axis for
+the optimizer (:class:`orient_opt.optimize.AxisHalfSpace`: ``normal . axis >= offset``):
+
+``mode="escape"``
+    ``normal`` = the unit tangent at the nominal ``a0`` pointing to ``a*``
+    (``a* - (a*.a0) a0``, normalised), ``offset = normal . a*``: the axis must lean
+    at least as far as ``a*`` in the direction that cleared the collision.  Loose (it
+    leaves the optimizer freedom to smooth) but not guaranteed clean.
+``mode="cap"``
+    ``normal = a*``, ``offset = cos(beta)``: the axis stays in a cap of radius
+    ``beta`` around ``a*`` whose rim (8 samples) and centre were checked clean
+    (``beta`` = half the grid step, halved until the rim is clean, down to 1e-3°).
+
+:func:`avoid` iterates: call ``plan_fn(halfspaces) -> axes`` (any optimizer), check,
+add an escape constraint for each newly colliding pose and tighten a pose that
+collides again to a cap (then to a smaller cap), until the plan is clean, a pose
+is proven unreachable (no grid orientation in the cone clears it; the report names
+the pose, the components that block it and how often), or ``max_iter`` is reached.
+
+Lead and tilt: with feed direction ``f`` (projected normal to ``a0``) and side
+``s = a0 x f``, the grid axis for lead ``l`` and tilt ``t`` is
+``normalize(a0 + tan(l) f + tan(t) s)``; the grid keeps ``|(l, t)| <= cone``.  With no
+feed direction an arbitrary orthonormal frame around ``a0`` is used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._validate import as_float_array, positive
+from ..errors import ShapeError
+
+__all__ = ["AxisHalfSpace", "Unreachable", "AdmissibleResult", "AvoidResult",
+           "lead_tilt_grid", "find_admissible", "avoid", "halfspace_class"]
+
+
+@dataclass(frozen=True)
+class _LocalAxisHalfSpace:
+    """``normal . axis(pose) >= offset`` (used only if orient_opt.optimize lacks it)."""
+
+    pose: int
+    normal: np.ndarray
+    offset: float
+
+
+def halfspace_class():
+    """The optimizer's ``AxisHalfSpace`` class (fallback: a local twin, same fields)."""
+    try:
+        from ..optimize import AxisHalfSpace as cls  # type: ignore[attr-defined]
+    except ImportError:
+        try:
+            from ..optimize.problem import AxisHalfSpace as cls  # type: ignore
+        except ImportError:
+            cls = _LocalAxisHalfSpace
+    return cls
+
+
+def AxisHalfSpace(pose: int, normal, offset: float):  # noqa: N802 - constructor alias
+    """Build an ``AxisHalfSpace(pose, normal (3,), offset)`` of the optimizer."""
+    return halfspace_class()(pose=int(pose), normal=np.asarray(normal, dtype=np.float64),
+                             offset=float(offset))
+
+
+@dataclass(frozen=True)
+class Unreachable:
+    """A pose that no orientation in the cone clears.
+
+    Attributes
+    ----------
+    pose : int
+    components : tuple of str
+        Components in collision at every candidate orientation (or, if none is
+        common to all, the ones colliding most often).
+    reason : str
+        Human-readable explanation.
+    """
+
+    pose: int
+    components: tuple
+    reason: str
+
+
+@dataclass(frozen=True, eq=False)
+class AdmissibleResult:
+    """Result of :func:`find_admissible`.
+
+    Attributes
+    ----------
+    poses : (M,) int
+        Poses searched.
+    axes : (M, 3) float
+        First clean axis per pose (NaN if unreachable).
+    tips : (M, 3) float
+        Tip for that axis (pivot rule).
+    deviation_deg : (M,) float
+        Angle between the admissible axis and the nominal one.
+    lead_tilt_deg : (M, 2) float
+        Lead and tilt of the admissible axis.
+    halfspaces : list of AxisHalfSpace
+    unreachable : list of Unreachable
+    """
+
+    poses: np.ndarray
+    axes: np.ndarray
+    tips: np.ndarray
+    deviation_deg: np.ndarray
+    lead_tilt_deg: np.ndarray
+    halfspaces: list
+    unreachable: list
+
+
+@dataclass(frozen=True, eq=False)
+class AvoidResult:
+    """Result of :func:`avoid`.
+
+    Attributes
+    ----------
+    status : str
+        ``"ok"`` or ``"infeasible"``.
+    reasons : list of str
+    axes, tips : (N, 3) float
+        Last plan.
+    halfspaces : list of AxisHalfSpace
+        Constraints of the last optimisation.
+    iterations : int
+        Optimiser calls.
+    unreachable : list of Unreachable
+    history : list of dict
+        Per iteration: ``{"iteration", "colliding_poses", "counts"}``.
+    report : CollisionReport
+        Check of the last plan.
+    """
+
+    status: str
+    reasons: list
+    axes: np.ndarray
+    tips: np.ndarray
+    halfspaces: list
+    iterations: int
+    unreachable: list
+    history: list = field(default_factory=list)
+    report: object = None
+
+
+def _frames(a0: np.ndarray, feed: np.ndarray | None):
+    """Orthonormal (f, s) around each ``a0 (M, 3)``; ``f`` from ``feed`` when given."""
+    if feed is None:
+        ref = np.where(np.abs(a0[:, [0]]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    else:
+        ref = feed
+    f = ref - np.einsum("ij,ij->i", ref, a0)[:, None] * a0
+    fn = np.linalg.norm(f, axis=1)
+    bad = fn < 1e-9
+    if bad.any():  # feed parallel to the axis: arbitrary frame
+        alt = np.where(np.abs(a0[bad][:, [0]]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])
+        f[bad] = alt - np.einsum("ij,ij->i", alt, a0[bad])[:, None] * a0[bad]
+        fn[bad] = np.linalg.norm(f[bad], axis=1)
+    f /= fn[:, None]
+    s = np.cross(a0, f)
+    return f, s
+
+
+def lead_tilt_grid(cone_deg: float, steps: int) -> np.ndarray:
+    """Lead/tilt pairs (rad) inside the cone, sorted by deviation from the nominal.
+
+    Parameters
+    ----------
+    cone_deg : float
+        Half-angle of the orientation cone.
+    steps : int
+        Grid points per half axis (the step is ``cone_deg / steps``).
+
+    Returns
+    -------
+    (C, 2) float
+        ``(lead, tilt)``; row 0 is ``(0, 0)``.  Sorted by the deviation angle
+        ``atan(hypot(tan l, tan t))``, ties by polar angle (deterministic).
+    """
+    c = np.radians(cone_deg)
+    g = np.linspace(-c, c, 2 * steps + 1)
+    L, T = np.meshgrid(g, g, indexing="ij")
+    L, T = L.ravel(), T.ravel()
+    dev = np.arctan(np.hypot(np.tan(L), np.tan(T)))
+    keep = dev <= c + 1e-12
+    L, T, dev = L[keep], T[keep], dev[keep]
+    order = np.lexsort((np.arctan2(T, L), np.round(dev, 12)))
+    return np.stack([L[order], T[order]], axis=1)
+
+
+def _grid_axes(a0, f, s, lt):
+    """Candidate axes ``(M, C, 3)`` for lead/tilt pairs ``lt (C, 2)``."""
+    v = (a0[:, None, :] + np.tan(lt[None, :, 0, None]) * f[:, None, :]
+         + np.tan(lt[None, :, 1, None]) * s[:, None, :])
+    return v / np.linalg.norm(v, axis=2, keepdims=True)
+
+
+def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=None,
+                    pivot_z: float | None = None, feed_dirs=None, cone_deg: float = 10.0,
+                    steps: int = 8, mode: str = "escape", components=None,
+                    modes=None) -> AdmissibleResult:
+    """Search admissible orientations for the colliding poses.
+
+    Parameters
+    ----------
+    checker : CollisionChecker
+    tips, axes : (N, 3) float
+        Current plan.
+    poses : sequence of int, optional
+        Poses to search; default the poses in collision in the current plan.
+    nominal : (N, 3) float, optional
+        Centre of the cone (default ``axes``).
+    pivots : (N, 3) float, optional
+        Points kept fixed when the axis turns (ball centres); default
+        ``tips + pivot_z * axes`` with ``pivot_z`` = the ball radius (0 for other
+        cutters: the tip is kept).
+    feed_dirs : (N, 3) float, optional
+        Feed directions defining lead (along ``f``) and tilt (along ``a0 x f``).
+    cone_deg : float
+        Half-angle of the search cone (use the optimizer's max deviation).
+    steps : int
+        Grid points per half axis.
+    mode : {"escape", "cap"}
+        Constraint type (module docstring); ``modes`` (per searched pose) overrides.
+    components : sequence of str, optional
+        Components to check.
+
+    Returns
+    -------
+    AdmissibleResult
+    """
+    tips = as_float_array("tips", tips, shape=(None, 3))
+    axes = as_float_array("axes", axes, shape=(None, 3))
+    if len(tips) != len(axes):
+        raise ShapeError(f"tips and axes must have the same length; received {len(tips)} and {len(axes)}")
+    positive("cone_deg", cone_deg)
+    if mode not in ("escape", "cap"):
+        raise ShapeError(f"mode must be 'escape' or 'cap'; received {mode!r}")
+    N = len(tips)
+    h = checker.ball_radius if pivot_z is None else float(pivot_z)
+    nominal = axes if nominal is None else as_float_array("nominal", nominal, shape=(N, 3))
+    nominal = nominal / np.linalg.norm(nominal, axis=1, keepdims=True)
+    pivots = (tips + h * axes) if pivots is None else as_float_array("pivots", pivots, shape=(N, 3))
+    if poses is None:
+        poses = checker.check(tips, axes, components=components).colliding_poses
+    poses = np.asarray(poses, dtype=np.int64).reshape(-1)
+    M = len(poses)
+    empty = AdmissibleResult(poses, np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0),
+                             np.zeros((0, 2)), [], [])
+    if M == 0:
+        return empty
+    lt = lead_tilt_grid(cone_deg, steps)
+    C = len(lt)
+    a0 = nominal[poses]
+    fd = None if feed_dirs is None else as_float_array("feed_dirs", feed_dirs, shape=(N, 3))[poses]
+    f, s = _frames(a0, fd)
+    cand = _grid_axes(a0, f, s, lt)                                   # (M, C, 3)
+    ctips = pivots[poses][:, None, :] - h * cand
+    rep = checker.check(ctips.reshape(-1, 3), cand.reshape(-1, 3), components=components)
+    col = rep.in_collision.reshape(M, C, -1)
+    bad = col.any(axis=2)
+    ok_any = ~bad.all(axis=1)
+    first = np.argmax(~bad, axis=1)
+    out_axes = np.full((M, 3), np.nan)
+    out_tips = np.full((M, 3), np.nan)
+    dev = np.full(M, np.nan)
+    ltd = np.full((M, 2), np.nan)
+    idx = np.flatnonzero(ok_any)
+    out_axes[idx] = cand[idx, first[idx]]
+    out_tips[idx] = ctips[idx, first[idx]]
+    dev[idx] = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", out_axes[idx], a0[idx]), -1, 1)))
+    ltd[idx] = np.degrees(lt[first[idx]])
+
+    HS = halfspace_class()
+    halfspaces, unreachable = [], []
+    step = np.radians(cone_deg) / steps
+    cap_rows = []
+    for m in range(M):
+        pose = int(poses[m])
+        if not ok_any[m]:
+            frac = col[m].mean(axis=0)
+            names = tuple(c for c, fr in zip(rep.components, frac) if fr >= 1.0)
+            if not names:
+                names = tuple(c for c, fr in sorted(zip(rep.components, frac), key=lambda x: -x[1])
+                              if fr > 0)[:2]
+            detail = ", ".join(f"{c} in {int(round(fr * C))}/{C}"
+                               for c, fr in zip(rep.components, frac) if fr > 0)
+            unreachable.append(Unreachable(
+                pose, names,
+                f"pose {pose}: none of the {C} lead/tilt orientations within {cone_deg:g} deg "
+                f"of the nominal axis (grid step {np.degrees(step):.3g} deg) is collision-free; "
+                f"colliding: {detail}"))
+            continue
+        pm = mode if modes is None else modes[m]
+        a_star = out_axes[m]
+        if pm == "escape" and dev[m] > 1e-9:
+            n = a_star - np.dot(a_star, a0[m]) * a0[m]
+            n /= np.linalg.norm(n)
+            halfspaces.append(HS(pose=pose, normal=n, offset=float(np.dot(n, a_star))))
+        else:
+            cap_rows.append(m)
+    # caps: verify a clean rim around a*, shrinking beta until it is
+    if cap_rows:
+        rows = np.array(cap_rows)
+        beta = np.full(len(rows), 0.5 * step)
+        done = np.zeros(len(rows), dtype=bool)
+        ang = 2 * np.pi * np.arange(8) / 8
+        for _ in range(12):
+            todo = np.flatnonzero(~done)
+            if not len(todo):
+                break
+            r = rows[todo]
+            fa, sa = _frames(out_axes[r], None)
+            ring = (np.cos(beta[todo])[:, None, None] * out_axes[r][:, None, :]
+                    + np.sin(beta[todo])[:, None, None]
+                    * (np.cos(ang)[None, :, None] * fa[:, None, :]
+                       + np.sin(ang)[None, :, None] * sa[:, None, :]))
+            rt = pivots[poses[r]][:, None, :] - h * ring
+            rr = checker.check(rt.reshape(-1, 3), ring.reshape(-1, 3), components=components)
+            clean = ~rr.pose_in_collision.reshape(len(r), 8).any(axis=1)
+            done[todo[clean]] = True
+            beta[todo[~clean]] *= 0.5
+            beta = np.maximum(beta, np.radians(1e-3))
+        for j, m in enumerate(rows):
+            halfspaces.append(HS(pose=int(poses[m]), normal=out_axes[m].copy(),
+                                 offset=float(np.cos(beta[j]))))
+    halfspaces.sort(key=lambda hs: hs.pose)
+    return AdmissibleResult(poses, out_axes, out_tips, dev, ltd, halfspaces, unreachable)
+
+
+def avoid(plan_fn, checker, nominal_axes, *, tips=None, pivots=None, pivot_z=None,
+          feed_dirs=None, cone_deg: float = 10.0, steps: int = 8, max_iter: int = 6,
+          components=None) -> AvoidResult:
+    """Optimise -> check -> tighten until the plan is clean or provably infeasible.
+
+    Parameters
+    ----------
+    plan_fn : callable
+        ``plan_fn(halfspaces: list[AxisHalfSpace]) -> axes (N, 3)`` or
+        ``-> (tips (N, 3), axes (N, 3))``; e.g. a closure around
+        ``orient_opt.optimize.smooth``.
+    checker : CollisionChecker
+    nominal_axes : (N, 3) float
+        Centre of the orientation cone (the optimizer's nominal axes).
+    tips : (N, 3) float, optional
+        Nominal tips; with ``pivot_z`` define the pivots (default pivot rule of
+        :func:`find_admissible`).
+    pivots : (N, 3) float, optional
+        Fixed points (ball centres); tips of a plan are ``pivots - pivot_z * axes``
+        when ``plan_fn`` returns axes only.
+    cone_deg, steps, feed_dirs, components
+        As in :func:`find_admissible`.
+    max_iter : int
+        Maximum tightening rounds (``plan_fn`` is called at most ``max_iter + 1`` times).
+
+    Returns
+    -------
+    AvoidResult
+    """
+    nominal_axes = as_float_array("nominal_axes", nominal_axes, shape=(None, 3))
+    N = len(nominal_axes)
+    h = checker.ball_radius if pivot_z is None else float(pivot_z)
+    if pivots is None:
+        if tips is None:
+            raise ShapeError("avoid needs tips (N, 3) or pivots (N, 3); received neither")
+        tips = as_float_array("tips", tips, shape=(N, 3))
+        pivots = tips + h * nominal_axes
+    pivots = as_float_array("pivots", pivots, shape=(N, 3))
+
+    constraints: dict[int, object] = {}
+    level: dict[int, int] = {}
+    history = []
+    rep = None
+    cur_tips = cur_axes = None
+    it = 0
+    for it in range(max_iter + 1):
+        hs = [constraints[k] for k in sorted(constraints)]
+        out = plan_fn(hs)
+        if isinstance(out, tuple):
+            cur_tips, cur_axes = (np.asarray(o, dtype=np.float64) for o in out)
+        else:
+            cur_axes = np.asarray(out, dtype=np.float64)
+            cur_tips = pivots - h * cur_axes
+        cur_axes = as_float_array("plan_fn axes", cur_axes, shape=(N, 3))
+        cur_axes = cur_axes / np.linalg.norm(cur_axes, axis=1, keepdims=True)
+        rep = checker.check(cur_tips, cur_axes, components=components)
+        bad = rep.colliding_poses
+        history.append({"iteration": it, "colliding_poses": bad.tolist(), "counts": rep.counts()})
+        if not len(bad):
+            return AvoidResult("ok", [], cur_axes, cur_tips, hs, it + 1, [], history, rep)
+        if it == max_iter:
+            break
+        modes = ["cap" if level.get(int(p), 0) >= 1 else "escape" for p in bad]
+        adm = find_admissible(checker, cur_tips, cur_axes, poses=bad, nominal=nominal_axes,
+                              pivots=pivots, pivot_z=h, feed_dirs=feed_dirs, cone_deg=cone_deg,
+                              steps=steps, components=components, modes=modes)
+        if adm.unreachable:
+            reasons = [u.reason for u in adm.unreachable]
+            return AvoidResult("infeasible", reasons, cur_axes, cur_tips, hs, it + 1,
+                               adm.unreachable, history, rep)
+        for hsp in adm.halfspaces:
+            p = int(hsp.pose)
+            lv = level.get(p, 0)
+            if lv >= 2:  # already capped and still colliding: shrink the cap
+                old = constraints[p]
+                beta = np.arccos(np.clip(old.offset, -1, 1)) * 0.5 ** (lv - 1)
+                hsp = type(hsp)(pose=p, normal=hsp.normal, offset=float(np.cos(beta)))
+            constraints[p] = hsp
+            level[p] = lv + 1
+    reasons = [f"still {len(rep.colliding_poses)} colliding poses after {max_iter} tightening "
+               f"rounds: {rep.colliding_poses[:10].tolist()}"]
+    return AvoidResult("infeasible", reasons, cur_axes, cur_tips,
+                       [constraints[k] for k in sorted(constraints)], it + 1, [], history, rep)

@@ -1,0 +1,214 @@
+"""Collision checker tests with answers known by construction (issue 6)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+trimesh = pytest.importorskip("trimesh")
+pytest.importorskip("fcl")
+
+from orient_opt.collision import CollisionChecker, axis_rotations  # noqa: E402
+from orient_opt.errors import MeshError, ShapeError, ToolAxisError  # noqa: E402
+from orient_opt.tools import BallEnd, FlatEnd, HolderSegment, ToolAssembly  # noqa: E402
+
+CLEAR = 1.0
+GOUGE = 0.05
+
+
+def flat_tool():
+    # cutter r3 z 0..12, shank r3 z 12..30, holder r10 z 30..60, spindle r30 z 60..100
+    return ToolAssembly(cutter=FlatEnd(radius=3, flute_length=12, overall_length=50),
+                        shank_diameter=6,
+                        holder=(HolderSegment(length=30, bottom_diameter=20, top_diameter=20),),
+                        gauge_length=60,
+                        spindle_nose=HolderSegment(length=40, bottom_diameter=60, top_diameter=60))
+
+
+def box(lo, hi):
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    m = trimesh.creation.box(extents=hi - lo)
+    m.apply_translation((lo + hi) / 2)
+    return m
+
+
+@pytest.fixture(scope="module")
+def plane_checker():
+    # a slab whose top face is the plane z = 0
+    return CollisionChecker(box((-150, -150, -20), (150, 150, 0)), flat_tool(),
+                            clearance=CLEAR, gouge_tol=GOUGE)
+
+
+def vertical(tips):
+    tips = np.atleast_2d(np.asarray(tips, float))
+    return tips, np.tile([0.0, 0.0, 1.0], (len(tips), 1))
+
+
+# ------------------------------------------------------------------ plane heights
+@pytest.mark.parametrize("d", [0.25, 1.0, 7.5])
+def test_cylinder_over_plane_clears_by_exactly_d(plane_checker, d):
+    rep = plane_checker.check(*vertical([[3.0, -2.0, d]]), distances=True)
+    assert not rep.in_collision.any()
+    k = rep.column
+    np.testing.assert_allclose(rep.clearance[0, k("cutter")], d, atol=1e-6)
+    np.testing.assert_allclose(rep.clearance[0, k("shank")], d + 12.0, atol=1e-6)
+    np.testing.assert_allclose(rep.clearance[0, k("holder")], d + 30.0, atol=1e-6)
+    np.testing.assert_allclose(rep.clearance[0, k("spindle")], d + 60.0, atol=1e-6)
+
+
+def test_cutter_touching_plane_is_not_a_collision(plane_checker):
+    rep = plane_checker.check(*vertical([[0.0, 0.0, 0.0]]))
+    assert not rep.in_collision.any()
+
+
+def test_cutter_below_plane_beyond_gouge_tol_collides(plane_checker):
+    rep = plane_checker.check(*vertical([[0.0, 0.0, -(GOUGE + 0.02)], [0.0, 0.0, -(GOUGE - 0.02)]]))
+    c = rep.column("cutter")
+    assert rep.in_collision[:, c].tolist() == [True, False]
+    np.testing.assert_allclose(rep.penetration[0, c], 0.02, atol=1e-6)
+    assert np.isfinite(rep.contact_points[0, c]).all()
+    assert abs(rep.contact_points[0, c, 2]) < 0.1
+
+
+def test_tool_lying_on_plane_holder_inside_clearance_collides(plane_checker):
+    # axis along +X, tip at height z: holder radius 10 -> holder clearance z - 10
+    z = np.array([10.5, 11.5])
+    tips = np.c_[np.zeros(2), np.zeros(2), z]
+    axes = np.tile([1.0, 0.0, 0.0], (2, 1))
+    rep = plane_checker.check(tips, axes, distances=True)
+    h = rep.column("holder")
+    assert rep.in_collision[:, h].tolist() == [True, False]
+    np.testing.assert_allclose(rep.clearance[1, h], 1.5, atol=1e-6)
+
+
+# ------------------------------------------------------------------ holder vs wall
+@pytest.fixture(scope="module")
+def pocket_checker():
+    floor = box((-60, -60, -10), (60, 60, 0))
+    wall = box((20, -60, 0), (30, 60, 40))    # inner face x = 20, top z = 40
+    return CollisionChecker(floor, flat_tool(), fixtures=(wall,), clearance=CLEAR,
+                            gouge_tol=GOUGE)
+
+
+def test_holder_hits_wall_beside_pocket(pocket_checker):
+    # holder radius 10 (+1 clearance) reaches x_t + 11; wall at x = 20
+    rep = pocket_checker.check(*vertical([[9.5, 0.0, 0.0], [8.5, 0.0, 0.0]]), distances=True)
+    h = rep.column("holder")
+    assert rep.in_collision[:, h].tolist() == [True, False]
+    assert not rep.in_collision[:, rep.column("cutter")].any()
+    assert not rep.in_collision[:, rep.column("shank")].any()
+    np.testing.assert_allclose(rep.clearance[1, h], 20.0 - 18.5, atol=1e-6)
+    np.testing.assert_allclose(rep.clearance[1, rep.column("shank")], 20.0 - 11.5, atol=1e-6)
+
+
+def test_counts_and_colliding_poses(pocket_checker):
+    rep = pocket_checker.check(*vertical([[9.5, 0, 0], [8.5, 0, 0], [0, 0, -1.0]]))
+    assert rep.colliding_poses.tolist() == [0, 2]
+    assert rep.counts() == {"cutter": 1, "shank": 0, "holder": 1, "spindle": 0}
+
+
+# ------------------------------------------------------------------ containment
+@pytest.fixture(scope="module")
+def big_block():
+    return box((-200, -200, -400), (200, 200, 0))
+
+
+@pytest.mark.parametrize("field_nodes", [300_000, 0])
+def test_tool_wholly_inside_part_is_contained(big_block, field_nodes):
+    ch = CollisionChecker(big_block, flat_tool(), clearance=CLEAR, gouge_tol=GOUGE,
+                          field_nodes=field_nodes)
+    rep = ch.check(*vertical([[0.0, 0.0, -250.0], [0.0, 0.0, 10.0]]))
+    assert rep.in_collision[0].all() and rep.contained[0].all()
+    assert not rep.in_collision[1].any()
+    # penetration of a contained body: its axis point lies >= 100 mm deep
+    assert (rep.penetration[0] > 100.0).all()
+
+
+def test_open_surface_has_no_containment():
+    sheet = trimesh.creation.box(extents=(100, 100, 1)).slice_plane([0, 0, 0], [0, 0, 1])
+    assert not sheet.is_watertight
+    ch = CollisionChecker(sheet, flat_tool(), clearance=CLEAR, gouge_tol=GOUGE)
+    assert not ch.solid
+    rep = ch.check(*vertical([[0.0, 0.0, 0.5 + 1e-3], [0.0, 0.0, -5.0]]))
+    assert rep.in_collision[:, 0].tolist() == [False, True]
+
+
+# ------------------------------------------------------------------ pruning oracle
+def test_pruned_checker_agrees_with_unpruned_fcl_loop():
+    rng = np.random.default_rng(7)
+    part = trimesh.creation.icosphere(subdivisions=3, radius=40.0)
+    tool = ToolAssembly(cutter=BallEnd(radius=3, flute_length=12, overall_length=50),
+                        shank_diameter=6,
+                        holder=(HolderSegment(length=30, bottom_diameter=20, top_diameter=30),),
+                        gauge_length=60)
+    fast = CollisionChecker(part, tool, clearance=2.0, gouge_tol=0.02)
+    slow = CollisionChecker(part, tool, clearance=2.0, gouge_tol=0.02, field_nodes=0)
+    n = 400
+    dirs = rng.normal(size=(n, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    tips = dirs * rng.uniform(0.0, 90.0, (n, 1))
+    axes = rng.normal(size=(n, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    a, b = fast.check(tips, axes), slow.check(tips, axes)
+    assert a.pruned > 0 and b.pruned == 0
+    np.testing.assert_array_equal(a.in_collision, b.in_collision)
+    np.testing.assert_array_equal(a.contained, b.contained)
+    assert 0 < a.pose_in_collision.sum() < n
+
+
+def test_distances_with_pruning_equal_plain_fcl_distance():
+    part = trimesh.creation.icosphere(subdivisions=3, radius=40.0)
+    fast = CollisionChecker(part, flat_tool(), clearance=1.0, gouge_tol=0.02)
+    slow = CollisionChecker(part, flat_tool(), clearance=1.0, gouge_tol=0.02, field_nodes=0)
+    rng = np.random.default_rng(3)
+    dirs = rng.normal(size=(30, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    tips, axes = dirs * 45.0, dirs
+    a, b = fast.check(tips, axes, distances=True), slow.check(tips, axes, distances=True)
+    np.testing.assert_allclose(a.clearance, b.clearance, atol=1e-9)
+    np.testing.assert_allclose(a.clearance[:, 0], 5.0, atol=0.3)  # polygonal sphere
+
+
+# ------------------------------------------------------------------ motion
+def test_colliding_move_between_two_clean_poses():
+    from orient_opt.kinematics import load_machine
+
+    floor = box((-60, -60, -10), (60, 60, 0))
+    fin = box((-2, -60, 0), (2, 60, 20))
+    ch = CollisionChecker(floor, flat_tool(), fixtures=(fin,), clearance=CLEAR, gouge_tol=GOUGE)
+    m = load_machine("xyzac-trt")
+    tips = np.array([[-30.0, 0.0, 5.0], [30.0, 0.0, 5.0], [30.0, 10.0, 5.0]])
+    assert not ch.check(*vertical(tips)).in_collision.any()
+    joints = m.joints_from_rotary(tips, np.zeros((3, 2)))
+    mot = ch.check_motion(m, joints, samples=8)
+    assert mot.colliding_moves.tolist() == [0]
+    assert mot.move_in_collision[0, mot.components.index("cutter")]
+    assert 0.0 < mot.first_t[0] < 1.0 and np.isnan(mot.first_t[1])
+
+
+# ------------------------------------------------------------------ helpers / errors
+def test_axis_rotations_map_z_to_axis():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(50, 3))
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    a[0] = [0, 0, -1.0]
+    R = axis_rotations(a)
+    np.testing.assert_allclose(R[:, :, 2], a, atol=1e-12)
+    np.testing.assert_allclose(np.einsum("nij,nik->njk", R, R), np.broadcast_to(np.eye(3), R.shape),
+                               atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12)
+
+
+def test_non_unit_axis_is_rejected(plane_checker):
+    with pytest.raises(ToolAxisError, match="axes must be unit"):
+        plane_checker.check([[0, 0, 1.0]], [[0, 0, 2.0]])
+
+
+def test_mismatched_lengths_rejected(plane_checker):
+    with pytest.raises(ShapeError, match="same length"):
+        plane_checker.check(np.zeros((2, 3)), [[0, 0, 1.0]])
+
+
+def test_part_must_be_a_trimesh():
+    with pytest.raises(MeshError, match="part_mesh must be a trimesh.Trimesh"):
+        CollisionChecker(np.zeros((3, 3)), flat_tool())
