@@ -269,3 +269,12 @@ def test_preset_machine_schedules_when_kinematics_available():
     sc = schedule(m, q, q[:, :3], 1e9)
     assert sc.cycle_time_s == pytest.approx(trapezoid_time(50.0, m.velocity[0], m.acceleration[0]),
                                             rel=1e-12)
+
+
+def test_evaluate_passes_through_every_pose_at_its_time():
+    rng = np.random.default_rng(7)
+    q, tip = random_path(rng, 50)
+    sc = schedule(sim_machine(), q, tip, 900.0)
+    qt, st, _ = sc.evaluate(sc.times)
+    np.testing.assert_allclose(qt, q, atol=1e-9)
+    np.testing.assert_allclose(st, sc.s, atol=1e-9)

@@ -36,14 +36,18 @@ spent in the two adjacent half blocks (``Lbar_k = (L_{k-1} + L_k) / 2``), and re
     v <= a_j T / |dq'_kj|            (coarse blocks: the corner is taken in one servo
                                       period, a "classic jerk" / velocity-jump limit)
     v² <= a_j Lbar_k / |dq'_kj|      (blocks shorter than a servo period: the discrete
-                                      form of the curvature term |q''| v² <= a_j, so a
-                                      densely sampled smooth path converges to TOPP)
+                                      form of the curvature term |q''| v² <= a_j)
 
 The velocity change at a junction and the tangential acceleration inside the blocks
-are budgeted separately (not summed), as in classic look-ahead; a finite difference
-whose stencil straddles a junction can therefore see up to ``a_j + jump_j / h``.  Inside
-blocks every limit holds exactly.  Jerk limits are not modelled (acceleration-limited
-trapezoids only).
+are budgeted separately (not summed), as in classic look-ahead.  So on a densely
+sampled smooth path the schedule matches TOPP (``|q' s'' + q'' s'²| <= a``) where only
+one of the two terms is active; where both are, the models differ (measured: within
+1 % of toppra on velocity-limited curves, about 4 % slower on a curvature-limited one,
+see ``tests/test_feed.py``).  A finite difference whose stencil straddles a junction
+can see up to ``a_j + jump_j / h``; inside blocks every limit holds exactly.  With the
+default 1 ms servo period a coarse polyline is much slower than the smooth curve
+through it (its corners are real corners); this is deliberate (path-exact, no corner
+blending).  Jerk limits are not modelled (acceleration-limited trapezoids only).
 
 Vectorisation of the passes
 ---------------------------
