@@ -1,0 +1,225 @@
+"""Vectorised geometry kernels shared by the pass generator and the measurements.
+
+A *pass* is an iso-parametric curve.  With ``direction == "u"`` a pass runs along
+``u`` at fixed ``v``: the along parameter is ``t = u`` and the cross parameter
+``w = v``; with ``direction == "v"`` the roles swap.  Everything here works on flat
+1-d arrays of ``(t, w)`` and returns arrays (no Python loops over points).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_DIRS = ("u", "v")
+
+
+def to_uv(direction: str, t, w) -> np.ndarray:
+    """Stack along/cross parameters into ``(n, 2)`` ``(u, v)`` rows."""
+    t, w = np.broadcast_arrays(np.asarray(t, float), np.asarray(w, float))
+    return np.stack([t, w], -1) if direction == "u" else np.stack([w, t], -1)
+
+
+def clip_domain(surface, uv: np.ndarray) -> np.ndarray:
+    (u0, u1), (v0, v1) = surface.domain
+    out = np.array(uv, float, copy=True)
+    out[..., 0] = np.clip(out[..., 0], u0, u1)
+    out[..., 1] = np.clip(out[..., 1], v0, v1)
+    return out
+
+
+def evaluate_uv(surface, uv: np.ndarray) -> np.ndarray:
+    """Surface points at ``uv (..., 2)`` -> ``(..., 3)``."""
+    uv = clip_domain(surface, uv)
+    return surface.evaluate(uv[..., 0], uv[..., 1])
+
+
+def pass_frame(surface, direction: str, t, w):
+    """Point, derivatives and differential quantities of passes at ``(t, w)``.
+
+    Returns a dict of arrays (n = number of samples):
+    ``P (n,3)`` point; ``Ct``, ``Cw`` (n,3) first derivatives along / across;
+    ``Ctt``, ``Ctw``, ``Cww`` second derivatives; ``n (n,3)`` unit normal
+    ``Su x Sv / |Su x Sv|`` (NaN where degenerate); ``speed (n,)`` ``|Ct|``;
+    ``kappa (n,)`` curvature of the pass curve ``|Ct x Ctt| / |Ct|^3``;
+    ``T (n,3)`` unit tangent; ``m (n,3)`` unit cross direction ``n x T``;
+    ``cross_rate (n,)`` ``|Cw . m|`` (distance across per unit of ``w``);
+    ``kappa_cross (n,)`` normal curvature along ``m`` with the sign "convex as seen
+    from the tool side (+n) is positive".
+    """
+    uv = clip_domain(surface, to_uv(direction, t, w))
+    d = surface.derivatives(uv[:, 0], uv[:, 1], order=2)
+    P = d[:, 0, 0]
+    Su, Sv = d[:, 1, 0], d[:, 0, 1]
+    Suu, Suv, Svv = d[:, 2, 0], d[:, 1, 1], d[:, 0, 2]
+    if direction == "u":
+        Ct, Cw, Ctt, Cww = Su, Sv, Suu, Svv
+    else:
+        Ct, Cw, Ctt, Cww = Sv, Su, Svv, Suu
+    nrm = np.cross(Su, Sv)
+    ln = np.linalg.norm(nrm, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n = nrm / ln[:, None]
+        speed = np.linalg.norm(Ct, axis=1)
+        T = Ct / speed[:, None]
+        kappa = np.linalg.norm(np.cross(Ct, Ctt), axis=1) / speed**3
+        m = np.cross(n, T)
+        cross_rate = np.abs(np.einsum("ij,ij->i", Cw, m))
+        # unit-speed direction m = a Ct + b Cw: solve with the first fundamental form
+        E = np.einsum("ij,ij->i", Ct, Ct)
+        F = np.einsum("ij,ij->i", Ct, Cw)
+        G = np.einsum("ij,ij->i", Cw, Cw)
+        r1 = np.einsum("ij,ij->i", Ct, m)
+        r2 = np.einsum("ij,ij->i", Cw, m)
+        det = E * G - F * F
+        a = (G * r1 - F * r2) / det
+        b = (E * r2 - F * r1) / det
+        second = (a * a)[:, None] * Ctt + (2 * a * b)[:, None] * d[:, 1, 1] + (b * b)[:, None] * Cww
+        kappa_cross = -np.einsum("ij,ij->i", second, n)
+    return {"P": P, "Ct": Ct, "Cw": Cw, "n": n, "speed": speed, "kappa": kappa, "T": T, "m": m,
+            "cross_rate": cross_rate, "kappa_cross": kappa_cross, "uv": uv}
+
+
+def chord_step(rho_inv: np.ndarray, eps: float, max_step: float) -> np.ndarray:
+    """Chord length giving sagitta ``eps`` on a circle of curvature ``rho_inv``.
+
+    ``L = 2 sqrt(2 rho eps - eps^2)`` (exact circle sagitta; ``= sqrt(8 rho eps)`` to
+    first order, DESIGN.md §4), capped at ``max_step``; straight: ``max_step``.
+    """
+    k = np.abs(np.asarray(rho_inv, float))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rho = np.where(k > 0, 1.0 / k, np.inf)
+        L = 2.0 * np.sqrt(np.maximum(2.0 * rho * eps - eps * eps, 0.0))
+    L = np.where(np.isfinite(L), L, max_step)
+    L = np.where(rho <= eps, np.minimum(2.0 * rho, max_step), L)  # tighter than the tolerance
+    return np.clip(L, 1e-9 * max_step, max_step)
+
+
+def stepover_width(R: float, h: float, kappa_cross: np.ndarray) -> np.ndarray:
+    """Ball-end step-over (arc width on the surface) for scallop ``h``.
+
+    Plane: ``L = 2 sqrt(2 R h - h^2)`` (DESIGN.md §4).  Curved (signed normal
+    curvature ``k`` across the pass, convex from the tool side positive,
+    ``rho = 1/|k|``, ``s = sign(k)``): tool centres lie on a circle of radius
+    ``rho + s R``, the cusp on the bisector at ``rho + s h``, so the half angle
+    ``phi`` obeys ``R^2 = (rho+sR)^2 + (rho+sh)^2 - 2 (rho+sR)(rho+sh) cos(phi)`` and
+    the width is ``2 rho phi`` (convex: smaller than the plane's, concave: larger).
+    Concave radii below ``1.05 R`` (the tool does not fit) are clamped.
+    """
+    k = np.asarray(kappa_cross, float)
+    flat = 2.0 * np.sqrt(max(2.0 * R * h - h * h, 0.0))
+    out = np.full(k.shape, flat)
+    curved = np.isfinite(k) & (np.abs(k) * R > 1e-7)
+    if np.any(curved):
+        kk = k[curved]
+        s = np.sign(kk)
+        rho = 1.0 / np.abs(kk)
+        rho = np.where(s < 0, np.maximum(rho, 1.05 * R), rho)
+        A = rho + s * R
+        B = rho + s * h
+        c = (A * A + B * B - R * R) / (2.0 * A * B)
+        phi = np.arccos(np.clip(c, -1.0, 1.0))
+        out[curved] = 2.0 * rho * phi
+    return out
+
+
+def chord_deviation(surface, uv0: np.ndarray, uv1: np.ndarray, samples: int = 17,
+                    P0: np.ndarray | None = None, P1: np.ndarray | None = None) -> np.ndarray:
+    """Max distance between the surface curve ``S(uv0 + s (uv1 - uv0))`` and its chord.
+
+    Parameters
+    ----------
+    uv0, uv1 : (m, 2) float
+        Segment end parameters (straight in parameter space: iso-parametric passes).
+    samples : int
+        Sample count per segment including the ends (>= 16 interior-inclusive).
+    P0, P1 : (m, 3) float, optional
+        Chord end points (default: the surface points at the ends).
+
+    Returns
+    -------
+    dev : (m,) float
+    """
+    uv0 = np.asarray(uv0, float)
+    uv1 = np.asarray(uv1, float)
+    m = len(uv0)
+    if m == 0:
+        return np.zeros(0)
+    s = np.linspace(0.0, 1.0, samples)
+    uvs = uv0[:, None, :] + s[None, :, None] * (uv1 - uv0)[:, None, :]
+    S = evaluate_uv(surface, uvs.reshape(-1, 2)).reshape(m, samples, 3)
+    A = S[:, 0] if P0 is None else P0
+    B = S[:, -1] if P1 is None else P1
+    d = B - A
+    dd = np.einsum("ij,ij->i", d, d)
+    rel = S - A[:, None, :]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        lam = np.where(dd[:, None] > 0, np.einsum("isj,ij->is", rel, d) / dd[:, None], 0.0)
+    lam = np.clip(lam, 0.0, 1.0)
+    close = A[:, None, :] + lam[..., None] * d[:, None, :]
+    return np.linalg.norm(S - close, axis=2).max(axis=1)
+
+
+def point_segments_distance(P: np.ndarray, A: np.ndarray, B: np.ndarray,
+                            chunk: int = 2_000_000) -> np.ndarray:
+    """Distance from each point to the nearest of the segments ``A[j]B[j]``.
+
+    Brute force over segments, chunked over points to bound memory.
+
+    Parameters
+    ----------
+    P : (n, 3) float
+    A, B : (m, 3) float
+
+    Returns
+    -------
+    dist : (n,) float (``inf`` when ``m == 0``)
+    """
+    n = len(P)
+    out = np.full(n, np.inf)
+    if len(A) == 0 or n == 0:
+        return out
+    d = B - A
+    dd = np.einsum("ij,ij->i", d, d)
+    safe = np.where(dd > 0, dd, 1.0)
+    step = max(1, chunk // max(len(A), 1))
+    for a in range(0, n, step):
+        p = P[a:a + step]
+        rel = p[:, None, :] - A[None, :, :]
+        lam = np.clip(np.einsum("ijk,jk->ij", rel, d) / safe, 0.0, 1.0)
+        lam = np.where(dd > 0, lam, 0.0)
+        diff = rel - lam[..., None] * d[None]
+        out[a:a + step] = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff).min(axis=1))
+    return out
+
+
+def point_segments_distance_windowed(P: np.ndarray, tq: np.ndarray, A: np.ndarray, B: np.ndarray,
+                                     seg_t: np.ndarray, k: int = 4) -> np.ndarray:
+    """Distance from ``P[i]`` to the segments near its along-parameter ``tq[i]``.
+
+    The segments of a pass are ordered along the pass; only the ``2k + 1`` segments
+    around the one whose start parameter precedes ``tq[i]`` are tested.  A minimum
+    over a subset, so the result is >= :func:`point_segments_distance` (an upper
+    bound: scallops computed with it are conservative).
+
+    Parameters
+    ----------
+    P : (n, 3) float
+    tq : (n,) float
+    A, B : (m, 3) float
+    seg_t : (m,) float, ascending
+        Along-parameter of each segment's lower end.
+    """
+    n = len(P)
+    m = len(A)
+    if m == 0 or n == 0:
+        return np.full(n, np.inf)
+    i0 = np.clip(np.searchsorted(seg_t, tq) - 1, 0, m - 1)
+    idx = np.clip(i0[:, None] + np.arange(-k, k + 1)[None, :], 0, m - 1)  # (n, 2k+1)
+    a = A[idx]
+    d = B[idx] - a
+    rel = P[:, None, :] - a
+    dd = np.einsum("ijk,ijk->ij", d, d)
+    lam = np.clip(np.einsum("ijk,ijk->ij", rel, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    lam = np.where(dd > 0, lam, 0.0)
+    diff = rel - lam[..., None] * d
+    return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff).min(axis=1))

@@ -1,0 +1,103 @@
+"""Trim regions in parameter space and the clipping of passes to them.
+
+A region is given by closed ``(k, 2)`` uv polylines (outer loop plus holes, in any
+order and orientation, as ``StepFace.trim_loops``).  A point is inside when it lies
+inside an odd number of loops (even-odd rule), which needs no knowledge of which
+loop is the outer one.  Point-in-polygon uses ``shapely.contains_xy`` (vectorised).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ShapeError, ToolpathError
+from ._geom import to_uv
+
+
+class TrimRegion:
+    """Even-odd union of closed uv loops.
+
+    Parameters
+    ----------
+    loops : list of (k, 2) float
+        Closed polylines (the closing edge is implied); k >= 3.
+    """
+
+    def __init__(self, loops):
+        import shapely
+
+        if isinstance(loops, np.ndarray) and loops.ndim == 2:
+            loops = [loops]
+        try:
+            loops = list(loops)
+        except TypeError:
+            raise ToolpathError(f"trim must be a list of (k, 2) uv polylines; received {loops!r:.80}") from None
+        if not loops:
+            raise ToolpathError("trim must hold at least one loop; received an empty list")
+        self.loops = []
+        polys = []
+        for i, lp in enumerate(loops):
+            a = np.asarray(lp, dtype=float)
+            if a.ndim != 2 or a.shape[1] != 2 or a.shape[0] < 3:
+                raise ShapeError(f"trim[{i}] must have shape (k >= 3, 2); received shape {a.shape}")
+            if not np.all(np.isfinite(a)):
+                raise ToolpathError(f"trim[{i}] must be finite")
+            self.loops.append(a)
+            polys.append(shapely.Polygon(a).buffer(0) if not shapely.Polygon(a).is_valid
+                         else shapely.Polygon(a))
+        self._polys = polys
+        for p in polys:
+            shapely.prepare(p)
+        allp = np.concatenate(self.loops)
+        self.bounds = ((float(allp[:, 0].min()), float(allp[:, 0].max())),
+                       (float(allp[:, 1].min()), float(allp[:, 1].max())))
+
+    def contains(self, uv: np.ndarray) -> np.ndarray:
+        """Inside flags for ``uv (..., 2)`` -> ``(...)`` bool (even-odd rule)."""
+        import shapely
+
+        uv = np.asarray(uv, float)
+        x = uv[..., 0].ravel()
+        y = uv[..., 1].ravel()
+        count = np.zeros(x.shape, int)
+        for p in self._polys:
+            count += shapely.contains_xy(p, x, y)
+        return (count % 2 == 1).reshape(uv.shape[:-1])
+
+
+def inside_intervals(region: TrimRegion | None, direction: str, w: float, a: float, b: float,
+                     samples: int = 513, iters: int = 40) -> list[tuple[float, float]]:
+    """Sub-intervals of ``[a, b]`` of the pass at cross parameter ``w`` inside ``region``.
+
+    Dense inside flags locate the crossings, then a vectorised bisection finds each
+    boundary to ``(b - a) / samples / 2**iters``; each returned end is on the inside
+    side of the boundary.  Features thinner than ``(b - a) / samples`` can be missed.
+    """
+    if region is None:
+        return [(a, b)]
+    t = np.linspace(a, b, samples)
+    ins = region.contains(to_uv(direction, t, w))
+    if not ins.any():
+        return []
+    if ins.all():
+        return [(a, b)]
+    change = np.flatnonzero(ins[1:] != ins[:-1])  # crossing in (t[j], t[j+1])
+    lo = t[change].copy()
+    hi = t[change + 1].copy()
+    lo_in = ins[change]  # inside at lo?
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        mi = region.contains(to_uv(direction, mid, w))
+        same = mi == lo_in
+        lo = np.where(same, mid, lo)
+        hi = np.where(same, hi, mid)
+    # boundary point on the inside side
+    edge = np.where(lo_in, lo, hi)
+    starts = [a] if ins[0] else []
+    ends = []
+    for e, entering in zip(edge, ~lo_in):
+        (starts if entering else ends).append(float(e))
+    if ins[-1]:
+        ends.append(b)
+    out = [(s, e) for s, e in zip(starts, ends) if e > s]
+    return out

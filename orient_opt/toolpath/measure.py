@@ -1,0 +1,209 @@
+"""Measured toolpath quality: chord error and scallop height (DESIGN.md §8).
+
+These are measurements, not estimates; the pass generator uses the same kernels to
+verify its own steps, and the metrics stage can call them on any toolpath.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import positive
+from ..errors import ToleranceError, ToolError
+from ..tools import BallEnd, as_cutter
+from ._geom import (chord_deviation, evaluate_uv, point_segments_distance,
+                    point_segments_distance_windowed, to_uv)
+
+__all__ = ["measure_chord_error", "measure_scallop", "scallop_radius"]
+
+
+def measure_chord_error(surface, toolpath, samples: int = 33) -> np.ndarray:
+    """Chord error of every segment of ``toolpath``.
+
+    For each pair of consecutive CC points ``i, i+1`` on the same pass (no retract
+    between), the surface pass curve between them — the straight parameter segment
+    ``uv_i -> uv_{i+1}`` mapped through the surface — is sampled ``samples`` times
+    (ends included, >= 16) and the maximum distance to the chord ``P_i P_{i+1}`` is
+    returned (DESIGN.md §8, measured on the CC chord).
+
+    Parameters
+    ----------
+    surface : NurbsSurface
+    toolpath : Toolpath
+    samples : int
+        Samples per segment, >= 16.
+
+    Returns
+    -------
+    err : (N-1,) float
+        Chord error per segment (mm); NaN for links between passes and retracts.
+    """
+    if int(samples) < 16:
+        raise ToleranceError(f"samples must be >= 16 per segment; received {samples}")
+    N = len(toolpath)
+    out = np.full(max(N - 1, 0), np.nan)
+    if N < 2:
+        return out
+    seg = toolpath.segment_mask()
+    i = np.flatnonzero(seg)
+    out[i] = chord_deviation(surface, toolpath.uv[i], toolpath.uv[i + 1], int(samples),
+                             toolpath.cc_points[i], toolpath.cc_points[i + 1])
+    return out
+
+
+def scallop_radius(tool, tilt_rad: float = 0.0) -> float:
+    """Radius of the ball that stands in for ``tool`` in the scallop definition.
+
+    Ball end: its radius (DESIGN.md §8).  Flat / bull-nose: the effective cutting
+    radius at the given tilt (an approximation, see ``effective_radius``); a flat
+    bottom that is not tilted has no ball equivalent and raises ToolError.
+    """
+    c = as_cutter(tool)
+    if isinstance(c, BallEnd):
+        return c.radius
+    r = c.effective_radius(tilt_rad)
+    if not np.isfinite(r):
+        raise ToolError(f"scallop of a {type(c).__name__} with tilt_rad = {tilt_rad} has no ball-end "
+                        f"equivalent (infinite effective radius); give tilt_rad > 0")
+    return float(r)
+
+
+def _gap_columns_valid(t_cols, pieces_a, pieces_b):
+    """Columns covered by some piece of both passes."""
+    def cover(pieces):
+        ok = np.zeros(t_cols.shape, bool)
+        for t in pieces:
+            if len(t) >= 2:
+                lo, hi = min(t[0], t[-1]), max(t[0], t[-1])
+                ok |= (t_cols >= lo) & (t_cols <= hi)
+        return ok
+    return cover(pieces_a) & cover(pieces_b)
+
+
+def gap_scallop(surface, direction: str, wa: float, wb: float, seg_a, seg_b, R: float,
+                t_cols: np.ndarray, valid: np.ndarray | None = None, region=None,
+                iters: int = 24) -> np.ndarray:
+    """Worst scallop per column between two passes (DESIGN.md §8, ball radius ``R``).
+
+    For each column ``t`` the surface point ``p = S(t, w)`` with ``w`` in
+    ``[wa, wb]`` that is equidistant from the two tool-centre polylines is found by
+    a vectorised bisection on ``w`` (the maximum of ``min(d_a, d_b) - R`` over the
+    gap sits where the two distances are equal: ``d_a`` grows and ``d_b`` shrinks
+    across the gap), and ``h = min(d_a, d_b) - R`` there is returned.
+
+    Parameters
+    ----------
+    seg_a, seg_b : tuple
+        ``(A, B)`` segment ends ``(m, 3)`` of the two centre polylines (exact,
+        brute-force distance), or ``(A, B, seg_t)`` with each segment's ascending
+        along-parameter (windowed distance, a conservative upper bound; faster).
+    t_cols : (M,) float
+        Along-pass parameters of the columns.
+    valid : (M,) bool, optional
+        Columns to use (others give NaN).
+    region : TrimRegion, optional
+        Columns whose worst point lies outside give NaN.
+
+    Returns
+    -------
+    h : (M,) float
+    """
+    def dist(P, seg):
+        if len(seg) == 3:
+            return point_segments_distance_windowed(P, t_cols, seg[0], seg[1], seg[2])
+        return point_segments_distance(P, seg[0], seg[1])
+
+    M = len(t_cols)
+    lo = np.full(M, float(min(wa, wb)))
+    hi = np.full(M, float(max(wa, wb)))
+    a_low = wa <= wb  # pass a is at the low end of the w interval
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        P = evaluate_uv(surface, to_uv(direction, t_cols, mid))
+        da = dist(P, seg_a)
+        db = dist(P, seg_b)
+        nearer_low = (da < db) if a_low else (db < da)
+        lo = np.where(nearer_low, mid, lo)
+        hi = np.where(nearer_low, hi, mid)
+    w = 0.5 * (lo + hi)
+    uv = to_uv(direction, t_cols, w)
+    P = evaluate_uv(surface, uv)
+    h = np.minimum(dist(P, seg_a), dist(P, seg_b)) - R
+    if valid is not None:
+        h = np.where(valid, h, np.nan)
+    if region is not None:
+        h = np.where(region.contains(uv), h, np.nan)
+    return h
+
+
+def measure_scallop(surface, toolpath, tool, samples: int = 129, trim=None,
+                    tilt_rad: float = 0.0, per_gap: bool = False):
+    """Maximum scallop height of ``toolpath`` (DESIGN.md §8, ball end).
+
+    ``h(p) = min over tool-centre polylines of dist(p, polyline) - R`` for surface
+    points ``p`` between passes, ball centres ``cc + R n``.  Between each pair of
+    consecutive passes, ``samples`` columns along the pass are taken over the
+    parameter range both passes cover, and in each column the worst point is located
+    exactly (bisection for the point equidistant from the two neighbouring centre
+    polylines, see :func:`gap_scallop`); the polylines of the two neighbouring passes
+    are the ones used for the minimum.
+
+    Parameters
+    ----------
+    surface : NurbsSurface
+    toolpath : Toolpath
+    tool : BallEnd | FlatEnd | BullNose | ToolAssembly
+        Flat / bull-nose cutters are measured as a ball of their effective radius
+        at ``tilt_rad`` (approximation).
+    samples : int
+        Columns per gap (>= 16).
+    trim : list of (k, 2) float, optional
+        Only points inside these uv loops count.
+    tilt_rad : float
+    per_gap : bool
+        Also return the per-gap maxima ``(K-1,)``.
+
+    Returns
+    -------
+    hmax : float
+        Max scallop height (mm); 0.0 for fewer than two passes.
+    gaps : (K-1,) float
+        Only with ``per_gap``.
+    """
+    from ._trim import TrimRegion
+
+    if int(samples) < 16:
+        raise ToleranceError(f"samples must be >= 16 columns per gap; received {samples}")
+    R = scallop_radius(tool, tilt_rad)
+    region = TrimRegion(trim) if trim is not None else None
+    direction = toolpath.direction
+    col = 0 if direction == "u" else 1
+    centres = toolpath.cc_points + R * toolpath.normals
+    seg = toolpath.segment_mask()
+    passes = []
+    for k in range(toolpath.n_passes):
+        idx = np.flatnonzero(toolpath.pass_index == k)
+        if len(idx) == 0:
+            continue
+        s = idx[:-1][seg[idx[:-1]]] if len(idx) > 1 else idx[:0]
+        pieces = [toolpath.uv[p, col] for p in toolpath.pieces() if toolpath.pass_index[p[0]] == k]
+        w = float(np.median(toolpath.uv[idx, 1 - col]))
+        passes.append((w, (centres[s], centres[s + 1]), pieces))
+    passes.sort(key=lambda x: x[0])
+    gaps = []
+    for (wa, sa, pa), (wb, sb, pb) in zip(passes, passes[1:]):
+        allt = np.concatenate(pa + pb)
+        t_cols = np.linspace(allt.min(), allt.max(), int(samples))
+        valid = _gap_columns_valid(t_cols, pa, pb)
+        h = gap_scallop(surface, direction, wa, wb, sa, sb, R, t_cols, valid, region)
+        gaps.append(float(np.nanmax(h)) if np.any(np.isfinite(h)) else np.nan)
+    g = np.asarray(gaps, float)
+    hmax = float(np.nanmax(g)) if np.any(np.isfinite(g)) else 0.0
+    return (hmax, g) if per_gap else hmax
+
+
+def _check_positive(name, value):
+    try:
+        return positive(name, value)
+    except Exception as exc:  # re-raise as the tolerance family
+        raise ToleranceError(str(exc)) from None
