@@ -515,3 +515,11 @@ def test_safe_z_defaults_to_the_top_of_z_travel(prog):
 def test_write_program_rejects_other_types():
     with pytest.raises(PostError, match="ProgramData"):
         write_program({"joints": []}, "linuxcnc-joint")
+
+
+def test_joint_program_refuses_joints_computed_for_another_tool_length():
+    m0 = load_machine("xyzac-trt", tool_length=0.0)
+    p = make_program(m0, tool_length=50.0)
+    with pytest.raises(PostError, match="tool_length"):
+        write_program(p, "linuxcnc-joint")
+    write_program(p, "linuxcnc-tcp")        # the controller applies the length under TCP

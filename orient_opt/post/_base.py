@@ -97,7 +97,8 @@ def header_text(program: ProgramData, dialect) -> list[str]:
         f"job: {p.job_name}",
         f"machine: {p.machine.name} (axes {axes})",
         f"tool: T{p.tool_number} {p.tool}",
-        f"tool gauge length: {fmt(p.tool_length, 3)} mm",
+        f"tool gauge length: {fmt(p.tool_length, 3)} mm; kinematics tool length "
+        f"{fmt(getattr(p.machine, 'tool_length', 0.0), 3)} mm",
         f"poses: {p.n_poses} in {len(np.unique(p.passes))} passes, {n_retracts} retracts",
         f"feed: {fmt(p.feed_mm_min, 1)} mm/min; retract {fmt(p.retract, 3)} mm along the tool axis; "
         f"safe Z {fmt(p.safe_z, 3)} mm (machine)",

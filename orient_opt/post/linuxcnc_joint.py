@@ -9,8 +9,8 @@ Assumptions
   specific); the header says which mode it needs.
 * Units G21 (mm), absolute G90, plane G17, no cutter compensation (G40), no tool
   length compensation (G49): the joint values already contain the tool (the
-  Machine's kinematics include the gauge length), so they are the spindle's
-  machine positions.  Run with the G54 offset zero (program = machine coordinates);
+  Machine's kinematics include its ``tool_length``, which must equal the tool's
+  gauge length -- otherwise the post refuses with PostError).  Run with the G54 offset zero (program = machine coordinates);
   the part's setup on the table is already in the joints.
 * Rotary words are the Machine's own joint angles in degrees (its senses and
   unwrapped C: C may exceed 360 deg -- configure C as a non-wrapping rotary axis).
@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import program as pg
+from ..errors import PostError
 from ._base import DEG_DECIMALS, MM_DECIMALS, Dialect, fmt, fmt_sig
 
 
@@ -59,6 +60,25 @@ class LinuxCNCJoint(Dialect):
         "G93 inverse time, F = 1/block time [min] from the feed schedule",
         "rapids for start, retracts along the tool axis and links; rotaries in degrees",
     )
+
+    def render(self, program, verify: bool = True) -> str:
+        """As :meth:`Dialect.render`; refuses joints computed for another tool length.
+
+        Raises
+        ------
+        PostError
+            When the tool's gauge length (``program.tool_length`` > 0) differs from the
+            ``machine.tool_length`` the joints were computed with: the real tip would
+            be off by up to that difference.
+        """
+        mtl = float(getattr(program.machine, "tool_length", 0.0))
+        if program.tool_length > 0 and abs(mtl - program.tool_length) > 1e-6:
+            raise PostError(
+                f"linuxcnc-joint writes machine joints, which hold the tool length, but the joints "
+                f"were computed with machine.tool_length={mtl:g} mm while the tool's gauge length is "
+                f"{program.tool_length:g} mm; build the machine with tool_length={program.tool_length:g} "
+                f"(load_machine(..., tool_length={program.tool_length:g})) or use a TCP dialect")
+        return super().render(program, verify=verify)
 
     def lines(self, program, motion, header):
         letters = tuple(program.machine.axis_names)
