@@ -1,0 +1,142 @@
+"""Avoidance: admissible-orientation search and the optimise -> check -> tighten loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+trimesh = pytest.importorskip("trimesh")
+pytest.importorskip("fcl")
+
+from orient_opt.collision import (CollisionChecker, avoid, find_admissible,  # noqa: E402
+                                  halfspace_class, lead_tilt_grid)
+from orient_opt.tools import BallEnd, HolderSegment, ToolAssembly  # noqa: E402
+
+R = 3.0
+
+
+def ball_tool():
+    # ball r3 z 0..12, shank r3 12..30, holder r10 30..60
+    return ToolAssembly(cutter=BallEnd(radius=R, flute_length=12, overall_length=50),
+                        shank_diameter=6,
+                        holder=(HolderSegment(length=30, bottom_diameter=20, top_diameter=20),),
+                        gauge_length=60)
+
+
+def box(lo, hi):
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    m = trimesh.creation.box(extents=hi - lo)
+    m.apply_translation((lo + hi) / 2)
+    return m
+
+
+@pytest.fixture(scope="module")
+def wall_checker():
+    floor = box((-60, -60, -10), (60, 60, 0))
+    wall = box((20, -60, 0), (30, 60, 40))   # inner face x = 20
+    return CollisionChecker(floor, ball_tool(), fixtures=(wall,), clearance=1.0, gouge_tol=0.02)
+
+
+@pytest.fixture(scope="module")
+def slot_checker():
+    floor = box((-60, -60, -10), (60, 60, 0))
+    left = box((-30, -60, 0), (-8, 60, 50))
+    right = box((8, -60, 0), (30, 60, 50))   # slot 16 mm wide, holder 20 mm
+    return CollisionChecker(floor, ball_tool(), fixtures=(left, right), clearance=1.0,
+                            gouge_tol=0.02)
+
+
+def up(n):
+    return np.tile([0.0, 0.0, 1.0], (n, 1))
+
+
+def test_lead_tilt_grid_sorted_by_deviation_and_inside_cone():
+    lt = lead_tilt_grid(10.0, 4)
+    dev = np.degrees(np.arctan(np.hypot(np.tan(lt[:, 0]), np.tan(lt[:, 1]))))
+    assert lt[0].tolist() == [0.0, 0.0]
+    assert np.all(np.diff(dev) >= -1e-9) and dev.max() <= 10.0 + 1e-9
+
+
+def test_tilt_away_from_wall_is_found_nearest_first(wall_checker):
+    tips = np.array([[9.5, 0.0, 0.0]])
+    assert wall_checker.check(tips, up(1)).in_collision[0, 2]       # holder hits the wall
+    adm = find_admissible(wall_checker, tips, up(1), cone_deg=10.0, steps=8)
+    assert adm.poses.tolist() == [0] and not adm.unreachable
+    a = adm.axes[0]
+    assert a[0] < 0 and abs(a[1]) < 1e-12                         # leans away from the wall
+    np.testing.assert_allclose(adm.deviation_deg[0], 10.0 / 8, atol=1e-9)  # first ring
+    # tip moved so that the ball centre stays put
+    np.testing.assert_allclose(adm.tips[0] + R * a, tips[0] + [0, 0, R], atol=1e-12)
+    assert not wall_checker.check(adm.tips, adm.axes).in_collision.any()
+    (hs,) = adm.halfspaces
+    assert isinstance(hs, halfspace_class()) and hs.pose == 0
+    assert np.dot(hs.normal, a) >= hs.offset - 1e-12 and np.dot(hs.normal, up(1)[0]) < hs.offset
+
+
+def test_cap_constraint_region_is_clean(wall_checker):
+    tips = np.array([[9.5, 0.0, 0.0]])
+    adm = find_admissible(wall_checker, tips, up(1), cone_deg=10.0, steps=8, mode="cap")
+    (hs,) = adm.halfspaces
+    np.testing.assert_allclose(hs.normal, adm.axes[0])
+    beta = np.arccos(hs.offset)
+    assert 0 < beta <= np.radians(10.0 / 16) + 1e-12
+    rng = np.random.default_rng(1)
+    a = adm.axes[0] + rng.normal(size=(64, 3)) * beta / 4
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    a = a[a @ hs.normal >= hs.offset]
+    assert len(a) > 10
+    rep = wall_checker.check(tips + [0, 0, R] - R * a, a)
+    assert not rep.in_collision.any()
+
+
+def project_plan(nominal):
+    """A stand-in optimizer: nominal axes projected onto each pose's half-spaces."""
+    def plan(halfspaces):
+        axes = nominal.copy()
+        for _ in range(20):
+            for hs in halfspaces:
+                n = np.asarray(hs.normal) / np.linalg.norm(hs.normal)
+                a = axes[hs.pose]
+                gap = hs.offset / np.linalg.norm(hs.normal) - n @ a
+                if gap > 0:
+                    a = a + (gap + 1e-9) * n
+                    axes[hs.pose] = a / np.linalg.norm(a)
+        return axes
+    return plan
+
+
+def test_avoid_loop_clears_pass_toward_wall_and_plan_keeps_constraints(wall_checker):
+    x = np.linspace(0.0, 10.0, 21)
+    tips = np.c_[x, np.zeros_like(x), np.zeros_like(x)]
+    nominal = up(len(x))
+    before = wall_checker.check(tips, nominal)
+    assert 0 < len(before.colliding_poses) < len(x)
+    res = avoid(project_plan(nominal), wall_checker, nominal, tips=tips, cone_deg=10.0, steps=8)
+    assert res.status == "ok", res.reasons
+    assert res.iterations >= 2
+    assert not wall_checker.check(res.tips, res.axes).in_collision.any()
+    for hs in res.halfspaces:
+        assert np.dot(hs.normal, res.axes[hs.pose]) >= hs.offset - 1e-9
+    moved = sorted({hs.pose for hs in res.halfspaces})
+    assert moved == before.colliding_poses.tolist()
+    assert np.all(res.axes[moved, 0] < 0)
+    untouched = np.setdiff1d(np.arange(len(x)), moved)
+    np.testing.assert_allclose(res.axes[untouched], nominal[untouched])
+
+
+def test_pose_in_narrow_slot_is_unreachable(slot_checker):
+    tips = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 45.0]])
+    adm = find_admissible(slot_checker, tips, up(2), cone_deg=10.0, steps=4)
+    assert adm.poses.tolist() == [0]
+    (u,) = adm.unreachable
+    assert u.pose == 0 and "holder" in u.components
+    assert "pose 0" in u.reason and "holder" in u.reason
+    assert np.isnan(adm.axes[0]).all()
+
+
+def test_avoid_reports_unreachable_pose_as_infeasible(slot_checker):
+    tips = np.array([[0.0, 0.0, 0.0]])
+    res = avoid(project_plan(up(1)), slot_checker, up(1), tips=tips, cone_deg=10.0, steps=4)
+    assert res.status == "infeasible"
+    assert res.unreachable and res.unreachable[0].pose == 0
+    assert "holder" in res.reasons[0]
