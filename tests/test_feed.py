@@ -278,3 +278,25 @@ def test_evaluate_passes_through_every_pose_at_its_time():
     qt, st, _ = sc.evaluate(sc.times)
     np.testing.assert_allclose(qt, q, atol=1e-9)
     np.testing.assert_allclose(st, sc.s, atol=1e-9)
+
+
+def test_tip_speed_of_real_kinematics_respects_feed():
+    kin = pytest.importorskip("orient_opt.kinematics")
+    m = kin.load_machine("xyzac-trt")
+    th = np.linspace(0, np.pi, 400)
+    q = np.column_stack([30 * np.cos(th), 30 * np.sin(th), 5 * th, np.radians(-20) * np.sin(th), 0.8 * th])
+    tip = m.forward(q)[0]                       # workpiece (C-table) tip positions
+    feed = 240.0
+    sc = schedule(m, q, tip, feed)
+    t, traj = sc.sample(2e-3)
+    tip_t = m.forward(traj)[0]
+    speed = np.linalg.norm(np.diff(tip_t, axis=0), axis=1) / 2e-3
+    # the feed bounds the chord speed; the FK tip path bows off the chord (nonlinear error)
+    assert speed.max() <= feed / 60.0 * 1.01
+    assert speed.max() >= feed / 60.0 * 0.9
+    assert limit_violations_free(m, q, sc)
+
+
+def limit_violations_free(m, q, sc):
+    from orient_opt.metrics import limit_violations
+    return limit_violations(m, q, sc)[0] == 0
