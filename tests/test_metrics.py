@@ -280,3 +280,35 @@ def test_compute_metrics_counts_limit_violations(fake_nonlinear):
     out = compute_metrics(machine=stand_in_machine(), joints=q, tip=tip, tool_axes=np.tile([0, 0, 1.0], (60, 1)),
                           s=s, feed_mm_min=800.0)
     assert out["limit_violations"] == 3
+
+
+def _real_nonlinear_machine():
+    kin = pytest.importorskip("orient_opt.kinematics")
+    if not hasattr(kin, "nonlinear_error"):
+        pytest.skip("orient_opt.kinematics.nonlinear_error not available yet")
+    return kin.load_machine("xyzac-trt")
+
+
+def test_nonlinear_error_is_zero_when_rotaries_hold_still():
+    m = _real_nonlinear_machine()
+    n = 30
+    q = np.column_stack([np.linspace(0, 30, n), np.linspace(-5, 5, n), np.zeros(n),
+                         np.full(n, np.radians(-30)), np.full(n, np.radians(45))])
+    tip, axes = m.forward(q)
+    s = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(tip, axis=0), axis=1))))
+    out = compute_metrics(machine=m, joints=q, tip=tip, tool_axes=axes, s=s, feed_mm_min=600.0)
+    assert out["nonlinear_error_max_mm"] == pytest.approx(0.0, abs=1e-9)
+    assert out["orientation_error_max_deg"] == pytest.approx(0.0, abs=1e-7)
+
+
+def test_nonlinear_error_appears_when_table_turns():
+    m = _real_nonlinear_machine()
+    n = 10
+    q = np.column_stack([np.full(n, 40.0), np.zeros(n), np.zeros(n), np.full(n, np.radians(-30)),
+                         np.linspace(0, np.radians(90), n)])
+    tip, axes = m.forward(q)
+    s = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(tip, axis=0), axis=1))))
+    out = compute_metrics(machine=m, joints=q, tip=tip, tool_axes=axes, s=s, feed_mm_min=600.0)
+    # C turns 10 deg a block with the tip 40 mm off the C axis: the tip arcs off the chord
+    sagitta = 40.0 * (1 - np.cos(np.radians(5)))
+    assert out["nonlinear_error_max_mm"] == pytest.approx(sagitta, rel=0.02)
