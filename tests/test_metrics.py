@@ -312,3 +312,25 @@ def test_nonlinear_error_appears_when_table_turns():
     # C turns 10 deg a block with the tip 40 mm off the C axis: the tip arcs off the chord
     sagitta = 40.0 * (1 - np.cos(np.radians(5)))
     assert out["nonlinear_error_max_mm"] == pytest.approx(sagitta, rel=0.02)
+
+
+def test_chord_and_scallop_measured_on_a_real_toolpath(fake_nonlinear):
+    try:
+        from orient_opt.nurbs.generators import saddle
+        from orient_opt.tools import BallEnd
+        from orient_opt.toolpath import isoparametric, measure_chord_error
+    except ImportError as exc:   # another stage not landed yet
+        pytest.skip(f"toolpath stage not available: {exc}")
+    surf = saddle(40.0, 4.0)
+    tool = BallEnd(radius=3.0, flute_length=10.0, overall_length=40.0)
+    tp = isoparametric(surf, tool, chord_tol=0.02, scallop_height=0.05)
+    n = len(tp.cc_points)
+    q = np.column_stack([tp.cc_points, np.zeros((n, 2))])
+    s = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(tp.cc_points, axis=0), axis=1))))
+    out = compute_metrics(machine=stand_in_machine(), joints=q, tip=tp.cc_points, tool_axes=tp.normals,
+                          s=s, feed_mm_min=800.0, surface=surf, toolpath=tp, tool=tool,
+                          breaks=tp.engaged_break)
+    assert out["chord_error_max_mm"] == pytest.approx(np.nanmax(measure_chord_error(surf, tp)))
+    assert 0 < out["chord_error_max_mm"] <= 0.02 * (1 + 1e-6)
+    assert 0 < out["scallop_max_mm"] <= 0.05 * (1 + 1e-6)
+    assert out["cc_points"] == n
