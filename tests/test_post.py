@@ -523,3 +523,16 @@ def test_joint_program_refuses_joints_computed_for_another_tool_length():
     with pytest.raises(PostError, match="tool_length"):
         write_program(p, "linuxcnc-joint")
     write_program(p, "linuxcnc-tcp")        # the controller applies the length under TCP
+
+
+def test_passes_of_a_single_pose_are_each_approached_and_left(prog):
+    rb = np.zeros(prog.n_poses, bool)
+    rb[[3, 4, 5]] = True                       # poses 3 and 4 are one-pose passes
+    p = dataclasses.replace(prog, retract_before=rb)
+    mo = build_motion(p)
+    assert mo.pose[mo.pose >= 0].tolist() == list(range(p.n_poses))
+    assert mo.pose[mo.kind == pg.PLUNGE].tolist() == [0, 3, 4, 5]
+    moves = read_iso(write_program(p, "linuxcnc-tcp"))
+    idx_feed = [i for i, mv in enumerate(moves) if not mv.rapid]
+    gaps = [idx_feed[k] - idx_feed[k - 1] - 1 for k in range(1, p.n_poses)]
+    assert [k + 1 for k, g in enumerate(gaps) if g] == [3, 4, 5] and set(gaps) == {0, 2}

@@ -180,7 +180,3 @@ class Dialect:
     def __repr__(self) -> str:
         return f"<dialect {self.name} .{self.extension}>"
 
-
-def degrees(rotary: np.ndarray) -> np.ndarray:
-    """Radians -> degrees for the rotary columns of a joint array."""
-    return np.degrees(rotary)

@@ -63,7 +63,9 @@ class ProgramData:
     tool_number : int
         Tool / offset number (``T``, ``H``, ``D``, ``TOOL CALL``), >= 0.
     tool_length : float
-        Gauge length in mm (header; the controller's tool table must agree).
+        Gauge length in mm (header; the controller's tool table must agree).  The
+        joint-space dialect requires it to equal ``machine.tool_length`` (the joints
+        hold the tool); 0 means unknown and skips that check.
     joints : (N, 5) float
         Machine joints per pose, X Y Z in mm then the two rotaries in radians.
     tips : (N, 3) float
