@@ -84,6 +84,7 @@ def main(argv=None) -> int:
     toppra_sizes = (1_000,) if args.quick else (1_000, 10_000)
     feed = 1e9            # feed not binding, so toppra (no feed constraint) solves the same problem
     rows = []
+    toppra_run(spiral_path(50)[0], m.velocity, m.acceleration)   # warm-up: imports, first-call setup
     for n in sorted(set(sizes) | set(toppra_sizes)):
         q, tip = spiral_path(n)
         t_ours, sc = best_of(lambda: schedule(m, q, tip, feed), 5)
