@@ -1,0 +1,361 @@
+"""STEP import through OpenCascade (cadquery-ocp, the ``step`` extra).
+
+:func:`read_step` returns the B-spline faces of a STEP file as
+:class:`StepFace` objects holding an exact :class:`~orient_opt.nurbs.NurbsSurface`
+(poles, weights and flat knot vectors copied from ``Geom_BSplineSurface``;
+periodic surfaces converted to equivalent non-periodic ones with
+``SetUNotPeriodic`` / ``SetVNotPeriodic`` on a copy), the face's parametric
+bounds and its trim loops sampled from the edges' p-curves.
+:func:`read_step_mesh` tessellates the whole part (``BRepMesh_IncrementalMesh``)
+into one ``trimesh.Trimesh`` for the collision stage.
+
+OCP is imported inside the functions so that ``import orient_opt`` stays fast.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError, MissingDependencyError, MissingFileError, StepFileError
+
+__all__ = ["StepFace", "read_step", "read_step_mesh"]
+
+
+@dataclass(frozen=True, eq=False)
+class StepFace:
+    """One B-spline face of a STEP file.
+
+    Attributes
+    ----------
+    surface : NurbsSurface
+        The face's underlying surface (in the part's coordinates, mm).
+    bounds : ((u0, u1), (v0, v1))
+        Parametric bounding box of the face (inside ``surface.domain``).
+    trim_loops : list of (k, 2) float
+        Closed uv polylines (first point repeated at the end); ``trim_loops[0]``
+        is the outer boundary, counter-clockwise in (u, v); holes follow, clockwise.
+    index : int
+        Position of the face among all faces of the file (``TopExp_Explorer`` order).
+    name : str
+        The STEP face name, or ``"face<index>"`` when the file gives none.
+    reversed : bool
+        True when the face is REVERSED in the solid: its outward (material-side)
+        normal is ``-surface.normals(u, v)``.
+    """
+
+    surface: object
+    bounds: tuple[tuple[float, float], tuple[float, float]]
+    trim_loops: list
+    index: int
+    name: str
+    reversed: bool = False
+
+    def outward_normals(self, u, v, on_degenerate: str = "raise") -> np.ndarray:
+        """Unit normals pointing out of the solid, ``(..., 3)``."""
+        n = self.surface.normals(u, v, on_degenerate=on_degenerate)
+        return -n if self.reversed else n
+
+    def contains(self, u, v) -> np.ndarray:
+        """True where ``(u, v)`` lies inside the trimmed face (even-odd rule on all loops)."""
+        u = np.asarray(u, dtype=float)
+        v = np.asarray(v, dtype=float)
+        uu, vv = np.broadcast_arrays(u, v)
+        inside = np.zeros(uu.shape, dtype=bool)
+        for loop in self.trim_loops:
+            a = loop[:-1]
+            b = loop[1:]
+            for (ua, va), (ub, vb) in zip(a, b):
+                cond = (va > vv) != (vb > vv)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    x = ua + (vv - va) * (ub - ua) / (vb - va)
+                inside ^= cond & (uu < x)
+        return inside
+
+
+def _require_ocp():
+    try:
+        import OCP  # noqa: F401
+    except ImportError:
+        raise MissingDependencyError(
+            "reading STEP files needs OpenCascade (cadquery-ocp); install the 'step' extra: "
+            "pip install 'orient_opt[step]'") from None
+
+
+def _load_shape(path):
+    _require_ocp()
+    p = Path(path)
+    if not p.is_file():
+        raise MissingFileError(f"STEP file {str(p)!r} does not exist; check the path")
+    with open(p, "rb") as fh:
+        head = fh.read(256)
+    if b"ISO-10303-21" not in head:
+        raise StepFileError(
+            f"{str(p)!r} is not a STEP file (no 'ISO-10303-21' header); pass a STEP "
+            f"(.step/.stp, AP203/AP214/AP242) file")
+    from OCP.IFSelect import IFSelect_RetDone
+    from OCP.STEPControl import STEPControl_Reader
+
+    reader = STEPControl_Reader()
+    status = reader.ReadFile(str(p))
+    if status != IFSelect_RetDone:
+        raise StepFileError(f"OpenCascade could not read {str(p)!r} as STEP ({status}); the "
+                            f"file is corrupt or not STEP")
+    if reader.TransferRoots() == 0:
+        raise StepFileError(f"{str(p)!r} contains no transferable shape")
+    shape = reader.OneShape()
+    if shape.IsNull():
+        raise StepFileError(f"{str(p)!r} contains no shape")
+    return reader, shape
+
+
+def _bspline_to_nurbs(bs):
+    """Copy an OCP ``Geom_BSplineSurface`` into a :class:`NurbsSurface` (non-periodic)."""
+    from ..nurbs import NurbsSurface
+
+    b = bs.Copy()
+    if b.IsUPeriodic():
+        b.SetUNotPeriodic()
+    if b.IsVPeriodic():
+        b.SetVNotPeriodic()
+    nu, nv = b.NbUPoles(), b.NbVPoles()
+    cp = np.empty((nu, nv, 3))
+    for i in range(1, nu + 1):
+        for j in range(1, nv + 1):
+            pt = b.Pole(i, j)
+            cp[i - 1, j - 1] = (pt.X(), pt.Y(), pt.Z())
+    weights = None
+    if b.IsURational() or b.IsVRational():
+        weights = np.array([[b.Weight(i, j) for j in range(1, nv + 1)] for i in range(1, nu + 1)])
+    ku = b.UKnotSequence()
+    kv = b.VKnotSequence()
+    ku = np.array([ku.Value(i) for i in range(ku.Lower(), ku.Upper() + 1)])
+    kv = np.array([kv.Value(i) for i in range(kv.Lower(), kv.Upper() + 1)])
+    return NurbsSurface(b.UDegree(), b.VDegree(), ku, kv, cp, weights), b
+
+
+def _sample_edge_2d(edge, face, reversed_edge: bool) -> np.ndarray:
+    from OCP.BRepAdaptor import BRepAdaptor_Curve2d
+    from OCP.GeomAbs import GeomAbs_BSplineCurve, GeomAbs_BezierCurve, GeomAbs_Line
+
+    c = BRepAdaptor_Curve2d(edge, face)
+    t0, t1 = c.FirstParameter(), c.LastParameter()
+    kind = c.GetType()
+    if kind == GeomAbs_Line:
+        n = 2
+    elif kind == GeomAbs_BSplineCurve:
+        n = int(min(2000, max(24, 8 * c.NbPoles())))
+    elif kind == GeomAbs_BezierCurve:
+        n = int(max(24, 8 * c.NbPoles()))
+    else:
+        n = 48
+    ts = np.linspace(t0, t1, n)
+    pts = np.empty((n, 2))
+    for k, t in enumerate(ts):
+        q = c.Value(float(t))
+        pts[k] = (q.X(), q.Y())
+    return pts[::-1] if reversed_edge else pts
+
+
+def _signed_area(loop: np.ndarray) -> float:
+    x, y = loop[:, 0], loop[:, 1]
+    return 0.5 * float(np.sum(x[:-1] * y[1:] - x[1:] * y[:-1]))
+
+
+def _face_loops(face) -> list[np.ndarray]:
+    from OCP.BRepTools import BRepTools, BRepTools_WireExplorer
+    from OCP.TopAbs import TopAbs_REVERSED, TopAbs_WIRE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    outer = BRepTools.OuterWire_s(face)
+    loops = []
+    ex = TopExp_Explorer(face, TopAbs_WIRE)
+    while ex.More():
+        wire = TopoDS.Wire(ex.Current())
+        parts = []
+        we = BRepTools_WireExplorer(wire, face)
+        while we.More():
+            e = we.Current()
+            parts.append(_sample_edge_2d(e, face, e.Orientation() == TopAbs_REVERSED))
+            we.Next()
+        if parts:
+            loop = parts[0]
+            for seg in parts[1:]:
+                loop = np.vstack([loop, seg[1:]]) if np.allclose(loop[-1], seg[0], atol=1e-9) \
+                    else np.vstack([loop, seg])
+            if not np.array_equal(loop[0], loop[-1]):
+                loop = np.vstack([loop, loop[:1]])
+            is_outer = wire.IsSame(outer)
+            area = _signed_area(loop)
+            if (is_outer and area < 0) or (not is_outer and area > 0):
+                loop = loop[::-1].copy()
+            if is_outer:
+                loops.insert(0, loop)
+            else:
+                loops.append(loop)
+        ex.Next()
+    return loops
+
+
+def _shift_periodic(loops, bounds, domain, period_u, period_v):
+    """Shift loops/bounds by whole periods so they fall in the (non-periodic) domain."""
+    (u0, u1), (v0, v1) = bounds
+    du = dv = 0.0
+    if period_u:
+        du = -np.floor((u0 - domain[0][0]) / period_u + 1e-9) * period_u
+    if period_v:
+        dv = -np.floor((v0 - domain[1][0]) / period_v + 1e-9) * period_v
+    if du or dv:
+        off = np.array([du, dv])
+        loops = [lp + off for lp in loops]
+        bounds = ((u0 + du, u1 + du), (v0 + dv, v1 + dv))
+    return loops, bounds
+
+
+def read_step(path, faces: str = "bspline") -> list[StepFace]:
+    """Read the B-spline faces of a STEP file.
+
+    Parameters
+    ----------
+    path : str or Path
+    faces : {"bspline", "all"}
+        ``"bspline"``: only faces whose geometry is a B-spline surface (exact copy).
+        ``"all"``: also planes, cylinders, ... converted exactly to NURBS with
+        ``BRepBuilderAPI_NurbsConvert``.
+
+    Returns
+    -------
+    list of StepFace
+        In file order; ``StepFace.index`` is the face's position among all faces.
+
+    Raises
+    ------
+    MissingDependencyError
+        cadquery-ocp is not installed (the ``step`` extra).
+    MissingFileError
+        ``path`` does not exist.
+    StepFileError
+        The file is not STEP, cannot be read, or holds no B-spline face.
+    """
+    if faces not in ("bspline", "all"):
+        raise InputError(f"faces must be 'bspline' or 'all'; received {faces!r}")
+    reader, shape = _load_shape(path)
+    from OCP.BRep import BRep_Tool
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_NurbsConvert
+    from OCP.BRepTools import BRepTools
+    from OCP.GeomAbs import GeomAbs_BSplineSurface
+    from OCP.GeomAdaptor import GeomAdaptor_Surface
+    from OCP.TopAbs import TopAbs_FACE, TopAbs_REVERSED
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    try:
+        treader = reader.WS().TransferReader()
+    except Exception:  # pragma: no cover - name lookup is best effort
+        treader = None
+    out: list[StepFace] = []
+    ex = TopExp_Explorer(shape, TopAbs_FACE)
+    index = -1
+    while ex.More():
+        index += 1
+        face = TopoDS.Face(ex.Current())
+        ex.Next()
+        ad = GeomAdaptor_Surface(BRep_Tool.Surface_s(face))
+        if ad.GetType() != GeomAbs_BSplineSurface:
+            if faces != "all":
+                continue
+            conv = BRepBuilderAPI_NurbsConvert(face, True)
+            face = TopoDS.Face(conv.Shape())
+            ad = GeomAdaptor_Surface(BRep_Tool.Surface_s(face))
+            if ad.GetType() != GeomAbs_BSplineSurface:
+                continue
+        bs = ad.BSpline()
+        period_u = bs.UPeriod() if bs.IsUPeriodic() else 0.0
+        period_v = bs.VPeriod() if bs.IsVPeriodic() else 0.0
+        surface, _ = _bspline_to_nurbs(bs)
+        umin, umax, vmin, vmax = BRepTools.UVBounds_s(face)
+        loops = _face_loops(face)
+        loops, bounds = _shift_periodic(loops, ((umin, umax), (vmin, vmax)), surface.domain,
+                                        period_u, period_v)
+        (du0, du1), (dv0, dv1) = surface.domain
+        bounds = ((max(bounds[0][0], du0), min(bounds[0][1], du1)),
+                  (max(bounds[1][0], dv0), min(bounds[1][1], dv1)))
+        loops = [np.column_stack([np.clip(lp[:, 0], du0, du1), np.clip(lp[:, 1], dv0, dv1)])
+                 for lp in loops]
+        name = ""
+        if treader is not None:
+            try:
+                ent = treader.EntityFromShapeResult(face, 1)
+                if ent is not None and ent.Name() is not None:
+                    name = ent.Name().ToCString()
+            except Exception:  # pragma: no cover
+                name = ""
+        out.append(StepFace(surface=surface, bounds=(tuple(map(float, bounds[0])),
+                                                     tuple(map(float, bounds[1]))),
+                            trim_loops=loops, index=index, name=name or f"face{index}",
+                            reversed=face.Orientation() == TopAbs_REVERSED))
+    if not out:
+        raise StepFileError(f"{str(path)!r} holds no B-spline face; pass faces='all' to "
+                            f"convert analytic faces too")
+    return out
+
+
+def read_step_mesh(path, tol: float = 0.05, angular_tol: float = 0.3):
+    """Tessellate every face of a STEP file into one mesh (``BRepMesh_IncrementalMesh``).
+
+    Parameters
+    ----------
+    path : str or Path
+    tol : float
+        Linear deflection (mm), the chord tolerance of the tessellation.
+    angular_tol : float
+        Angular deflection (rad).
+
+    Returns
+    -------
+    trimesh.Trimesh
+        Vertices merged, faces oriented outward (REVERSED faces flipped).
+    """
+    from .._validate import positive
+    tol = positive("tol", tol)
+    angular_tol = positive("angular_tol", angular_tol)
+    _, shape = _load_shape(path)
+    import trimesh
+    from OCP.BRep import BRep_Tool
+    from OCP.BRepMesh import BRepMesh_IncrementalMesh
+    from OCP.TopAbs import TopAbs_FACE, TopAbs_REVERSED
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopLoc import TopLoc_Location
+    from OCP.TopoDS import TopoDS
+
+    BRepMesh_IncrementalMesh(shape, tol, False, angular_tol, True)
+    verts, tris = [], []
+    offset = 0
+    ex = TopExp_Explorer(shape, TopAbs_FACE)
+    while ex.More():
+        face = TopoDS.Face(ex.Current())
+        ex.Next()
+        loc = TopLoc_Location()
+        tri = BRep_Tool.Triangulation_s(face, loc)
+        if tri is None:
+            continue
+        trsf = loc.Transformation()
+        nn = tri.NbNodes()
+        v = np.empty((nn, 3))
+        for i in range(1, nn + 1):
+            p = tri.Node(i).Transformed(trsf)
+            v[i - 1] = (p.X(), p.Y(), p.Z())
+        t = np.array([tri.Triangle(i).Get() for i in range(1, tri.NbTriangles() + 1)],
+                     dtype=np.int64) - 1
+        if face.Orientation() == TopAbs_REVERSED:
+            t = t[:, ::-1]
+        verts.append(v)
+        tris.append(t + offset)
+        offset += nn
+    if not verts:
+        raise StepFileError(f"{str(path)!r} produced no triangles")
+    mesh = trimesh.Trimesh(vertices=np.vstack(verts), faces=np.vstack(tris), process=True)
+    return mesh
