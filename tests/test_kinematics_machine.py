@@ -238,3 +238,27 @@ def test_shape_errors():
         m.inverse(np.zeros((3, 3)), np.tile([0, 0, 1.0], (2, 1)))
     with pytest.raises(OrientOptError):
         m.axis_from_rotary(np.zeros((3, 3)))
+
+
+# ---- property-based round trip --------------------------------------------------------
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+_f = st.floats(-100, 100, allow_nan=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(fam=st.sampled_from(sorted(FAMILIES)), sense=st.sampled_from(SENSES),
+       off=st.tuples(_f, _f, _f), tl=st.floats(0, 200), tip=st.tuples(_f, _f, _f),
+       tilt=st.floats(0, np.pi), phi=st.floats(-np.pi, np.pi))
+def test_round_trip_property(fam, sense, off, tl, tip, tilt, phi):
+    cls = FAMILIES[fam]
+    m = cls(name="h", axis_names=("X", "Y", "Z", cls.tilt_letter, "C"),
+            position_min=-np.ones(5) * 1e4, position_max=np.ones(5) * 1e4,
+            velocity=np.ones(5), acceleration=np.ones(5), offsets=off, tool_length=tl,
+            rotary_sense=sense)
+    ax = np.array([[np.sin(tilt) * np.cos(phi), np.sin(tilt) * np.sin(phi), np.cos(tilt)]])
+    sols = m.inverse(np.array([tip]), ax)
+    for b in range(2):
+        t2, a2 = m.forward(sols[:, b])
+        np.testing.assert_allclose(t2[0], tip, atol=1e-9)
+        np.testing.assert_allclose(a2, ax, atol=1e-12)

@@ -151,6 +151,8 @@ class Machine:
         Rotary axes treated as endless (unwrapped freely, e.g. C +-36000 deg).  Default:
         an axis whose range spans at least 10 turns.
     description : str
+    servo_period_s : float
+        Controller servo (interpolation) period, s (LinuxCNC sim: 1 ms).
     """
 
     name: str
@@ -165,6 +167,7 @@ class Machine:
     tool_length: float = 0.0
     continuous: np.ndarray | None = None
     description: str = ""
+    servo_period_s: float = 0.001
 
     kind: ClassVar[str] = ""
     family: ClassVar[str] = ""
@@ -224,6 +227,11 @@ class Machine:
                                f"360 deg; received {np.degrees(span[i]):g} deg")
         set_("continuous", cont)
         set_("description", str(self.description))
+        sp = as_float_array("servo_period_s", self.servo_period_s)
+        if sp.shape != () or not sp > 0:
+            raise MachineError(f"servo_period_s must be a number > 0 (seconds); received "
+                               f"{self.servo_period_s!r}")
+        set_("servo_period_s", float(sp))
 
     # ---- convenience -------------------------------------------------------------------
     @property
@@ -262,6 +270,7 @@ class Machine:
              "rotary_sense": self.rotary_sense.astype(int).tolist(),
              "continuous": self.continuous.tolist(),
              "offsets_mm": self.offsets.tolist(), "tool_length_mm": self.tool_length,
+             "servo_period_s": self.servo_period_s,
              "description": self.description}
         return d
 
@@ -334,7 +343,8 @@ class Machine:
         ``atan2(0, 0)``-based (0 before the offset of the family direction).
         """
         k = check_axis(axis)
-        t = np.arccos(np.clip(k[:, 2], -1.0, 1.0))
+        # atan2(|K_xy|, K_z) == arccos(K_z), but keeps full precision near the pole
+        t = np.arctan2(np.hypot(k[:, 0], k[:, 1]), k[:, 2])
         p = self._sigma * (np.arctan2(k[:, 1], k[:, 0]) - np.arctan2(self._d[1], self._d[0]))
         s1, s2 = self.rotary_sense
         out = np.empty((len(k), 2, 2))

@@ -17,9 +17,14 @@ from ..errors import InputError, ShapeError
 from .machine import TWO_PI, check_axis, check_joints, check_tip
 
 
+def _norm(v):
+    return np.sqrt(np.einsum("...i,...i->...", v, v))
+
+
 def _angle(a, b):
-    """Angle between unit vectors along the last axis (atan2 form, accurate near 0)."""
-    return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))
+    """Angle between unit vectors along the last axis: ``2 atan2(|a - b|, |a + b|)``
+    (accurate near 0 and pi, cheaper than the cross-product form)."""
+    return 2.0 * np.arctan2(_norm(a - b), _norm(a + b))
 
 
 def slerp(k0, k1, t):
@@ -42,23 +47,25 @@ def slerp(k0, k1, t):
     w0 = np.where(small, 1.0 - t, np.sin((1.0 - t) * om) / safe)
     w1 = np.where(small, t, np.sin(t * om) / safe)
     out = w0[..., None] * k0[:, None, :] + w1[..., None] * k1[:, None, :]
-    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+    return out / _norm(out)[..., None]
 
 
 def _block_errors(machine, q0, q1, t):
-    """Tip and orientation deviation of the blocks q0 -> q1 sampled at t (m,)."""
+    """Tip and orientation deviation of the blocks q0 -> q1 sampled at t (m,), t[0] = 0,
+    t[-1] = 1."""
     n, m = len(q0), len(t)
     q = q0[:, None, :] + t[None, :, None] * (q1 - q0)[:, None, :]       # (n, m, 5)
     tip, k = machine.forward(q.reshape(-1, 5))
     tip = tip.reshape(n, m, 3)
     k = k.reshape(n, m, 3)
-    a, b = tip[:, 0], tip[:, -1]
-    ab = b - a
-    L2 = np.sum(ab * ab, axis=1)
-    u = np.sum((tip - a[:, None]) * ab[:, None], axis=2) / np.where(L2 > 0, L2, 1.0)[:, None]
-    u = np.clip(u, 0.0, 1.0)
-    d = tip - (a[:, None] + u[..., None] * ab[:, None])
-    tip_dev = np.sqrt(np.max(np.sum(d * d, axis=2), axis=1))
+    a = tip[:, 0]
+    ab = tip[:, -1] - a
+    L2 = np.einsum("ni,ni->n", ab, ab)
+    rel = tip - a[:, None]
+    u = np.einsum("nmi,ni->nm", rel, ab) / np.where(L2 > 0, L2, 1.0)[:, None]
+    np.clip(u, 0.0, 1.0, out=u)
+    rel -= u[..., None] * ab[:, None]
+    tip_dev = np.sqrt(np.max(np.einsum("nmi,nmi->nm", rel, rel), axis=1))
     ref = slerp(k[:, 0], k[:, -1], t)
     orient_dev = np.max(_angle(k, ref), axis=1)
     return tip_dev, orient_dev

@@ -19,6 +19,7 @@ A preset file holds human units (mm, degrees)::
     continuous = [false, true]           # optional
     offsets_mm = [0, 20, 10]
     tool_length_mm = 0
+    servo_period_s = 0.001               # optional
     description = "..."
 
 The same keys are the ``**overrides`` of :func:`load_machine` (e.g. the job file's
@@ -41,7 +42,7 @@ _KEYS = ("name", "family", "description", "axis_names", "linear_min_mm", "linear
          "linear_velocity_mm_s", "linear_acceleration_mm_s2", "linear_jerk_mm_s3",
          "rotary_min_deg", "rotary_max_deg", "rotary_velocity_deg_s",
          "rotary_acceleration_deg_s2", "rotary_jerk_deg_s3", "rotary_sense", "continuous",
-         "offsets_mm", "tool_length_mm")
+         "offsets_mm", "tool_length_mm", "servo_period_s")
 _REQUIRED = ("family", "linear_min_mm", "linear_max_mm", "linear_velocity_mm_s",
              "linear_acceleration_mm_s2", "rotary_min_deg", "rotary_max_deg",
              "rotary_velocity_deg_s", "rotary_acceleration_deg_s2")
@@ -119,7 +120,8 @@ def machine_from_dict(d: dict) -> Machine:
                offsets=d.get("offsets_mm", (0.0, 0.0, 0.0)),
                tool_length=d.get("tool_length_mm", 0.0),
                continuous=d.get("continuous"),
-               description=str(d.get("description", "")))
+               description=str(d.get("description", "")),
+               servo_period_s=d.get("servo_period_s", 0.001))
 
 
 def load_machine(name: str = "xyzac-trt", **overrides) -> Machine:
