@@ -4,9 +4,11 @@ Each :class:`~orient_opt.tools.Component` (tool frame: tip at the origin, +Z tow
 the spindle) becomes one or more convex *pieces* (a sphere, a cylinder, or a convex
 polyhedron), offset for the check it serves (DESIGN.md §7):
 
-*cutter* — **shrunk** inward by ``gouge_tol`` (``t``): ball end -> sphere of radius
-``R - t`` centred at ``z0 + R`` plus a cylinder of radius ``R - t`` from ``z0 + R`` to
-``z1``; flat end -> cylinder of radius ``R - t`` from ``z0 + t`` to ``z1``; bull nose
+*cutter* — **shrunk** inward by ``gouge_tol`` (``t``): ball end -> the union of a
+sphere of radius ``r = R - t`` centred at ``z0 + R`` and a cylinder of radius ``r``
+from ``z0 + R`` to ``z1`` (two FCL pieces; optionally an FCL capsule from the ball
+centre to ``z1 - r`` plus a cylinder slice ``z1 - r .. z1`` — the capsule's upper cap
+lies inside that slice, so the union is exact); flat end -> cylinder of radius ``R - t`` from ``z0 + t`` to ``z1``; bull nose
 (corner ``r``) -> convex hull of the inward offset (corner torus of tube ``r - t``,
 flat bottom at ``z0 + t``, cylinder ``R - t`` up to ``z1``).  The part touches the
 nominal cutter at the contact point by design; it touches the shrunk cutter only if
@@ -53,7 +55,8 @@ class Piece:
     component : str
         Owning component name.
     kind : str
-        ``"sphere"``, ``"cylinder"`` or ``"convex"``.
+        ``"sphere"``, ``"capsule"`` (``length`` between the cap centres),
+        ``"cylinder"`` or ``"convex"``.
     z_center : float
         Axial position of the piece's local origin (FCL primitives are centred).
     radius, length : float
@@ -176,7 +179,7 @@ def tool_components(tool) -> list:
 
 
 def component_pieces(comps, *, clearance: float, gouge_tol: float,
-                     n_sides: int = 16) -> list[Piece]:
+                     n_sides: int = 16, use_capsule: bool = False) -> list[Piece]:
     """Checked pieces for a component list (see the module docstring for the offsets).
 
     Parameters
@@ -189,6 +192,10 @@ def component_pieces(comps, *, clearance: float, gouge_tol: float,
         Inward offset of the cutter (mm).
     n_sides : int
         Sides of the polygons approximating circles of cones and bull noses.
+    use_capsule : bool
+        Ball end as capsule + slice instead of sphere + cylinder (one FCL call
+        fewer, but measured ~10 % slower per pose with python-fcl 0.7: the capsule-
+        triangle test costs more than sphere-triangle plus a clear cylinder).
     """
     pieces: list[Piece] = []
     ordered = sorted(comps, key=lambda c: (float(c.z0), float(c.z1)))
@@ -203,11 +210,23 @@ def component_pieces(comps, *, clearance: float, gouge_tol: float,
                 if R - t <= 0:
                     raise CollisionSetupError(
                         f"gouge_tol {t:g} mm must be smaller than the ball radius {R:g} mm")
-                sph = Piece("cutter", "sphere", z0 + R, R - t, 0.0,
-                            cover_z=np.array([z0 + R]), cover_r=np.array([R - t]), offset=-t)
-                pieces.append(sph)
-                if z1 - (z0 + R) > 1e-9:
-                    pieces.append(_frustum("cutter", z0 + R, z1, R - t, R - t, -t, n_sides))
+                r = R - t
+                top = z1 - r  # centre of the capsule's upper cap
+                if use_capsule and top - (z0 + R) > 1e-9:
+                    # capsule (ball + cylinder + upper cap inside the cylinder) plus the
+                    # top slice z1 - r .. z1: exactly the shrunk body, and the capsule
+                    # is one FCL call; the slice sits high and is usually pruned.
+                    length = top - (z0 + R)
+                    cz, cr = _cover(z0 + R - r, top + r, r, r)
+                    pieces.append(Piece("cutter", "capsule", 0.5 * (z0 + R + top), r, length,
+                                        cover_z=cz, cover_r=cr, offset=-t))
+                    pieces.append(_frustum("cutter", top, z1, r, r, -t, n_sides))
+                else:
+                    pieces.append(Piece("cutter", "sphere", z0 + R, r, 0.0,
+                                        cover_z=np.array([z0 + R]), cover_r=np.array([r]),
+                                        offset=-t))
+                    if z1 - (z0 + R) > 1e-9:
+                        pieces.append(_frustum("cutter", z0 + R, z1, r, r, -t, n_sides))
             elif kind in ("cylinder", "cone") and rc > 0:
                 pieces.append(_bullnose_shrunk("cutter", z0, z1, max(r0, r1), rc, t, n_sides))
             elif kind in ("cylinder", "cone"):

@@ -15,9 +15,11 @@ Algorithm of :meth:`CollisionChecker.check` for a batch of poses:
    (pose, piece) pairs, reusing request objects.
 3. Containment (FCL sees surfaces only): a component none of whose pieces touches
    the surface is wholly outside or wholly inside (its pieces form one connected
-   body).  If no piece's side is known from step 1, the side of one axis point
-   inside the component is taken from the grid, else from ``trimesh`` ray parity
-   (``Trimesh.contains``).  A contained component is in collision.  Containment needs
+   body), and so is a run of adjacent such components (the components are stacked
+   along the axis and joined).  A side known for one piece of the run from step 1
+   holds for the run; a run with no known side is probed at the axis point of its
+   covering sphere farthest from the surface: grid side, else ``trimesh`` ray
+   parity (``Trimesh.contains``).  A contained component is in collision.  Containment needs
    a watertight part (fixtures too); for an open surface it is off (``solid=False``).
 4. For colliding pairs (``contacts=True``): ``fcl.collide`` again with contact data;
    the deepest contact gives the contact point and the penetration estimate.
@@ -280,7 +282,7 @@ class CollisionChecker:
         self._nominal_pieces = nominal
         self._nominal_objs = [self._fcl_object(q) for q in nominal]
         self._req = fcl.CollisionRequest(num_max_contacts=1, enable_contact=False)
-        self._req_contact = fcl.CollisionRequest(num_max_contacts=32, enable_contact=True)
+        self._req_contact = fcl.CollisionRequest(num_max_contacts=8, enable_contact=True)
         self._dreq = fcl.DistanceRequest()
 
         # broad phase: covering spheres of every piece, grouped by piece
@@ -307,6 +309,8 @@ class CollisionChecker:
             g = fcl.Sphere(p.radius)
         elif p.kind == "cylinder":
             g = fcl.Cylinder(p.radius, p.length)
+        elif p.kind == "capsule":
+            g = fcl.Capsule(p.radius, p.length)
         else:
             faces = np.hstack([np.full((len(p.faces), 1), 3), p.faces]).ravel().tolist()
             g = fcl.Convex(p.vertices, len(p.faces), faces)
@@ -329,6 +333,21 @@ class CollisionChecker:
         if not len(points):
             return np.zeros(0, dtype=bool)
         return np.asarray(self.mesh.contains(points), dtype=bool)
+
+    @staticmethod
+    def _propagate_side(touch: np.ndarray, side: np.ndarray) -> None:
+        """Copy known sides along runs of adjacent non-touching components (in place)."""
+        K = side.shape[1]
+        for _ in range(K):
+            changed = False
+            for k in range(1, K):
+                for a, b in ((k - 1, k), (k, k - 1)):
+                    m = ~touch[:, a] & ~touch[:, b] & (side[:, b] == 0) & (side[:, a] != 0)
+                    if m.any():
+                        side[m, b] = side[m, a]
+                        changed = True
+            if not changed:
+                break
 
     def _place(self, obj, p: int, q, t):
         if self._rotating[p]:
@@ -379,9 +398,11 @@ class CollisionChecker:
         quats = axis_quaternions(axes)
         centres = tips[:, None, :] + axes[:, None, :] * self._zc[None, :, None]   # (N, P, 3)
         need = np.broadcast_to(piece_on, (N, P)).copy()
+        lb_all = None
         if self.field is not None and N:
             pts = tips[:, None, :] + axes[:, None, :] * self._cover_z[None, :, None]
-            margin = self.field.lower_bound(pts) - self._cover_r[None, :]
+            lb_all = self.field.lower_bound(pts)
+            margin = lb_all - self._cover_r[None, :]
             piece_margin = np.minimum.reduceat(margin, self._cover_start, axis=1)
             clear = (piece_margin > 0.0) & piece_on
             first = pts[:, self._cover_start, :]
@@ -405,30 +426,44 @@ class CollisionChecker:
         fcl_calls += len(nn)
 
         # --- aggregate per component, containment
-        in_col = np.zeros((N, K), dtype=bool)
-        contained = np.zeros((N, K), dtype=bool)
         pen = np.zeros((N, K))
         cpts = np.full((N, K, 3), np.nan)
+        touch = np.zeros((N, K), dtype=bool)     # touches the surface, or unchecked (barrier)
+        side = np.zeros((N, K), dtype=np.int8)   # +1 outside, -1 inside, 0 unknown
         for k in range(K):
-            if not checked[k]:
-                continue
             cols = np.flatnonzero(self._piece_comp == k)
-            h = hit[:, cols].any(axis=1)
-            ins = inside[:, cols].any(axis=1)
-            out_known = side_known_out[:, cols].any(axis=1)
-            contained[:, k] = ins & ~h
-            if self.solid:
-                undecided = ~h & ~ins & ~out_known
-                if undecided.any():
-                    p0 = cols[0]
-                    probe = tips[undecided] + axes[undecided] * self.pieces[p0].cover_z[0]
-                    s = self.field.side(probe) if self.field is not None else np.zeros(len(probe))
-                    unk = s == 0
-                    res = s == -1
-                    if unk.any():
-                        res[unk] = self._contains(probe[unk])
-                    contained[np.flatnonzero(undecided)[res], k] = True
-            in_col[:, k] = h | contained[:, k]
+            touch[:, k] = hit[:, cols].any(axis=1) | (not checked[k])
+            side[:, k] = np.where(inside[:, cols].any(axis=1), -1,
+                                  np.where(side_known_out[:, cols].any(axis=1), 1, 0))
+        side[touch] = 0
+        if self.solid and K:
+            # Consecutive components are joined bodies (stacked along the axis), so a
+            # run of adjacent components none of which touches the surface lies
+            # wholly on one side: propagate any known side along the run, and probe
+            # one point only for runs with no known side.
+            sph_comp = np.repeat(self._piece_comp, [len(p.cover_z) for p in self.pieces])
+            self._propagate_side(touch, side)
+            for k in range(K):
+                und = np.flatnonzero(~touch[:, k] & (side[:, k] == 0))
+                if not len(und):
+                    continue
+                scol = np.flatnonzero(sph_comp == k)
+                if lb_all is not None:
+                    best = scol[np.argmax(lb_all[np.ix_(und, scol)], axis=1)]
+                else:
+                    best = np.full(len(und), scol[0])
+                probe = tips[und] + axes[und] * self._cover_z[best][:, None]
+                sd = self.field.side(probe) if self.field is not None else np.zeros(len(und), np.int8)
+                unk = sd == 0
+                if unk.any():
+                    sd[unk] = np.where(self._contains(probe[unk]), -1, 1)
+                side[und, k] = sd
+                self._propagate_side(touch, side)
+        contained = ~touch & (side == -1) & checked[None, :]
+        in_col = np.zeros((N, K), dtype=bool)
+        for k in range(K):
+            cols = np.flatnonzero(self._piece_comp == k)
+            in_col[:, k] = (hit[:, cols].any(axis=1) | contained[:, k]) & checked[k]
 
         # --- contacts and penetration for colliding pairs
         if contacts:

@@ -1,0 +1,199 @@
+"""Benchmark: CollisionChecker pose checks/s vs a bare ``fcl.collide`` loop (issue 6).
+
+Part: a closed, watertight block whose top is a bumpy height field
+(``z = 4 sin(x/9) cos(y/11) + 2 sin((x + y)/5)``), ~100k triangles (``--quick``: ~25k).
+Poses: a zig-zag raster over the top, ball-end contact (tip = cc + R n - R a) with
+the axis = surface normal tilted by a random 0-6 deg (seeded), so the cutter is
+always at the surface and a few poses gouge.
+Tool: ball end R3 (flutes 12), shank R3 to z 30, holder cone R10 -> R15 to z 60,
+spindle nose R30 to z 100 (5 FCL pieces).
+
+Side by side in one run:
+
+* ``checker``: ``CollisionChecker.check(tips, axes)`` (grid pruning + FCL + containment),
+* ``bare``: a Python loop of ``fcl.collide`` of one ``fcl.Cylinder`` (R3, z 0..30 along
+  the axis) against the same part BVH, one call per pose, request/objects reused.
+
+"per primitive" compares the checker's time per (pose, piece) pair with the bare
+loop's time per call.  Run: ``.venv/bin/python benchmarks/bench_collision.py [--quick]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def heightfield_block(n: int, size: float = 200.0, depth: float = 30.0):
+    """Watertight block ``n x n`` grid top (2 (n-1)^2 triangles) on a flat bottom."""
+    import trimesh
+
+    g = np.linspace(-size / 2, size / 2, n)
+    X, Y = np.meshgrid(g, g, indexing="ij")
+    Z = 4 * np.sin(X / 9) * np.cos(Y / 11) + 2 * np.sin((X + Y) / 5)
+    top = np.c_[X.ravel(), Y.ravel(), Z.ravel()]
+    bot = np.c_[X.ravel(), Y.ravel(), np.full(n * n, -depth)]
+    V = np.vstack([top, bot])
+    idx = np.arange(n * n).reshape(n, n)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    tri_top = np.r_[np.c_[a.ravel(), b.ravel(), c.ravel()], np.c_[a.ravel(), c.ravel(), d.ravel()]]
+    tri_bot = tri_top[:, ::-1] + n * n
+    ring = np.r_[idx[:, 0], idx[-1, 1:], idx[-2::-1, -1], idx[0, -2:0:-1]]
+    r2 = np.roll(ring, -1)
+    side = np.r_[np.c_[ring, ring + n * n, r2], np.c_[r2, ring + n * n, r2 + n * n]]
+    m = trimesh.Trimesh(V, np.r_[tri_top, tri_bot, side], process=True)
+    trimesh.repair.fix_normals(m)
+    return m
+
+
+def raster_poses(mesh, n_poses: int, R: float, rng):
+    """Contact points on the top surface, ball-end tips, axes = tilted normals."""
+    import trimesh
+
+    side = int(np.ceil(np.sqrt(n_poses)))
+    g = np.linspace(-90, 90, side)
+    X, Y = np.meshgrid(g, g, indexing="ij")
+    Y[1::2] = Y[1::2, ::-1]
+    xy = np.c_[X.ravel(), Y.ravel()][:n_poses]
+    origins = np.c_[xy, np.full(len(xy), 50.0)]
+    loc, ray, tri = mesh.ray.intersects_location(origins, np.tile([0, 0, -1.0], (len(xy), 1)),
+                                                 multiple_hits=False)
+    order = np.argsort(ray)
+    cc, nrm = loc[order], mesh.face_normals[tri[order]]
+    tilt = np.radians(rng.uniform(0, 6, len(cc)))
+    phi = rng.uniform(0, 2 * np.pi, len(cc))
+    e1 = np.cross(nrm, [0, 1.0, 0])
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(nrm, e1)
+    ax = (np.cos(tilt)[:, None] * nrm
+          + np.sin(tilt)[:, None] * (np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2))
+    tips = cc + R * nrm - R * ax
+    del trimesh
+    return tips, ax
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="reduced sizes (~25k triangles)")
+    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_collision.json"))
+    args = ap.parse_args(argv)
+
+    import fcl
+
+    from orient_opt.collision import CollisionChecker, axis_quaternions
+    from orient_opt.tools import BallEnd, HolderSegment, ToolAssembly
+
+    rng = np.random.default_rng(20261213)
+    n_grid = 113 if args.quick else 224
+    n_poses = 5_000 if args.quick else 40_000
+    mesh = heightfield_block(n_grid)
+    tool = ToolAssembly(cutter=BallEnd(radius=3, flute_length=12, overall_length=50),
+                        shank_diameter=6,
+                        holder=(HolderSegment(length=30, bottom_diameter=20, top_diameter=30),),
+                        gauge_length=60,
+                        spindle_nose=HolderSegment(length=40, bottom_diameter=60, top_diameter=60))
+    tips, axes = raster_poses(mesh, n_poses, 3.0, rng)
+    N = len(tips)
+
+    t0 = time.perf_counter()
+    checker = CollisionChecker(mesh, tool, clearance=1.0, gouge_tol=0.05)
+    t_build = time.perf_counter() - t0
+    P = len(checker.pieces)
+
+    checker.check(tips[:200], axes[:200])  # warm-up
+    t0 = time.perf_counter()
+    rep = checker.check(tips, axes)
+    t_check = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    rep_nc = checker.check(tips, axes, contacts=False)
+    t_check_nc = time.perf_counter() - t0
+
+    # bare loop: one cylinder, same BVH, one fcl.collide per pose
+    cyl = fcl.CollisionObject(fcl.Cylinder(3.0, 30.0), fcl.Transform())
+    part = checker._part
+    req = fcl.CollisionRequest(num_max_contacts=1, enable_contact=False)
+    q = axis_quaternions(axes).tolist()
+    centres = tips + 15.0 * axes
+    hits = 0
+    t0 = time.perf_counter()
+    for i in range(N):
+        cyl.setQuatRotation(q[i])
+        cyl.setTranslation(centres[i])
+        hits += fcl.collide(cyl, part, req, fcl.CollisionResult()) > 0
+    t_bare = time.perf_counter() - t0
+
+    wrapper_per_pair = t_check / (N * P)
+    bare_per_call = t_bare / N
+    res = {
+        "machine": {"cpu": cpu_model(), "python": sys.version.split()[0],
+                    "numpy": np.__version__, "fcl": getattr(fcl, "__version__", "?")},
+        "quick": bool(args.quick),
+        "triangles": int(len(mesh.faces)),
+        "watertight": bool(mesh.is_watertight),
+        "poses": int(N),
+        "pieces": int(P),
+        "components": list(checker.components),
+        "build_s": t_build,
+        "grid_shape": list(checker.field.lower.shape),
+        "checker_s": t_check,
+        "checker_poses_per_s": N / t_check,
+        "checker_no_contacts_poses_per_s": N / t_check_nc,
+        "checker_fcl_calls": int(rep.fcl_calls),
+        "checker_pruned_pairs": int(rep.pruned),
+        "colliding_poses": int(rep.pose_in_collision.sum()),
+        "collision_counts": rep.counts(),
+        "bare_s": t_bare,
+        "bare_poses_per_s": N / t_bare,
+        "bare_hits": int(hits),
+        "wrapper_us_per_pose_piece": 1e6 * wrapper_per_pair,
+        "wrapper_us_per_fcl_call": 1e6 * t_check / max(rep.fcl_calls, 1),
+        "bare_us_per_call": 1e6 * bare_per_call,
+        "per_primitive_ratio": wrapper_per_pair / bare_per_call,
+        "target_poses_per_s": 20_000,
+        "target_ratio": 3.0,
+    }
+    assert np.array_equal(rep.in_collision, rep_nc.in_collision)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(res, indent=2))
+    rows = [
+        ("part triangles", f"{res['triangles']}"),
+        ("poses x pieces", f"{N} x {P}"),
+        ("build (BVH + grid)", f"{t_build:.2f} s  grid {res['grid_shape']}"),
+        ("checker", f"{res['checker_poses_per_s']:.0f} poses/s  ({t_check:.2f} s)"),
+        ("checker, contacts=False", f"{res['checker_no_contacts_poses_per_s']:.0f} poses/s"),
+        ("  fcl calls / pruned pairs", f"{rep.fcl_calls} / {rep.pruned}"),
+        ("  colliding poses", f"{res['colliding_poses']}  {rep.counts()}"),
+        ("bare fcl.collide cylinder", f"{res['bare_poses_per_s']:.0f} calls/s  ({t_bare:.2f} s)"),
+        ("per primitive: checker / bare",
+         f"{res['wrapper_us_per_pose_piece']:.2f} us / {res['bare_us_per_call']:.2f} us "
+         f"= {res['per_primitive_ratio']:.2f}x (target <= 3x)"),
+        ("target >= 20000 poses/s", "met" if res["checker_poses_per_s"] >= 20_000 else "NOT met"),
+    ]
+    w = max(len(r[0]) for r in rows)
+    print(f"bench_collision  ({res['machine']['cpu']}, Python {res['machine']['python']}, "
+          f"numpy {res['machine']['numpy']})")
+    for k, v in rows:
+        print(f"  {k:<{w}}  {v}")
+    print(f"wrote {args.out}")
+    return res
+
+
+if __name__ == "__main__":
+    main()
