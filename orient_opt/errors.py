@@ -133,3 +133,7 @@ class JobError(InputError):
 
 class PostError(InputError):
     """A G-code dialect is unknown or cannot express the plan."""
+
+
+class ReportError(InputError):
+    """Plan data handed to the report writer lacks a key or has a wrong type."""
