@@ -71,7 +71,7 @@ def inside_intervals(region: TrimRegion | None, direction: str, w: float, a: flo
 
     Dense inside flags locate the crossings, then a vectorised bisection finds each
     boundary to ``(b - a) / samples / 2**iters``; each returned end is on the inside
-    side of the boundary.  Features thinner than ``(b - a) / samples`` can be missed.
+    side of the boundary (moved 1e-8 of the pass inward).  Features thinner than ``(b - a) / samples`` can be missed.
     """
     if region is None:
         return [(a, b)]
@@ -91,8 +91,10 @@ def inside_intervals(region: TrimRegion | None, direction: str, w: float, a: flo
         same = mi == lo_in
         lo = np.where(same, mid, lo)
         hi = np.where(same, hi, mid)
-    # boundary point on the inside side
-    edge = np.where(lo_in, lo, hi)
+    # boundary point on the inside side, nudged 1e-8 of the pass inward so that
+    # other point-in-polygon implementations agree it is inside
+    nudge = 1e-8 * (b - a)
+    edge = np.where(lo_in, lo - nudge, hi + nudge)
     starts = [a] if ins[0] else []
     ends = []
     for e, entering in zip(edge, ~lo_in):

@@ -219,18 +219,36 @@ class _Builder:
         return _Pass(w, pieces).evaluate(self.s, self.dir, self.flip)
 
     # --- measurements
-    def gap(self, pa: _Pass, pb: _Pass) -> float:
+    def gap(self, pa: _Pass, pb: _Pass):
+        """Worst measured scallop between two passes; None when not measurable (a pass
+        is empty after trimming, or they share no column)."""
         if self.R is None:
             return 0.0
         if not pa.pieces or not pb.pieces:
-            return 0.0
+            return None
         t_cols = np.linspace(self.t0, self.t1, max(self.n_cols, 2 * max(pa.count, pb.count) + 1))
         valid = _gap_columns_valid(t_cols, pa.pieces, pb.pieces)
         if not valid.any():
-            return 0.0
+            return None
         h = gap_scallop(self.s, self.dir, pa.w, pb.w, pa.centre_segments(self.R),
                         pb.centre_segments(self.R), self.R, t_cols[valid], region=self.region)
-        return float(np.nanmax(h)) if np.any(np.isfinite(h)) else 0.0
+        return float(np.nanmax(h)) if np.any(np.isfinite(h)) else None
+
+    def first_w(self):
+        """Lowest cross parameter whose pass has a piece inside the trim."""
+        if self.region is None or self.intervals(self.w0):
+            return self.w0
+        ws = np.linspace(self.w0, self.w1, 257)
+        prev = self.w0
+        for w in ws[1:]:
+            if self.intervals(w):
+                lo, hi = prev, w
+                for _ in range(30):
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = (lo, mid) if self.intervals(mid) else (mid, hi)
+                return hi
+            prev = w
+        raise ToolpathError("the trim loops leave nothing inside the bounds to machine")
 
     def stepover_estimate(self, w) -> float:
         """Smallest parameter step-over along the pass at ``w`` from the curvature formula."""
@@ -258,8 +276,8 @@ class _Builder:
     # --- adaptive across
     def adaptive(self):
         span = self.w1 - self.w0
-        passes = [self.adaptive_pass(self.w0)]
-        w = self.w0
+        w = self.first_w()
+        passes = [self.adaptive_pass(w)]
         corr = 1.0
         while w < self.w1 - 1e-12 * span:
             est = self.stepover_estimate(w)
@@ -272,6 +290,9 @@ class _Builder:
                 cand = self.adaptive_pass(wn)
                 self.info["candidates"] += 1
                 hm = self.gap(passes[-1], cand)
+                if hm is None:  # not measurable (trimmed-out pass): keep the estimate
+                    lo = (step, cand, hm)
+                    break
                 if hm <= self.h:
                     if lo is None or step > lo[0]:
                         lo = (step, cand, hm)
@@ -296,7 +317,7 @@ class _Builder:
                     wn = w + step
                     cand = self.adaptive_pass(wn)
                     hm = self.gap(passes[-1], cand)
-                    if hm <= self.h or step <= 1e-9 * span:
+                    if hm is None or hm <= self.h or step <= 1e-9 * span:
                         lo = (step, cand, hm)
                         break
             step, cand, hm = lo
@@ -331,7 +352,7 @@ class _Builder:
             changed = False
             for _ in range(30):
                 passes = [self.param_pass(w, ta) for w in wa]
-                hs = np.array([self.gap(a, b) for a, b in zip(passes, passes[1:])])
+                hs = np.array([self.gap(a, b) or 0.0 for a, b in zip(passes, passes[1:])])
                 bad = hs > self.h
                 if not bad.any():
                     break
@@ -376,41 +397,71 @@ class _Builder:
 
     def _scallop_ok(self, n_a, n_p):
         ps = self._uniform_passes(n_a, n_p)
-        hs = [self.gap(a, b) for a, b in zip(ps, ps[1:])]
+        hs = [self.gap(a, b) or 0.0 for a, b in zip(ps, ps[1:])]
         return max(hs, default=0.0) <= self.h, hs
 
     @staticmethod
-    def _smallest(ok, start=2, limit=1 << 16):
-        """Smallest n >= start with ok(n) (doubling then bisection; assumes rough monotonicity)."""
-        n = start
-        while not ok(n):
-            if n >= limit:
-                raise ToolpathError(f"uniform strategy: no grid up to {limit} points meets the tolerances")
-            n = min(2 * n, limit)
-        lo, hi = max(start, n // 2), n
-        if lo == hi:
-            return n
-        while hi - lo > 1:
+    def _smallest(ok, guess=2, lo_limit=2, limit=1 << 15):
+        """Smallest n >= lo_limit with ok(n), searched from ``guess`` (geometric
+        bracketing then bisection; assumes ok is roughly monotone in n)."""
+        n = max(int(guess), lo_limit)
+        if ok(n):
+            hi = n
+            lo = n
+            while lo > lo_limit:
+                lo = max(lo_limit, int(lo * 0.8))
+                if not ok(lo):
+                    break
+                hi = lo
+            else:
+                return hi
+        else:
+            lo = n
+            hi = n
+            while True:
+                if hi >= limit:
+                    raise ToolpathError(f"uniform strategy: no grid up to {limit} points per "
+                                        f"direction meets the tolerances")
+                hi = min(limit, max(hi + 1, int(hi * 1.25)))
+                if ok(hi):
+                    break
+                lo = hi
+        while hi - lo > 1:  # invariant: ok(hi), not ok(lo)
             mid = (lo + hi) // 2
             if ok(mid):
                 hi = mid
             else:
                 lo = mid
-        return hi if lo < start or not ok(lo) else lo
+        return hi
+
+    def _guesses(self):
+        """Point counts along / across from the estimates (chord: sqrt(8 rho eps); step-over)."""
+        ws = np.linspace(self.w0, self.w1, 9)
+        need_a = []
+        for w in ws:
+            td = np.linspace(self.t0, self.t1, self.n_dense)
+            F = pass_frame(self.s, self.dir, td, np.full(td.shape, w))
+            L = chord_step(F["kappa"], self.eps, self.max_step)
+            length = np.sum(np.nan_to_num(F["speed"])) * (self.t1 - self.t0) / (len(td) - 1)
+            need_a.append(length / max(float(np.min(L)), 1e-12))
+        est = min(self.stepover_estimate(w) for w in ws)
+        need_p = (self.w1 - self.w0) / max(est, 1e-300)
+        return max(2, int(math.ceil(max(need_a))) + 1), max(2, int(math.ceil(need_p)) + 1)
 
     def uniform(self, n_points):
         if isinstance(n_points, (tuple, list, np.ndarray)):
             n_a, n_p = (int(x) for x in n_points)
         elif n_points is None:
+            ga, gp = self._guesses()
             ws = np.linspace(self.w0, self.w1, 17)
-            n_a = self._smallest(lambda n: self._chord_ok(n, ws))
-            n_p = self._smallest(lambda n: self._scallop_ok(n_a, n)[0])
+            n_a = self._smallest(lambda n: self._chord_ok(n, ws), ga)
+            n_p = self._smallest(lambda n: self._scallop_ok(n_a, n)[0], gp)
             for _ in range(4):  # re-check the chord on the final passes
                 ws = np.linspace(self.w0, self.w1, n_p)
                 if self._chord_ok(n_a, ws):
                     break
-                n_a = self._smallest(lambda n: self._chord_ok(n, ws), start=n_a)
-                n_p = self._smallest(lambda n: self._scallop_ok(n_a, n)[0], start=max(2, n_p - 2))
+                n_a = self._smallest(lambda n: self._chord_ok(n, ws), n_a + 1, lo_limit=n_a)
+                n_p = self._smallest(lambda n: self._scallop_ok(n_a, n)[0], n_p)
         else:
             n_a, n_p = self._split_count(int(n_points))
         passes = self._uniform_passes(n_a, n_p)
@@ -419,24 +470,15 @@ class _Builder:
         return passes
 
     def _split_count(self, total):
-        """Split a total point count into (n_along, n_passes) by the estimated needs."""
-        ws = np.linspace(self.w0, self.w1, 9)
-        need_a = []
-        for w in ws:
-            td = np.linspace(self.t0, self.t1, self.n_dense)
-            F = pass_frame(self.s, self.dir, td, np.full(td.shape, w))
-            L = chord_step(F["kappa"], self.eps, self.max_step)
-            seg_len = np.nan_to_num(F["speed"]) * (self.t1 - self.t0) / (len(td) - 1)
-            need_a.append(np.sum(seg_len) / max(np.min(L), 1e-12))
-        est = [self.stepover_estimate(w) for w in ws]
-        need_p = (self.w1 - self.w0) / max(min(est), 1e-300)
+        """Split a total point count into (n_along, n_passes) in the ratio of the estimated needs."""
+        ga, gp = self._guesses()
         frac = 1.0
         if self.region is not None:
             g = np.linspace(0, 1, 48)
             U, V = np.meshgrid(self.t0 + g * (self.t1 - self.t0), self.w0 + g * (self.w1 - self.w0))
             frac = max(float(self.region.contains(to_uv(self.dir, U.ravel(), V.ravel())).mean()), 1e-3)
         total = total / frac
-        ratio = max(max(need_a), 1.0) / max(need_p, 1.0)
+        ratio = ga / gp
         n_p = max(2, int(round(math.sqrt(total / ratio))))
         n_a = max(2, int(round(total / n_p)))
         return n_a, n_p
@@ -447,12 +489,14 @@ def isoparametric(surface, tool, direction: str = "u", chord_tol: float = 0.01,
                   scallop_height: float = 0.01, pattern: str = "zigzag", trim=None,
                   margin: float = 0.0, max_step: float = 5.0, strategy: str = "adaptive",
                   n_points=None, bounds=None, tilt_rad: float = 0.0,
-                  flip_normals: bool = False) -> Toolpath:
+                  flip_normals: bool | None = None) -> Toolpath:
     """Iso-parametric cutter-contact toolpath with measured chord error and scallop.
 
     Parameters
     ----------
-    surface : NurbsSurface
+    surface : NurbsSurface or StepFace
+        A :class:`~orient_opt.io.StepFace` supplies ``trim``, ``bounds`` and
+        ``flip_normals`` (its ``reversed`` flag) unless they are given.
     tool : BallEnd | FlatEnd | BullNose | ToolAssembly
     direction : {"u", "v"}
         Passes run along this parameter (``"u"``: each pass is an iso-``v`` curve).
@@ -481,8 +525,11 @@ def isoparametric(surface, tool, direction: str = "u", chord_tol: float = 0.01,
     tilt_rad : float
         Flat / bull-nose only: inclination from the normal used for the effective
         radius (0 for a flat bottom: footprint-width step-over, no scallop check).
-    flip_normals : bool
-        Put the tool on the ``-Su x Sv`` side.
+    flip_normals : bool, optional
+        Put the tool on the ``-Su x Sv`` side (default False, or the StepFace's
+        ``reversed``).  The step-over's curvature correction and the scallop
+        measurement depend on the tool side: choose it here rather than negating
+        the normals afterwards.
 
     Returns
     -------
@@ -497,6 +544,13 @@ def isoparametric(surface, tool, direction: str = "u", chord_tol: float = 0.01,
     ToolError
         ``tool`` is not a cutter or assembly.
     """
+    if hasattr(surface, "trim_loops") and hasattr(surface, "surface"):  # a StepFace
+        face = surface
+        surface = face.surface
+        trim = face.trim_loops if trim is None else trim
+        bounds = face.bounds if bounds is None else bounds
+        if flip_normals is None:
+            flip_normals = bool(getattr(face, "reversed", False))
     cutter = as_cutter(tool)
     _choice("direction", direction, ("u", "v"))
     _choice("pattern", pattern, _PATTERNS)

@@ -27,8 +27,9 @@ def cl_from_cc(cc: np.ndarray, normals: np.ndarray, axes: np.ndarray, cutter) ->
     surface with unit normal ``n`` at ``cc``: the corner-tube centre is
     ``c = cc + r n``; it lies on the circle of radius ``a`` about the axis, in the
     direction of ``n`` projected on the plane normal to ``k``,
-    ``e = (n - (n.k) k) / |n - (n.k) k|``; so the axis point at the tube-centre
-    height is ``q = c - a e`` and the tip (lowest axis point) is ``q - r k``.
+    ``e = (n - (n.k) k) / |n - (n.k) k|``, and the point of that circle nearest the
+    surface is the one at ``-e`` from the axis, so the axis point at the tube-centre
+    height is ``q = c + a e`` and the tip (lowest axis point) is ``q - r k``.
     Ball end: ``tip = cc + R n - R k`` (DESIGN.md / issue 3).  Where ``n`` is
     parallel to ``k`` the flat bottom touches and ``e`` is dropped (``a e = 0``).
 
@@ -64,7 +65,7 @@ def cl_from_cc(cc: np.ndarray, normals: np.ndarray, axes: np.ndarray, cutter) ->
         perp = n - np.einsum("ij,ij->i", n, k)[:, None] * k
         pl = np.linalg.norm(perp, axis=1)
         e = np.where(pl[:, None] > 1e-12, perp / np.where(pl > 1e-12, pl, 1.0)[:, None], 0.0)
-        tube = tube - a * e
+        tube = tube + a * e
     return tube - r * k
 
 
