@@ -7,6 +7,7 @@
 - :func:`find_admissible` (lead/tilt cone search, nearest to nominal first) ->
   admissible axes and ``AxisHalfSpace`` constraints for the optimizer;
   :func:`avoid` (optimise -> check -> tighten loop around any ``plan_fn``).
+- :func:`collision_summary` -> the ``collision`` section of ``plan.json``.
 
 python-fcl and trimesh are imported only when a checker is built.
 """
@@ -16,8 +17,9 @@ from .avoid import (AdmissibleResult, AvoidResult, AxisHalfSpace, Unreachable, a
 from .checker import (CollisionChecker, CollisionReport, MotionReport, axis_quaternions,
                       axis_rotations)
 from .field import DistanceField, build_field
+from .summary import collision_summary
 
 __all__ = ["CollisionChecker", "CollisionReport", "MotionReport", "find_admissible", "avoid",
            "AxisHalfSpace", "AdmissibleResult", "AvoidResult", "Unreachable", "lead_tilt_grid",
            "halfspace_class", "axis_rotations", "axis_quaternions", "DistanceField",
-           "build_field"]
+           "build_field", "collision_summary"]
