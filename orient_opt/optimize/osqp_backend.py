@@ -1,0 +1,484 @@
+"""OSQP backend: a sequential QP (Gauss-Newton SQP) on a sparse banded QP.
+
+Unknowns ``x = Delta = r - r0`` interleaved per pose, ``[A_0, C_0, A_1, C_1, ...]``, so
+the Hessian is banded (half-bandwidth ``2 k_max``).  At each SQP iterate ``r_k``:
+
+* deviation: the exact residual ``e_i(r) = a(r_i) - a0_i`` is linearised,
+  ``e_i ~ e_i(r_k) + J_i (r_i - r_k,i)`` with ``J = machine.axis_jacobian(r_k)``, giving
+  the Gauss-Newton block ``w omega_i J_i^T J_i`` (C is free near the pole because
+  ``|J_i[:, 1]| = sin A_i`` there);
+* smoothness: exact quadratic ``sum_c r_c^T Q r_c`` (constant values);
+* box limits and per-step rate limits: exact linear rows;
+* deviation cone ``angle(a(r_i), a0_i) <= theta``, i.e. ``|T_i a(r_i)| <= sin theta``
+  with ``T_i`` the tangent basis at ``a0_i`` (exact for unit ``a`` in the front
+  hemisphere): the linearised tangent deviation must lie in the regular m-gon
+  inscribed in the circle of radius ``sin theta``.  The polygon is rotated at each
+  iterate so that one vertex points along the current deviation direction: at a
+  fixed point of the SQP whose cone is active, the exact circle's outward normal
+  lies in the vertex's normal cone, so the QP's fixed point is the KKT point of the
+  exact-cone problem (no polygon error), while every intermediate QP stays an
+  inner approximation;
+* half-spaces ``n . a(r_p) >= offset``: linearised rows.
+
+The sparsity patterns of P and A are fixed once; every iteration only updates
+``Px``, ``Ax``, ``q``, ``l``, ``u`` and OSQP warm-starts from the previous primal and
+dual solution.  After convergence the joints are verified with exact geometry; a
+pose whose exact cone (or half-space) is still violated (linearisation error) gets
+its bound tightened by the violation and the SQP continues.  Constraints carry a
+small ``margin`` (default 2e-6) so that OSQP's primal tolerance cannot produce a
+violation above the 1e-6 verification tolerance.
+
+Objective scaling: the problem's objective (means of squares, ~ theta^2) is
+multiplied by ``N / sin^2 theta`` inside the QP so that OSQP's absolute tolerances are
+meaningful; reported objective values are unscaled.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.sparse as sp
+
+from .problem import SmoothingProblem, SmoothingResult
+from .terms import deviation_weights, objective_terms, smoothness_matrix
+from .verify import DEFAULT_TOL, verify
+
+__all__ = ["solve", "DEFAULT_OPTIONS", "QPAssembly", "tangent_basis"]
+
+DEFAULT_OPTIONS = {
+    "facets": 6,            # polygon facets of the linearised cone
+    "max_sqp": 25,          # SQP re-linearisations (outer iterations)
+    "step_tol": 1e-8,       # rad: SQP converged when max |r_{k+1} - r_k| below this
+    "margin": 2e-6,         # constraint tightening against OSQP's primal tolerance
+    "shrink_rounds": 4,     # extra rounds tightening poses that fail exact verification
+    "trust_region": 0.5,    # rad: max change of a joint per SQP step (None = off)
+    "verify_tol": DEFAULT_TOL,
+    # OSQP settings
+    "eps_abs": 1e-6,
+    "eps_rel": 0.0,         # relative tolerances are meaningless with stiff jerk terms
+    "max_iter": 20000,
+    "polish": False,
+    "adaptive_rho": True,
+    "time_limit": 1e10,     # s per OSQP solve
+    "verbose": False,
+    "scaling": 10,
+    "rho": 0.1,
+    "banded_start": True,
+    "objective_scale": 1e-3,  # extra factor on the internal N / sin^2(theta) scaling   # start from the unconstrained banded solution pulled into the cone
+}
+_OSQP_KEYS = ("eps_abs", "eps_rel", "max_iter", "polish", "adaptive_rho", "time_limit", "verbose",
+              "scaling", "rho")
+
+
+def tangent_basis(a0: np.ndarray) -> np.ndarray:
+    """``(N, 2, 3)`` orthonormal tangent basis ``(e1, e2)`` of unit vectors ``a0 (N,3)``."""
+    ref = np.zeros_like(a0)
+    k = np.argmin(np.abs(a0), axis=1)
+    ref[np.arange(len(a0)), k] = 1.0
+    e1 = np.cross(a0, ref)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(a0, e1)
+    return np.stack([e1, e2], axis=1)
+
+
+class _Pattern:
+    """A fixed sparsity pattern: COO ``(rows, cols)`` -> CSC with a gather permutation.
+
+    ``csc(values)`` builds the matrix; ``data(values)`` gives the CSC data vector in
+    the order OSQP expects for ``update(Px=...)`` / ``update(Ax=...)``.
+    """
+
+    def __init__(self, rows, cols, shape):
+        rows = np.asarray(rows, np.int64)
+        cols = np.asarray(cols, np.int64)
+        order = np.lexsort((rows, cols))
+        self.perm = order
+        self.indices = rows[order].astype(np.int32)
+        counts = np.bincount(cols, minlength=shape[1])
+        self.indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        self.shape = shape
+        key = cols[order] * shape[0] + rows[order]
+        if np.any(np.diff(key) == 0):
+            raise AssertionError("duplicate entries in a fixed sparsity pattern")
+
+    def data(self, values):
+        return np.asarray(values, float)[self.perm]
+
+    def csc(self, values):
+        return sp.csc_matrix((self.data(values), self.indices, self.indptr), shape=self.shape)
+
+
+class QPAssembly:
+    """The QP's fixed structure for one problem, and its per-iterate values.
+
+    Built once (vectorised); :meth:`values` evaluates P, q, A, l, u at an iterate.
+    """
+
+    def __init__(self, problem: SmoothingProblem, facets: int = 6, margin: float = 2e-6,
+                 objective_scale: float = 1e-3):
+        self.problem = pb = problem
+        n = self.n = pb.n
+        nv = self.nv = 2 * n
+        self.m_facets = int(facets)
+        if self.m_facets < 3:
+            raise ValueError("facets must be >= 3")
+        self.margin = float(margin)
+        w = pb.weights
+        self.bw = bw = w.order
+        self.omega = deviation_weights(pb.s, pb.breaks)
+        self.Q = smoothness_matrix(pb.s, pb.breaks, w)
+        self.scale = objective_scale * n / np.sin(pb.max_deviation) ** 2
+        self.T = tangent_basis(pb.axis_nominal)                      # (n, 2, 3)
+
+        # ---- P (upper triangle): diagonal, A-C coupling, same-channel bands ----
+        idx = np.arange(n)
+        prow = [np.arange(nv), 2 * idx]
+        pcol = [np.arange(nv), 2 * idx + 1]
+        self.qdiag = [np.asarray(self.Q.diagonal(0))]
+        for d in range(1, bw + 1):
+            i = np.arange(n - d)
+            prow += [2 * i, 2 * i + 1]
+            pcol += [2 * (i + d), 2 * (i + d) + 1]
+            self.qdiag.append(np.asarray(self.Q.diagonal(d)))
+        self.P_pattern = _Pattern(np.concatenate(prow), np.concatenate(pcol), (nv, nv))
+
+        # ---- A rows: box | rate | cone | half-spaces ----
+        rows, cols, self.families = [], [], []
+        r = 0
+        rows.append(np.arange(nv)); cols.append(np.arange(nv))
+        self.row_pose_a = [np.repeat(idx, 2)]
+        self.row_pose_b = [np.repeat(idx, 2)]
+        self.families.append(("rotary_limits", r, r + nv)); r += nv
+        # rate rows: only steps inside a segment with a finite limit
+        if pb.rate_max is not None:
+            lk = np.flatnonzero(pb.linked)
+            finite = np.isfinite(pb.rate_max[lk])            # (len(lk), 2)
+            li, ch = np.nonzero(finite)
+            step = lk[li]
+            self.rate_step, self.rate_ch = step, ch
+        else:
+            self.rate_step = np.zeros(0, np.int64)
+            self.rate_ch = np.zeros(0, np.int64)
+        nr = self.rate_step.size
+        rr = r + np.arange(nr)
+        rows += [rr, rr]
+        cols += [2 * self.rate_step + self.rate_ch, 2 * (self.rate_step + 1) + self.rate_ch]
+        self.row_pose_a.append(self.rate_step)
+        self.row_pose_b.append(self.rate_step + 1)
+        self.families.append(("rate", r, r + nr)); r += nr
+        m = self.m_facets
+        rc = r + np.arange(n * m)
+        pose_c = np.repeat(idx, m)
+        rows += [rc, rc]
+        cols += [2 * pose_c, 2 * pose_c + 1]
+        self.row_pose_a.append(pose_c)
+        self.row_pose_b.append(pose_c)
+        self.families.append(("deviation_cone", r, r + n * m)); self.cone_row0 = r; r += n * m
+        hs = pb.halfspaces
+        nh = len(hs)
+        rh = r + np.arange(nh)
+        rows += [rh, rh]
+        cols += [2 * hs.pose, 2 * hs.pose + 1]
+        self.row_pose_a.append(hs.pose)
+        self.row_pose_b.append(hs.pose)
+        self.families.append(("halfspace", r, r + nh)); self.hs_row0 = r; r += nh
+        self.m_rows = r
+        self.row_pose_a = np.concatenate(self.row_pose_a)
+        self.row_pose_b = np.concatenate(self.row_pose_b)
+        # value layout follows the concatenation order above
+        self.nnz_box, self.nnz_rate = nv, 2 * nr
+        self.nnz_cone, self.nnz_hs = 2 * n * m, 2 * nh
+        self.A_pattern = _Pattern(np.concatenate(rows), np.concatenate(cols), (r, nv))
+
+        # constant pieces
+        r0 = pb.rotary_nominal
+        self.q_smooth = 2.0 * np.asarray(self.Q @ r0).reshape(-1)     # interleaved
+        with np.errstate(invalid="ignore"):
+            self.box_l = (pb.rotary_min[None, :] - r0).reshape(-1) + self.margin
+            self.box_u = (pb.rotary_max[None, :] - r0).reshape(-1) - self.margin
+        self.box_l = np.minimum(self.box_l, self.box_u)   # a zero-width box stays feasible
+        if nr:
+            d0 = r0[self.rate_step + 1, self.rate_ch] - r0[self.rate_step, self.rate_ch]
+            rate = np.maximum(pb.rate_max[self.rate_step, self.rate_ch] - self.margin, 0.0)
+            self.rate_l, self.rate_u = -rate - d0, rate - d0
+        else:
+            self.rate_l = self.rate_u = np.zeros(0)
+        # per-pose cone radius (sin of the angle) and half-space offsets; tightened
+        # by the shrink rounds
+        self.cone_angle = np.full(n, pb.max_deviation - self.margin)
+        self.hs_offset = hs.offset + self.margin
+        self.phi = np.zeros(n)
+
+    # ---------------------------------------------------------------------------
+    def linearise(self, r: np.ndarray):
+        """Axis, Jacobian and tangent quantities at iterate ``r (N,2)``."""
+        pb = self.problem
+        a = np.asarray(pb.machine.axis_from_rotary(r), float)
+        J = np.asarray(pb.machine.axis_jacobian(r), float)
+        return a, J
+
+    def P_values(self, J: np.ndarray) -> np.ndarray:
+        """Upper-triangle values of P at Jacobian ``J (N,3,2)`` (pattern order)."""
+        w = self.problem.weights.deviation
+        JtJ = np.einsum("nki,nkj->nij", J, J)                          # (n, 2, 2)
+        h = (2.0 * w) * self.omega[:, None, None] * JtJ
+        diag = np.empty(self.nv)
+        diag[0::2] = 2.0 * self.qdiag[0] + h[:, 0, 0]
+        diag[1::2] = 2.0 * self.qdiag[0] + h[:, 1, 1]
+        vals = [diag, h[:, 0, 1]]
+        for d in range(1, self.bw + 1):
+            qd = 2.0 * self.qdiag[d]
+            vals += [qd, qd]
+        return self.scale * np.concatenate(vals)
+
+    def values(self, r: np.ndarray, a: np.ndarray, J: np.ndarray, trust: float | None = None):
+        """``(Px, q, Ax, l, u)`` of the QP linearised at ``r`` (A/C interleaved)."""
+        pb = self.problem
+        n, m = self.n, self.m_facets
+        dk = r - pb.rotary_nominal                                      # (n, 2)
+        Px = self.P_values(J)
+        # deviation linear term: 2 w omega J^T b, b = e - J dk
+        e = a - pb.axis_nominal
+        b = e - np.einsum("nij,nj->ni", J, dk)
+        qd = (2.0 * pb.weights.deviation) * self.omega[:, None] * np.einsum("nki,nk->ni", J, b)
+        q = self.scale * (self.q_smooth + qd.reshape(-1))
+
+        # cone: tangent deviation D = T a, G = T J
+        D = np.einsum("nij,nj->ni", self.T, a)                          # (n, 2)
+        G = np.einsum("nij,njk->nik", self.T, J)                        # (n, 2, 2)
+        R = np.sin(self.cone_angle)
+        nd = np.hypot(D[:, 0], D[:, 1])
+        move = nd > 1e-3 * R
+        self.phi = np.where(move, np.arctan2(D[:, 1], D[:, 0]), self.phi)
+        psi = self.phi[:, None] + np.pi / m + (2 * np.pi / m) * np.arange(m)[None, :]
+        U = np.stack([np.cos(psi), np.sin(psi)], axis=-1)               # (n, m, 2)
+        cone_vals = np.einsum("nmi,nik->nmk", U, G)                      # (n, m, 2)
+        c = D - np.einsum("nik,nk->ni", G, dk)                           # constant part
+        cone_u = (np.cos(np.pi / m) * R)[:, None] - np.einsum("nmi,ni->nm", U, c)
+        # half-spaces
+        hs = pb.halfspaces
+        if len(hs):
+            Jp = J[hs.pose]                                              # (h, 3, 2)
+            hv = np.einsum("hk,hki->hi", hs.normal, Jp)                  # (h, 2)
+            hs_l = self.hs_offset - np.sum(hs.normal * a[hs.pose], axis=1) \
+                + np.sum(hv * dk[hs.pose], axis=1)
+        else:
+            hv = np.zeros((0, 2))
+            hs_l = np.zeros(0)
+
+        Ax = np.concatenate([
+            np.ones(self.nv),
+            -np.ones(self.rate_step.size), np.ones(self.rate_step.size),
+            cone_vals[..., 0].reshape(-1), cone_vals[..., 1].reshape(-1),
+            hv[:, 0], hv[:, 1],
+        ])
+        box_l, box_u = self.box_l, self.box_u
+        if trust is not None:
+            x = dk.reshape(-1)
+            box_l = np.maximum(box_l, np.minimum(x - trust, box_u))
+            box_u = np.minimum(box_u, np.maximum(x + trust, box_l))
+        l = np.concatenate([box_l, self.rate_l, np.full(n * m, -np.inf), hs_l])
+        u = np.concatenate([box_u, self.rate_u, cone_u.reshape(-1), np.full(len(hs), np.inf)])
+        return self.P_pattern.data(Px), q, self.A_pattern.data(Ax), l, u
+
+    def matrices(self, Px: np.ndarray, Ax: np.ndarray):
+        """CSC ``P`` (upper) and ``A`` from data vectors in pattern (CSC) order."""
+        P = sp.csc_matrix((Px, self.P_pattern.indices, self.P_pattern.indptr), shape=self.P_pattern.shape)
+        A = sp.csc_matrix((Ax, self.A_pattern.indices, self.A_pattern.indptr), shape=self.A_pattern.shape)
+        return P, A
+
+    def rows_to_poses(self, rows: np.ndarray) -> np.ndarray:
+        """Poses touched by constraint ``rows``."""
+        return np.unique(np.concatenate([self.row_pose_a[rows], self.row_pose_b[rows]]))
+
+    def row_families(self, rows: np.ndarray) -> list[str]:
+        return [name for name, a, b in self.families if np.any((rows >= a) & (rows < b))]
+
+
+def banded_solve(asm: "QPAssembly", r: np.ndarray, a: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """Unconstrained minimiser of the QP linearised at ``r``: ``P x = -q`` by a banded
+    Cholesky solve (:func:`scipy.linalg.solveh_banded`).  Returns ``r0 + x (N,2)``."""
+    from scipy.linalg import solveh_banded
+
+    Px, q, _, _, _ = asm.values(r, a, J)
+    P, _ = asm.matrices(Px, asm.A_pattern.data(np.zeros(asm.A_pattern.indices.size)))
+    u = 2 * asm.bw if asm.bw else 1
+    nv = asm.nv
+    ab = np.zeros((u + 1, nv))
+    Pc = P.tocoo()
+    ab[u + Pc.row - Pc.col, Pc.col] = Pc.data
+    ab[u] += 1e-12 * max(np.max(ab[u]), 1.0)        # PSD -> PD (C exactly at the pole)
+    x = solveh_banded(ab, -q, lower=False, check_finite=False)
+    return asm.problem.rotary_nominal + x.reshape(asm.n, 2)
+
+
+def banded_start(asm: "QPAssembly", r: np.ndarray, a: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """Starting iterate: the unconstrained banded solution, each pose's change pulled
+    back toward ``r`` so that its (linearised) deviation stays inside the cone, then
+    clipped to the box and rate limits are left to the QP."""
+    pb = asm.problem
+    ru = banded_solve(asm, r, a, J)
+    au = np.asarray(pb.machine.axis_from_rotary(ru), float)
+    from .verify import axis_angles
+
+    ang = axis_angles(au, pb.axis_nominal)
+    lim = 0.9 * pb.max_deviation
+    t = np.where(ang > lim, lim / np.maximum(ang, 1e-300), 1.0)
+    out = r + t[:, None] * (ru - r)
+    return np.clip(out, pb.rotary_min, pb.rotary_max)
+
+
+def _status_name(val) -> str:
+    import osqp
+
+    S = osqp.SolverStatus
+    table = {
+        S.OSQP_SOLVED: "solved", S.OSQP_SOLVED_INACCURATE: "solved_inaccurate",
+        S.OSQP_PRIMAL_INFEASIBLE: "primal_infeasible",
+        S.OSQP_PRIMAL_INFEASIBLE_INACCURATE: "primal_infeasible",
+        S.OSQP_DUAL_INFEASIBLE: "dual_infeasible", S.OSQP_DUAL_INFEASIBLE_INACCURATE: "dual_infeasible",
+        S.OSQP_MAX_ITER_REACHED: "max_iter", S.OSQP_TIME_LIMIT_REACHED: "time_limit",
+        S.OSQP_NON_CVX: "non_convex",
+    }
+    try:
+        return table.get(S(val), "error")
+    except ValueError:
+        return "error"
+
+
+def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
+          options: dict | None = None) -> SmoothingResult:
+    """Smooth ``problem`` with the OSQP sequential QP.
+
+    Parameters
+    ----------
+    problem : SmoothingProblem
+    initial : (N, 2) float, optional
+        Starting iterate (e.g. a previous result's joints, to warm-start a new pass
+        of the collision loop); default the nominal.
+    options : dict, optional
+        Overrides of :data:`DEFAULT_OPTIONS` (polygon facets, SQP limits, margin,
+        OSQP tolerances...).
+
+    Returns
+    -------
+    SmoothingResult
+    """
+    import osqp
+
+    opt = dict(DEFAULT_OPTIONS)
+    if options:
+        unknown = set(options) - set(DEFAULT_OPTIONS)
+        if unknown:
+            from ..errors import OptimizerError
+            raise OptimizerError(f"options: unknown key(s) {sorted(unknown)} for the osqp backend; "
+                                 f"known: {sorted(DEFAULT_OPTIONS)}")
+        opt.update(options)
+    t0 = time.perf_counter()
+    asm = QPAssembly(problem, facets=opt["facets"], margin=opt["margin"],
+                     objective_scale=opt["objective_scale"])
+    pb = problem
+    r = pb.rotary_nominal.copy() if initial is None else np.asarray(initial, float).reshape(pb.n, 2)
+    r = np.clip(r, pb.rotary_min, pb.rotary_max)
+    a, J = asm.linearise(r)
+    if initial is None and opt["banded_start"]:
+        r = banded_start(asm, r, a, J)
+        a, J = asm.linearise(r)
+    trust = opt["trust_region"]
+    Px, q, Ax, l, u = asm.values(r, a, J, trust)
+    solver = osqp.OSQP()
+    settings = {k: opt[k] for k in _OSQP_KEYS}
+    P, A = asm.matrices(Px, Ax)
+    solver.setup(P, q, A, l, u, warm_starting=True, **settings)
+    build_time = time.perf_counter() - t0
+
+    t1 = time.perf_counter()
+    x_ws = (r - pb.rotary_nominal).reshape(-1)
+    solver.warm_start(x=x_ws)
+    history, inner_iters = [], 0
+    status, reason = "max_iter", ""
+    offending = np.zeros(0, np.int64)
+    shrink_round = 0
+    it = 0
+    converged = False
+    max_total = opt["max_sqp"] + opt["shrink_rounds"] * max(opt["max_sqp"] // 4, 2)
+    step = np.inf
+    while True:
+        it += 1
+        res = solver.solve(raise_error=False)
+        st = _status_name(res.info.status_val)
+        inner_iters += int(res.info.iter)
+        history.append({"osqp_status": st, "osqp_iter": int(res.info.iter),
+                        "osqp_time_s": float(res.info.run_time)})
+        if st == "primal_infeasible":
+            cert = np.asarray(res.prim_inf_cert, float)
+            big = np.flatnonzero(np.abs(cert) > 1e-6 * max(np.max(np.abs(cert)), 1e-300))
+            offending = asm.rows_to_poses(big)
+            fams = asm.row_families(big)
+            status = "infeasible"
+            reason = (f"no joints satisfy the constraints ({', '.join(fams)}) at "
+                      f"{offending.size} pose(s) {offending[:20].tolist()}"
+                      + (" ..." if offending.size > 20 else "")
+                      + f" (OSQP primal infeasibility certificate, SQP iteration {it})")
+            break
+        if st in ("dual_infeasible", "non_convex", "error"):
+            status, reason = "solver_error", f"OSQP returned {st} at SQP iteration {it}"
+            break
+        x = np.asarray(res.x, float)
+        if not np.all(np.isfinite(x)):
+            status, reason = "solver_error", f"OSQP returned non-finite values ({st})"
+            break
+        r_new = pb.rotary_nominal + x.reshape(pb.n, 2)
+        step = float(np.max(np.abs(r_new - r)))
+        history[-1]["step"] = step
+        r = r_new
+        a, J = asm.linearise(r)
+        if st in ("max_iter", "time_limit"):
+            status, reason = "max_iter", f"OSQP stopped ({st}) at SQP iteration {it}"
+            break
+        if step < opt["step_tol"]:
+            ver = verify(pb, np.clip(r, pb.rotary_min, pb.rotary_max), tol=0.0)
+            bad_cone = ver.offending["deviation_cone"]
+            bad_hs = ver.residuals["halfspace"] > 0
+            if (bad_cone.size == 0 and not bad_hs) or shrink_round >= opt["shrink_rounds"]:
+                converged = True
+                break
+            # linearisation error left: tighten the offending poses and continue
+            shrink_round += 1
+            ang = ver.angle[bad_cone]
+            asm.cone_angle[bad_cone] -= (ang - pb.max_deviation) + opt["margin"]
+            if bad_hs:
+                hs = pb.halfspaces
+                v = hs.offset - np.sum(hs.normal * ver.axes[hs.pose], axis=1)
+                asm.hs_offset = asm.hs_offset + np.where(v > 0, v + opt["margin"], 0.0)
+        if it >= max_total:
+            status, reason = "max_iter", (f"SQP did not converge in {it} iterations "
+                                          f"(last step {step:.3g} rad > step_tol {opt['step_tol']:g})")
+            break
+        Px, q, Ax, l, u = asm.values(r, a, J, trust)
+        solver.update(Px=Px, q=q, Ax=Ax, l=l, u=u)
+    solve_time = time.perf_counter() - t1
+
+    r = np.clip(r, pb.rotary_min, pb.rotary_max)      # exact projection onto the box
+    ver = verify(pb, r, tol=opt["verify_tol"])
+    if converged:
+        if ver.ok:
+            status, reason = "optimal", ""
+        else:
+            status, reason = "constraint_violation", ver.describe()
+            offending = ver.offending_poses
+    elif status == "max_iter" and not ver.ok:
+        reason += "; " + ver.describe()
+        offending = ver.offending_poses
+    terms = objective_terms(pb, r, axes=ver.axes, Q=asm.Q, omega=asm.omega)
+    info = {"sqp_iterations": it, "osqp_iterations": inner_iters, "history": history,
+            "shrink_rounds": shrink_round, "facets": asm.m_facets, "n_variables": asm.nv,
+            "n_constraints": asm.m_rows, "settings": settings, "margin": opt["margin"]}
+    return SmoothingResult(status=status, reason=reason, joints=r, tool_axes=ver.axes,
+                           objective=terms, residuals=ver.residuals,
+                           offending_poses=np.asarray(offending, np.int64),
+                           deviation_deg=np.degrees(ver.angle), build_time_s=build_time,
+                           solve_time_s=solve_time, iterations=it, solver_info=info,
+                           backend="osqp")
+

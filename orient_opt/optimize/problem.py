@@ -1,0 +1,570 @@
+"""The smoothing problem and its result (ARCHITECTURE.md, ``orient_opt.optimize``).
+
+A :class:`SmoothingProblem` holds everything the backends need: the nominal rotary
+sequence on the chosen (unwrapped) branch, the desired tool axes, the tip arc length,
+the machine's axis map, the weights and the constraints.  It is validated once, at
+construction; every backend reads the converted arrays.
+
+The objective (identical for every backend, reported term by term)::
+
+    f(r) = w_dev  * sum_i  omega_i |a(r_i) - a0_i|^2                       (deviation)
+         + sum_k w_k * sum_j sigma_kj (l^k (D_k r)_j)^2   k = 1, 2, 3     (smoothness)
+
+* ``a(r)`` is ``machine.axis_from_rotary``; ``|a - a0|^2 = 2 (1 - a . a0)`` is the
+  squared chord between unit vectors (~ angle^2).  Near the nominal it equals
+  ``|J Delta|^2`` with the exact axis Jacobian, so one radian of C near the pole
+  (A ~ 0) costs almost nothing and C follows the smoothness terms there.
+* ``omega_i`` are trapezoid arc-length weights normalised to sum to one, so the
+  deviation term is the arc-length mean of the squared deviation (rad^2).
+* ``D_k`` is the k-th derivative d^k r / ds^k on the non-uniform arc length
+  (``k!`` times the Newton divided difference over ``s_j .. s_{j+k}``, rad/mm^k),
+  applied to A and C separately and only over stencils that do not cross a
+  retract (``breaks``).  ``sigma_kj = (s_{j+k} - s_j) / k / L`` (``L`` the engaged
+  path length), so each term is the arc-length mean of ``(l^k r^(k))^2``.
+* ``l = weights.length_scale`` (mm) makes the weights dimensionless: every term is a
+  mean square in rad^2 and the weights do not depend on the sampling density.  With
+  ``w_dev = w_k = 1`` the smoothing acts like a low-pass filter of cut-off
+  wavelength about ``2 pi l``; the deviation cone then bounds how far it may go.
+
+Constraints: ``rotary_min <= r_i <= rotary_max``; ``|r_{i+1} - r_i| <= rate_max_i``
+per axis (steps within a segment only); the exact deviation cone
+``angle(a(r_i), a0_i) <= max_deviation_deg``; and the collision stage's half-spaces
+``normal . a(r_pose) >= offset``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from .._validate import as_float_array
+from ..errors import InputError, OptimizerError, ShapeError, ToolAxisError
+
+__all__ = [
+    "AxisHalfSpace",
+    "HalfSpaces",
+    "SmoothingWeights",
+    "SmoothingProblem",
+    "SmoothingResult",
+    "DEFAULT_MAX_DEVIATION_DEG",
+    "rate_limits",
+    "lead_tilt_halfspaces",
+]
+
+#: Default half-angle of the deviation cone (matches the job file default).
+DEFAULT_MAX_DEVIATION_DEG = 8.0
+
+_UNIT_TOL = 1e-6
+
+
+# ----------------------------------------------------------------------------------
+# weights
+# ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SmoothingWeights:
+    """Dimensionless weights of the objective terms (see the module docstring).
+
+    Parameters
+    ----------
+    deviation : float
+        Weight of the arc-length mean squared axis deviation (rad^2).
+    velocity, acceleration, jerk : float
+        Weights of the arc-length mean of ``(l d^k r/ds^k)^2``, k = 1, 2, 3.
+    length_scale : float
+        ``l`` in mm: the reference length that makes the derivative terms
+        dimensionless (rad per ``l`` mm).  Default 2 mm.  The stiffness of the QP
+        grows like ``w_k (2 l / h)^(2k)`` (h the pose spacing); OSQP (first-order)
+        needs many iterations once that exceeds ~1e6.
+    """
+
+    deviation: float = 1.0
+    velocity: float = 0.0
+    acceleration: float = 0.0
+    jerk: float = 1.0
+    length_scale: float = 2.0
+
+    def __post_init__(self):
+        for name in ("deviation", "velocity", "acceleration", "jerk"):
+            v = getattr(self, name)
+            try:
+                fv = float(v)
+            except (TypeError, ValueError):
+                raise OptimizerError(f"weights.{name} must be a number; received {v!r}") from None
+            if not np.isfinite(fv) or fv < 0:
+                raise OptimizerError(f"weights.{name} must be finite and >= 0; received {fv}")
+            object.__setattr__(self, name, fv)
+        try:
+            ls = float(self.length_scale)
+        except (TypeError, ValueError):
+            raise OptimizerError(
+                f"weights.length_scale must be a number; received {self.length_scale!r}") from None
+        if not np.isfinite(ls) or ls <= 0:
+            raise OptimizerError(f"weights.length_scale must be finite and > 0 mm; received {ls}")
+        object.__setattr__(self, "length_scale", ls)
+        if self.deviation == 0 and self.smoothness == (0.0, 0.0, 0.0):
+            raise OptimizerError("weights: at least one of deviation, velocity, acceleration, jerk "
+                                 "must be > 0; received all zero")
+
+    @property
+    def smoothness(self) -> tuple[float, float, float]:
+        """``(velocity, acceleration, jerk)``."""
+        return (self.velocity, self.acceleration, self.jerk)
+
+    @property
+    def order(self) -> int:
+        """Highest difference order with a positive weight (0 if none)."""
+        ks = [k for k, w in enumerate(self.smoothness, start=1) if w > 0]
+        return max(ks) if ks else 0
+
+
+# ----------------------------------------------------------------------------------
+# half-spaces (the collision stage's admissible orientations)
+# ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class AxisHalfSpace:
+    """Admissible orientations of one pose: ``normal . axis(pose) >= offset``.
+
+    Parameters
+    ----------
+    pose : int
+        Pose index.
+    normal : (3,) float
+        Direction (need not be unit; the residual is measured in its units).
+    offset : float
+    """
+
+    pose: int
+    normal: Any
+    offset: float
+
+
+@dataclass(frozen=True, eq=False)
+class HalfSpaces:
+    """A batch of half-spaces as arrays (the vectorised form of :class:`AxisHalfSpace`).
+
+    Parameters
+    ----------
+    pose : (M,) int
+    normal : (M, 3) float
+    offset : (M,) float
+    """
+
+    pose: np.ndarray
+    normal: np.ndarray
+    offset: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.pose.shape[0])
+
+    @staticmethod
+    def empty() -> "HalfSpaces":
+        return HalfSpaces(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0))
+
+    @staticmethod
+    def concatenate(parts: Iterable["HalfSpaces"]) -> "HalfSpaces":
+        parts = list(parts)
+        if not parts:
+            return HalfSpaces.empty()
+        return HalfSpaces(np.concatenate([p.pose for p in parts]).astype(np.int64),
+                          np.concatenate([p.normal for p in parts]),
+                          np.concatenate([p.offset for p in parts]))
+
+    def to_list(self) -> list[AxisHalfSpace]:
+        """The same constraints as a list of :class:`AxisHalfSpace`."""
+        return [AxisHalfSpace(int(p), n.copy(), float(o))
+                for p, n, o in zip(self.pose, self.normal, self.offset)]
+
+
+def _as_halfspaces(value, n: int) -> HalfSpaces:
+    if value is None:
+        return HalfSpaces.empty()
+    if isinstance(value, HalfSpaces):
+        parts = [value]
+    else:
+        items = list(value)
+        singles = [h for h in items if not isinstance(h, HalfSpaces)]
+        parts = [h for h in items if isinstance(h, HalfSpaces)]
+        if singles:
+            try:
+                pose = np.array([int(h.pose) for h in singles], np.int64)
+                normal = np.array([np.asarray(h.normal, float).reshape(3) for h in singles])
+                offset = np.array([float(h.offset) for h in singles])
+            except (AttributeError, TypeError, ValueError) as exc:
+                raise InputError("halfspaces must be AxisHalfSpace(pose, normal (3,), offset) items "
+                                 f"or HalfSpaces; received an item that is not ({exc})") from None
+            parts.append(HalfSpaces(pose, normal, offset))
+    hs = HalfSpaces.concatenate(parts)
+    pose = np.asarray(hs.pose)
+    if pose.ndim != 1 or not np.issubdtype(pose.dtype, np.integer):
+        raise ShapeError(f"halfspaces.pose must be a 1-d integer array; received {pose.dtype} "
+                         f"shape {pose.shape}")
+    m = pose.shape[0]
+    normal = as_float_array("halfspaces.normal", hs.normal, shape=(m, 3))
+    offset = as_float_array("halfspaces.offset", hs.offset, shape=(m,))
+    if m and (pose.min() < 0 or pose.max() >= n):
+        bad = int(pose[(pose < 0) | (pose >= n)][0])
+        raise InputError(f"halfspaces.pose must index a pose in [0, {n}); received {bad}")
+    nn = np.linalg.norm(normal, axis=1)
+    if m and np.any(nn < 1e-12):
+        j = int(np.flatnonzero(nn < 1e-12)[0])
+        raise InputError(f"halfspaces.normal must be non-zero; received a zero normal for "
+                         f"half-space {j} (pose {int(pose[j])})")
+    return HalfSpaces(pose.astype(np.int64), normal, offset)
+
+
+# ----------------------------------------------------------------------------------
+# the problem
+# ----------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class SmoothingProblem:
+    """A rotary smoothing problem, validated once.
+
+    Parameters
+    ----------
+    rotary_nominal : (N, 2) float
+        Nominal rotary joints (rad), unwrapped on the chosen branch.
+    axis_nominal : (N, 3) float
+        Desired unit tool axes (workpiece frame) the deviation is measured from.
+    s : (N,) float
+        Tip arc length (mm), non-decreasing; strictly increasing inside each
+        segment (between retracts).
+    machine : object
+        Anything with ``axis_from_rotary(rotary (N,2)) -> (N,3)`` and
+        ``axis_jacobian(rotary (N,2)) -> (N,3,2)``.
+    weights : SmoothingWeights
+    rotary_min, rotary_max : (2,) float, optional
+        Joint limits (rad); ``None`` takes ``machine.position_min/max[3:5]`` when the
+        machine has them, else unbounded.  ``±inf`` means unbounded.
+    rate_max : (N-1, 2) float or None
+        Largest change of each rotary axis per step (rad), e.g. from
+        :func:`rate_limits`; ``inf`` or ``None`` means unlimited.  Steps across a
+        retract are not limited.
+    max_deviation_deg : float
+        Half-angle of the deviation cone around ``axis_nominal``, in (0, 90).
+    halfspaces : sequence of AxisHalfSpace or HalfSpaces
+        Admissible-orientation constraints ``normal . axis(pose) >= offset``.
+        Stored converted to one :class:`HalfSpaces`.
+    breaks : (N,) bool, optional
+        True where the tool retracts before pose i; segments are smoothed
+        separately.  ``breaks[0]`` is ignored.
+    """
+
+    rotary_nominal: np.ndarray
+    axis_nominal: np.ndarray
+    s: np.ndarray
+    machine: Any
+    weights: SmoothingWeights = field(default_factory=SmoothingWeights)
+    rotary_min: np.ndarray | None = None
+    rotary_max: np.ndarray | None = None
+    rate_max: np.ndarray | None = None
+    max_deviation_deg: float = DEFAULT_MAX_DEVIATION_DEG
+    halfspaces: Sequence[AxisHalfSpace] | HalfSpaces = ()
+    breaks: np.ndarray | None = None
+
+    def __post_init__(self):
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        r0 = as_float_array("rotary_nominal", self.rotary_nominal, shape=(None, 2))
+        n = r0.shape[0]
+        a0 = as_float_array("axis_nominal", self.axis_nominal, ndim=2)
+        if a0.shape[1] != 3:
+            raise ShapeError(f"axis_nominal must have shape (n, 3); received shape {a0.shape}")
+        if a0.shape[0] != n:
+            raise ShapeError(f"axis_nominal must have one row per pose: rotary_nominal has {n} "
+                             f"rows, axis_nominal has {a0.shape[0]}")
+        norms = np.linalg.norm(a0, axis=1)
+        if n and np.max(np.abs(norms - 1.0)) > _UNIT_TOL:
+            i = int(np.argmax(np.abs(norms - 1.0)))
+            raise ToolAxisError(f"axis_nominal must hold unit vectors; received norm {norms[i]:.6g} "
+                                f"at pose {i}")
+        a0 = a0 / norms[:, None]
+        s = as_float_array("s", self.s, ndim=1)
+        if s.shape[0] != n:
+            raise ShapeError(f"s must have one value per pose: rotary_nominal has {n} rows, s has "
+                             f"{s.shape[0]}")
+        if not isinstance(self.weights, SmoothingWeights):
+            raise OptimizerError(f"weights must be a SmoothingWeights; received "
+                                 f"{type(self.weights).__name__}")
+        order = max(self.weights.order, 1)
+        if n < order + 1:
+            raise OptimizerError(
+                f"rotary_nominal must have at least {order + 1} poses for difference order {order}; "
+                f"received {n}")
+        if self.breaks is None:
+            breaks = np.zeros(n, bool)
+        else:
+            breaks = np.asarray(self.breaks)
+            if breaks.shape != (n,):
+                raise ShapeError(f"breaks must have shape ({n},) (one flag per pose); received "
+                                 f"shape {breaks.shape}")
+            if breaks.dtype != bool:
+                if not np.all(np.isin(breaks, (0, 1))):
+                    raise InputError("breaks must be boolean; received non 0/1 values")
+                breaks = breaks.astype(bool)
+            breaks = breaks.copy()
+        breaks[0] = False
+        ds = np.diff(s)
+        linked = ~breaks[1:]
+        bad = np.flatnonzero(linked & ~(ds > 0))
+        if bad.size:
+            i = int(bad[0])
+            raise OptimizerError(
+                f"s must increase strictly inside a segment; received s[{i}]={s[i]:.6g}, "
+                f"s[{i + 1}]={s[i + 1]:.6g} with no retract (breaks[{i + 1}] is False)")
+        if np.any(ds[~linked] < 0):
+            i = int(np.flatnonzero(~linked & (ds < 0))[0])
+            raise OptimizerError(f"s must be non-decreasing; received s[{i}]={s[i]:.6g} > "
+                                 f"s[{i + 1}]={s[i + 1]:.6g}")
+
+        for name in ("axis_from_rotary", "axis_jacobian"):
+            if not callable(getattr(self.machine, name, None)):
+                raise OptimizerError(f"machine must provide {name}(rotary (N,2)); received "
+                                     f"{type(self.machine).__name__} without it")
+
+        def limit(name, value, default_idx, sign):
+            if value is None:
+                pos = getattr(self.machine, "position_min" if sign < 0 else "position_max", None)
+                if pos is not None and np.asarray(pos).shape == (5,):
+                    value = np.asarray(pos, float)[3:5]
+                else:
+                    value = np.full(2, sign * np.inf)
+            v = as_float_array(name, value, shape=(2,), finite=False)
+            if np.any(np.isnan(v)):
+                raise InputError(f"{name} must not be NaN; received {v}")
+            return v
+
+        rmin = limit("rotary_min", self.rotary_min, 3, -1)
+        rmax = limit("rotary_max", self.rotary_max, 3, +1)
+        if np.any(rmin > rmax):
+            j = int(np.flatnonzero(rmin > rmax)[0])
+            raise OptimizerError(f"rotary_min must be <= rotary_max; received axis {j}: "
+                                 f"{rmin[j]:.6g} > {rmax[j]:.6g} rad")
+        if self.rate_max is None:
+            rate = None
+        else:
+            rate = as_float_array("rate_max", self.rate_max, finite=False)
+            if rate.shape == (2,):
+                rate = np.broadcast_to(rate, (n - 1, 2)).copy()
+            if rate.shape != (n - 1, 2):
+                raise ShapeError(f"rate_max must have shape ({n - 1}, 2) (one row per step); "
+                                 f"received shape {rate.shape}")
+            if np.any(np.isnan(rate)) or np.any(rate < 0):
+                idx = np.argwhere(np.isnan(rate) | (rate < 0))[0]
+                raise OptimizerError(f"rate_max must be >= 0 (inf = unlimited); received "
+                                     f"{rate[tuple(idx)]} at index {tuple(int(i) for i in idx)}")
+        try:
+            cone = float(self.max_deviation_deg)
+        except (TypeError, ValueError):
+            raise OptimizerError(f"max_deviation_deg must be a number; received "
+                                 f"{self.max_deviation_deg!r}") from None
+        if not (0.0 < cone < 90.0):
+            raise OptimizerError(f"max_deviation_deg must lie in (0, 90) degrees; received {cone}")
+        hs = _as_halfspaces(self.halfspaces, n)
+
+        set_("rotary_nominal", r0)
+        set_("axis_nominal", a0)
+        set_("s", s)
+        set_("breaks", breaks)
+        set_("rotary_min", rmin)
+        set_("rotary_max", rmax)
+        set_("rate_max", rate)
+        set_("max_deviation_deg", cone)
+        set_("halfspaces", hs)
+
+    # -- derived -------------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        """Number of poses."""
+        return int(self.rotary_nominal.shape[0])
+
+    @property
+    def max_deviation(self) -> float:
+        """Cone half-angle in radians."""
+        return float(np.radians(self.max_deviation_deg))
+
+    @property
+    def linked(self) -> np.ndarray:
+        """``(N-1,) bool``: step i -> i+1 lies inside a segment (no retract)."""
+        return ~self.breaks[1:]
+
+    def replace(self, **changes) -> "SmoothingProblem":
+        """A new problem with some fields replaced (validated again)."""
+        kw = {k: getattr(self, k) for k in (
+            "rotary_nominal", "axis_nominal", "s", "machine", "weights", "rotary_min",
+            "rotary_max", "rate_max", "max_deviation_deg", "halfspaces", "breaks")}
+        kw.update(changes)
+        return SmoothingProblem(**kw)
+
+
+# ----------------------------------------------------------------------------------
+# the result
+# ----------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class SmoothingResult:
+    """The outcome of :func:`orient_opt.optimize.smooth`.
+
+    Attributes
+    ----------
+    status : str
+        ``"optimal"`` (converged, verified with exact geometry), ``"infeasible"``,
+        ``"max_iter"`` (iteration or time limit; the solution is verified and its
+        residuals reported), ``"constraint_violation"`` (the returned joints violate
+        an exact constraint by more than the tolerance), ``"solver_error"``.
+    reason : str
+        Human-readable explanation (empty when optimal).
+    joints : (N, 2) float
+        Smoothed rotary joints (rad).  For an infeasible problem: the best iterate.
+    tool_axes : (N, 3) float
+        ``machine.axis_from_rotary(joints)``.
+    objective : dict
+        ``deviation``, ``velocity``, ``acceleration``, ``jerk`` and ``total`` terms
+        (already multiplied by their weights) at ``joints``, exact axis map.
+    residuals : dict
+        Max violation (>= 0) per constraint family, exact geometry:
+        ``deviation_cone`` (rad, angle minus cone), ``rotary_min``, ``rotary_max``
+        (rad), ``rate`` (rad per step), ``halfspace`` (units of the normals).
+    offending_poses : (K,) int
+        Poses involved in the infeasibility or violation (empty when optimal).
+    deviation_deg : (N,) float
+        Exact angle between the smoothed and the nominal axis, degrees.
+    build_time_s, solve_time_s : float
+    iterations : int
+        Outer iterations (SQP re-linearisations for OSQP, IPOPT iterations for casadi).
+    solver_info : dict
+        Raw per-backend details (solver statuses, inner iterations, settings...).
+    backend : str
+    """
+
+    status: str
+    reason: str
+    joints: np.ndarray
+    tool_axes: np.ndarray
+    objective: dict
+    residuals: dict
+    offending_poses: np.ndarray
+    deviation_deg: np.ndarray
+    build_time_s: float
+    solve_time_s: float
+    iterations: int
+    solver_info: dict
+    backend: str
+
+    @property
+    def ok(self) -> bool:
+        """True when ``status == "optimal"``."""
+        return self.status == "optimal"
+
+    @property
+    def rotary(self) -> np.ndarray:
+        """Alias of ``joints`` (the two rotary axes, rad)."""
+        return self.joints
+
+
+# ----------------------------------------------------------------------------------
+# helpers for building problems
+# ----------------------------------------------------------------------------------
+def rate_limits(velocity, s, feed_mm_min: float, breaks=None, *, safety: float = 1.0) -> np.ndarray:
+    """Per-step rotary rate limits from axis velocity limits and the programmed feed.
+
+    The tip moves at the programmed feed ``F`` (mm/min), so step i (from pose i to
+    i+1, tip arc length ``Δs_i``) lasts ``Δs_i / (F / 60)`` seconds.  For the
+    controller to keep that feed, each rotary axis may change by at most
+    ``rate_max_i = safety * v_rot_max * Δs_i * 60 / F`` radians in that step.  A
+    larger change is not impossible (the controller would slow the feed down); the
+    constraint keeps the programmed feed achievable.  Steps across a retract
+    (``breaks[i+1]``) get ``inf``.
+
+    Parameters
+    ----------
+    velocity : (2,) float
+        Rotary axis velocity limits, rad/s (e.g. ``machine.velocity[3:5]``).
+    s : (N,) float
+        Tip arc length, mm.
+    feed_mm_min : float
+        Programmed feed, mm/min (> 0).
+    breaks : (N,) bool, optional
+    safety : float
+        Fraction of the velocity limit to allow, in (0, 1].
+
+    Returns
+    -------
+    (N-1, 2) float
+        Largest allowed change per step, rad.
+    """
+    v = as_float_array("velocity", velocity, finite=False)
+    if v.shape == (5,):
+        v = v[3:5]
+    if v.shape != (2,):
+        raise ShapeError(f"velocity must have shape (2,) (rotary axes) or (5,); received shape {v.shape}")
+    if np.any(~(v > 0)):
+        raise InputError(f"velocity must be > 0 rad/s; received {v}")
+    s = as_float_array("s", s, ndim=1)
+    try:
+        feed = float(feed_mm_min)
+    except (TypeError, ValueError):
+        raise InputError(f"feed_mm_min must be a number; received {feed_mm_min!r}") from None
+    if not np.isfinite(feed) or feed <= 0:
+        raise InputError(f"feed_mm_min must be finite and > 0; received {feed}")
+    if not (0 < float(safety) <= 1):
+        raise InputError(f"safety must lie in (0, 1]; received {safety}")
+    ds = np.diff(s)
+    if np.any(ds < 0):
+        i = int(np.flatnonzero(ds < 0)[0])
+        raise InputError(f"s must be non-decreasing; received s[{i}]={s[i]} > s[{i + 1}]={s[i + 1]}")
+    rate = float(safety) * v[None, :] * (ds[:, None] * 60.0 / feed)
+    if breaks is not None:
+        b = np.asarray(breaks, bool)
+        if b.shape != s.shape:
+            raise ShapeError(f"breaks must have shape {s.shape}; received {b.shape}")
+        rate[b[1:]] = np.inf
+    return rate
+
+
+def lead_tilt_halfspaces(normals, feed_dirs, lead_range_deg=(-90.0, 90.0),
+                         tilt_range_deg=(-90.0, 90.0)) -> HalfSpaces:
+    """The lead/tilt box as linear half-spaces on the tool axis.
+
+    Pose frame: ``n`` (unit surface normal), ``f`` (feed direction made tangent) and
+    ``b = n x f`` -- the frame of :func:`orient_opt.planner.nominal_axes`.  The lead
+    angle of an axis ``a`` is ``atan2(a.f, a.n)`` (positive leans toward the feed) and
+    the tilt angle ``atan2(a.b, a.n)``.  For ``a.n > 0`` the box
+    ``lo <= atan2(a.t, a.n) <= hi`` is exactly the pair of half-spaces
+    ``a.(sin(hi) n - cos(hi) t) >= 0`` and ``a.(cos(lo) t - sin(lo) n) >= 0``, so the
+    lead/tilt box is linear in the axis and enters the optimizer as ordinary
+    half-spaces (``a.n > 0`` holds inside any deviation cone < 90° around a nominal
+    axis with ``a0.n > 0``).
+
+    Parameters
+    ----------
+    normals, feed_dirs : (N, 3) float
+    lead_range_deg, tilt_range_deg : (2,) float
+        ``(min, max)`` in degrees, ``-90 <= min <= max <= 90``; a bound of ±90 adds
+        no constraint and is skipped.
+
+    Returns
+    -------
+    HalfSpaces
+        Up to 4 half-spaces per pose (offset 0).
+    """
+    n = as_float_array("normals", normals, shape=(None, 3))
+    f = as_float_array("feed_dirs", feed_dirs, shape=(n.shape[0], 3))
+    n = n / np.linalg.norm(n, axis=1, keepdims=True)
+    f = f - np.sum(f * n, axis=1, keepdims=True) * n
+    fn = np.linalg.norm(f, axis=1, keepdims=True)
+    if np.any(fn < 1e-12):
+        raise InputError("feed_dirs must not be parallel to normals")
+    f = f / fn
+    b = np.cross(n, f)
+    parts = []
+    idx = np.arange(n.shape[0])
+    for name, rng, t in (("lead_range_deg", lead_range_deg, f), ("tilt_range_deg", tilt_range_deg, b)):
+        lo, hi = (float(x) for x in rng)
+        if not (-90.0 <= lo <= hi <= 90.0):
+            raise InputError(f"{name} must be (min, max) with -90 <= min <= max <= 90; received {rng}")
+        lo_r, hi_r = np.radians(lo), np.radians(hi)
+        if hi < 90.0:   # atan2(a.t, a.n) <= hi  <=>  a.(sin(hi) n - cos(hi) t) >= 0
+            parts.append(HalfSpaces(idx, np.sin(hi_r) * n - np.cos(hi_r) * t, np.zeros(len(idx))))
+        if lo > -90.0:  # atan2(a.t, a.n) >= lo  <=>  a.(cos(lo) t - sin(lo) n) >= 0
+            parts.append(HalfSpaces(idx, np.cos(lo_r) * t - np.sin(lo_r) * n, np.zeros(len(idx))))
+    return HalfSpaces.concatenate(parts)

@@ -1,0 +1,90 @@
+"""Backend registry and the :func:`smooth` entry point.
+
+Each backend lives in its own module and exposes
+``solve(problem, *, initial=None, options=None) -> SmoothingResult``.  Modules are
+imported lazily, so ``import orient_opt.optimize`` never imports OSQP or casadi.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from ..errors import OptimizerError, UnknownBackendError
+from .problem import SmoothingProblem, SmoothingResult
+
+__all__ = ["smooth", "register_backend", "available_backends", "get_backend"]
+
+# name -> (module, package the module needs, install hint)
+_BACKENDS: dict[str, tuple[str, str, str]] = {
+    "osqp": ("orient_opt.optimize.osqp_backend", "osqp", "pip install 'osqp>=1.0'"),
+    "casadi": ("orient_opt.optimize.casadi_backend", "casadi", "pip install 'casadi>=3.6'"),
+}
+
+
+def register_backend(name: str, module: str, requires: str = "", install_hint: str = "") -> None:
+    """Register a backend module (exposing ``solve``) under ``name``."""
+    _BACKENDS[str(name)] = (module, requires, install_hint)
+
+
+def _importable(pkg: str) -> bool:
+    if not pkg:
+        return True
+    try:
+        importlib.import_module(pkg)
+    except ImportError:
+        return False
+    return True
+
+
+def available_backends() -> tuple[str, ...]:
+    """Names of the registered backends whose package imports."""
+    return tuple(name for name, (_, pkg, _) in _BACKENDS.items() if _importable(pkg))
+
+
+def get_backend(name: str):
+    """The ``solve`` function of backend ``name``.
+
+    Raises
+    ------
+    UnknownBackendError
+        Unknown name, or its package is missing; the message lists the available
+        backends (and the install hint for a missing one).
+    """
+    if not isinstance(name, str) or name not in _BACKENDS:
+        raise UnknownBackendError(
+            f"backend must be one of {sorted(_BACKENDS)} (available here: "
+            f"{list(available_backends())}); received {name!r}")
+    module, pkg, hint = _BACKENDS[name]
+    if not _importable(pkg):
+        raise UnknownBackendError(
+            f"backend {name!r} needs the package {pkg!r}, which is not installed ({hint}); "
+            f"available backends: {list(available_backends())}")
+    return importlib.import_module(module).solve
+
+
+def smooth(problem: SmoothingProblem, backend: str = "osqp", *, initial=None,
+           options: dict | None = None) -> SmoothingResult:
+    """Smooth the rotary sequence of ``problem``.
+
+    Parameters
+    ----------
+    problem : SmoothingProblem
+    backend : str
+        ``"osqp"`` (sequential sparse QP) or ``"casadi"`` (exact NLP with IPOPT,
+        warm-started from the QP); see :func:`available_backends`.
+    initial : (N, 2) float or SmoothingResult, optional
+        Warm start (e.g. the previous pass of the collision loop).
+    options : dict, optional
+        Backend-specific settings.
+
+    Returns
+    -------
+    SmoothingResult
+        Infeasibility is a status, never an exception.
+    """
+    if not isinstance(problem, SmoothingProblem):
+        raise OptimizerError(f"problem must be a SmoothingProblem; received {type(problem).__name__}")
+    solve = get_backend(backend)
+    if isinstance(initial, SmoothingResult):
+        initial = initial.joints
+    return solve(problem, initial=initial, options=options)
