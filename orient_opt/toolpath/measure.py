@@ -82,12 +82,12 @@ def _gap_columns_valid(t_cols, pieces_a, pieces_b):
 
 def gap_scallop(surface, direction: str, wa: float, wb: float, seg_a, seg_b, R: float,
                 t_cols: np.ndarray, valid: np.ndarray | None = None, region=None,
-                iters: int = 24) -> np.ndarray:
+                iters: int = 40) -> np.ndarray:
     """Worst scallop per column between two passes (DESIGN.md §8, ball radius ``R``).
 
     For each column ``t`` the surface point ``p = S(t, w)`` with ``w`` in
     ``[wa, wb]`` that is equidistant from the two tool-centre polylines is found by
-    a vectorised bisection on ``w`` (the maximum of ``min(d_a, d_b) - R`` over the
+    a vectorised safeguarded regula falsi (Illinois) on ``w`` (the maximum of ``min(d_a, d_b) - R`` over the
     gap sits where the two distances are equal: ``d_a`` grows and ``d_b`` shrinks
     across the gap), and ``h = min(d_a, d_b) - R`` there is returned.
 
@@ -114,18 +114,41 @@ def gap_scallop(surface, direction: str, wa: float, wb: float, seg_a, seg_b, R: 
         return point_segments_distance(P, seg[0], seg[1])
 
     M = len(t_cols)
-    lo = np.full(M, float(min(wa, wb)))
-    hi = np.full(M, float(max(wa, wb)))
-    a_low = wa <= wb  # pass a is at the low end of the w interval
-    for _ in range(iters):
-        mid = 0.5 * (lo + hi)
-        P = evaluate_uv(surface, to_uv(direction, t_cols, mid))
-        da = dist(P, seg_a)
-        db = dist(P, seg_b)
-        nearer_low = (da < db) if a_low else (db < da)
-        lo = np.where(nearer_low, mid, lo)
-        hi = np.where(nearer_low, hi, mid)
+    wl, wh = float(min(wa, wb)), float(max(wa, wb))
+    seg_l, seg_h = (seg_a, seg_b) if wa <= wb else (seg_b, seg_a)
+
+    def g(w):  # > 0 where the point is nearer the high pass
+        P = evaluate_uv(surface, to_uv(direction, t_cols, w))
+        return dist(P, seg_l) - dist(P, seg_h)
+
+    # Illinois (safeguarded regula falsi), vectorised over the columns: g is continuous
+    # and close to linear across a gap, so this converges in a few evaluations.
+    lo = np.full(M, wl)
+    hi = np.full(M, wh)
+    glo, ghi = g(lo), g(hi)
+    tol = 1e-12 * max(abs(wh - wl), 1e-300) + 1e-15
+    side = np.zeros(M, int)
     w = 0.5 * (lo + hi)
+    for _ in range(iters):
+        denom = ghi - glo
+        with np.errstate(invalid="ignore", divide="ignore"):
+            x = np.where((glo < 0) & (ghi > 0) & (denom > 0), (lo * ghi - hi * glo) / denom, 0.5 * (lo + hi))
+        span = hi - lo
+        x = np.clip(x, lo + 0.005 * span, hi - 0.005 * span)
+        gx = g(x)
+        right = gx > 0  # root in [lo, x]
+        hi = np.where(right, x, hi)
+        lo = np.where(right, lo, x)
+        ghi_new = np.where(right, gx, ghi)
+        glo_new = np.where(right, glo, gx)
+        # Illinois: halve the retained end's value when the same end is kept twice
+        glo_new = np.where(right & (side == 1), 0.5 * glo_new, glo_new)
+        ghi_new = np.where(~right & (side == -1), 0.5 * ghi_new, ghi_new)
+        side = np.where(right, 1, -1)
+        glo, ghi = glo_new, ghi_new
+        w = x
+        if np.all((np.abs(gx) <= 1e-10 * R) | (hi - lo <= tol)):
+            break
     uv = to_uv(direction, t_cols, w)
     P = evaluate_uv(surface, uv)
     h = np.minimum(dist(P, seg_a), dist(P, seg_b)) - R
@@ -144,7 +167,7 @@ def measure_scallop(surface, toolpath, tool, samples: int = 129, trim=None,
     points ``p`` between passes, ball centres ``cc + R n``.  Between each pair of
     consecutive passes, ``samples`` columns along the pass are taken over the
     parameter range both passes cover, and in each column the worst point is located
-    exactly (bisection for the point equidistant from the two neighbouring centre
+    exactly (root finding for the point equidistant from the two neighbouring centre
     polylines, see :func:`gap_scallop`); the polylines of the two neighbouring passes
     are the ones used for the minimum.
 
