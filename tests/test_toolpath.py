@@ -325,3 +325,23 @@ def test_measure_scallop_rejects_untilted_flat_end(plane_path):
     from orient_opt.errors import ToolError
     with pytest.raises(ToolError, match="tilt_rad"):
         measure_scallop(surf, tp, FlatEnd(3.0, 10, 50))
+
+
+# ------------------------------------------------------------------ non-ball cutters
+def test_tilted_bull_nose_stepover_uses_effective_radius():
+    b = BullNose(4.0, 1.0, 10.0, 50.0)
+    tilt = 0.2
+    tp = isoparametric(plane(), b, chord_tol=0.01, scallop_height=0.02, tilt_rad=tilt)
+    r_eff = 3.0 / math.sin(tilt) + 1.0  # hand value of a / sin(tilt) + r
+    flat = 2 * math.sqrt(2 * r_eff * 0.02 - 0.02**2)
+    spacing = np.diff(tp.pass_params)[:-1] * 40.0
+    assert np.all(np.abs(spacing / flat - 1) < 0.05)
+    assert measure_scallop(plane(), tp, b, tilt_rad=tilt) <= 0.02
+
+
+def test_untilted_bull_nose_steps_over_its_flat_footprint():
+    b = BullNose(4.0, 1.0, 10.0, 50.0)
+    tp = isoparametric(plane(), b, chord_tol=0.01, scallop_height=0.02)
+    spacing = np.diff(tp.pass_params)[:-1] * 40.0
+    expect = 2 * 3.0 + 2 * math.sqrt(2 * 1.0 * 0.02 - 0.02**2)  # flat part + corner scallops
+    np.testing.assert_allclose(spacing, expect, rtol=1e-6)
