@@ -81,16 +81,24 @@ def basis_funs(knots: np.ndarray, degree: int, spans: np.ndarray, u: np.ndarray)
     n = u.shape[0]
     out = np.empty((p + 1, n))
     out[0] = 1.0
-    left = [None] * (p + 1)
-    right = [None] * (p + 1)
+    if p == 0:
+        return out
+    left = np.empty((p + 1, n))
+    right = np.empty((p + 1, n))
+    saved = np.empty(n)
+    temp = np.empty(n)
+    kp = np.concatenate([np.zeros(p), knots])  # kp[p + i] == knots[i]
     for j in range(1, p + 1):
-        left[j] = u - knots[spans + 1 - j]
-        right[j] = knots[spans + j] - u
-        saved = np.zeros(n)
+        # knots[spans + k] as a take from a shifted view (no index arithmetic)
+        np.subtract(u, np.take(kp[p + 1 - j:], spans), out=left[j])
+        np.subtract(np.take(kp[p + j:], spans), u, out=right[j])
+        saved[:] = 0.0
         for r in range(j):
-            temp = out[r] / (right[r + 1] + left[j - r])
-            out[r] = saved + right[r + 1] * temp
-            saved = left[j - r] * temp
+            np.add(right[r + 1], left[j - r], out=temp)
+            np.divide(out[r], temp, out=temp)
+            np.multiply(right[r + 1], temp, out=out[r])
+            out[r] += saved
+            np.multiply(left[j - r], temp, out=saved)
         out[j] = saved
     return out
 
@@ -121,9 +129,10 @@ def ders_basis_funs(knots: np.ndarray, degree: int, spans: np.ndarray, u: np.nda
     ndu[0][0] = np.ones(n)
     left = [None] * (p + 1)
     right = [None] * (p + 1)
+    kp = np.concatenate([np.zeros(p), knots])  # kp[p + i] == knots[i]
     for j in range(1, p + 1):
-        left[j] = u - knots[spans + 1 - j]
-        right[j] = knots[spans + j] - u
+        left[j] = u - np.take(kp[p + 1 - j:], spans)
+        right[j] = np.take(kp[p + j:], spans) - u
         saved = np.zeros(n)
         for r in range(j):
             ndu[j][r] = right[r + 1] + left[j - r]

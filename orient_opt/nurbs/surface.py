@@ -26,7 +26,7 @@ from .knots import curve_knot_ins, curve_refine_knots, multiplicity
 
 __all__ = ["NurbsSurface", "Curvatures"]
 
-_CHUNK = 16384
+_CHUNK = 4096
 _DOMAIN_RTOL = 1e-12
 _DIRECTIONS = ("u", "v")
 
