@@ -212,3 +212,14 @@ def test_mismatched_lengths_rejected(plane_checker):
 def test_part_must_be_a_trimesh():
     with pytest.raises(MeshError, match="part_mesh must be a trimesh.Trimesh"):
         CollisionChecker(np.zeros((3, 3)), flat_tool())
+
+
+def test_min_distance_mode_gives_the_exact_per_pose_minimum(pocket_checker):
+    rng = np.random.default_rng(11)
+    tips = np.c_[rng.uniform(-10, 10, 25), rng.uniform(-20, 20, 25), rng.uniform(0, 5, 25)]
+    axes = np.c_[rng.normal(0, 0.2, 25), rng.normal(0, 0.2, 25), np.ones(25)]
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    full = pocket_checker.check(tips, axes, distances=True)
+    fast = pocket_checker.check(tips, axes, distances="min")
+    np.testing.assert_allclose(fast.min_clearance(), full.min_clearance(), atol=1e-9)
+    assert np.isnan(fast.clearance).sum() > np.isnan(full.clearance).sum()

@@ -25,7 +25,9 @@ Algorithm of :meth:`CollisionChecker.check` for a batch of poses:
    the deepest contact gives the contact point and the penetration estimate.
 5. ``distances=True``: ``fcl.distance`` of each piece not in collision, visiting the
    pieces of a component in order of their grid lower bound and skipping any whose
-   bound already exceeds the best exact distance (exact minimum, fewer calls).
+   bound already exceeds the best exact distance (exact minimum, fewer calls);
+   ``distances="min"`` applies the same rule across shank, holder and spindle, so
+   only the per-pose minimum clearance is exact (others NaN).
 
 Semantics of the numbers (see :mod:`.bodies` for the offsets):
 
@@ -355,7 +357,7 @@ class CollisionChecker:
         obj.setTranslation(t)
 
     # ------------------------------------------------------------------ check
-    def check(self, tips, axes, distances: bool = False, *, contacts: bool = True,
+    def check(self, tips, axes, distances: bool | str = False, *, contacts: bool = True,
               components=None) -> CollisionReport:
         """Check poses ``tips (N, 3)``, ``axes (N, 3)`` (unit, tip -> spindle).
 
@@ -363,8 +365,13 @@ class CollisionChecker:
         ----------
         tips, axes : (N, 3) float
             Tool tip and axis in workpiece coordinates.
-        distances : bool
-            Compute the signed clearance of every component (``fcl.distance``).
+        distances : bool or "min"
+            ``True``: the signed clearance of every component (``fcl.distance``,
+            ~1-8 ms per pose and component on a 50k-triangle part, large bodies
+            slowest).  ``"min"``: only what the per-pose minimum over the
+            non-cutter components needs (:meth:`CollisionReport.min_clearance` is
+            exact; components that cannot be the minimum stay NaN) — use it for
+            clearance along a path.
         contacts : bool
             Compute contact point and penetration for colliding pairs.
         components : sequence of str, optional
@@ -495,49 +502,70 @@ class CollisionChecker:
         # --- distances
         clearance = np.full((N, K), np.nan)
         if distances:
-            clearance = self._distances(tips, axes, qlist, in_col, pen, piece_margin, checked)
+            clearance = self._distances(tips, axes, qlist, in_col, pen, piece_margin, checked,
+                                        "min" if distances == "min" else "all")
         return CollisionReport(components=self.components, in_collision=in_col,
                                contained=contained, penetration=pen, contact_points=cpts,
                                clearance=clearance, checked=checked, fcl_calls=fcl_calls,
                                pruned=pruned)
 
-    def _distances(self, tips, axes, qlist, in_col, pen, piece_margin, checked):
-        """Signed clearance of the nominal bodies (see the module docstring)."""
+    def _distances(self, tips, axes, qlist, in_col, pen, piece_margin, checked, mode):
+        """Signed clearance of the nominal bodies (see the module docstring).
+
+        Pieces of a group are visited in order of their grid lower bound (the margin
+        of the checked body, <= the nominal distance since the nominal body lies
+        inside the checked one; cutter: shrunk distance - t) and the visit stops when
+        the bound reaches the best exact value of the group.  ``mode="all"``: one
+        group per component (exact per component); ``mode="min"``: one group of all
+        components but the cutter (exact per-pose minimum; components never visited
+        stay NaN; the cutter is NaN unless it gouges).
+        """
         import fcl
 
         N, K = in_col.shape
         out = np.full((N, K), np.nan)
         dist_fn, part, dreq = fcl.distance, self._part, self._dreq
-        for k in range(K):
-            if not checked[k]:
+        t = self.gouge_tol
+        cutter_k = [k for k in range(K) if self.components[k] == "cutter"]
+        if mode == "all":
+            groups = [[k] for k in range(K) if checked[k]]
+        else:
+            groups = [[k for k in range(K) if checked[k] and k not in cutter_k]]
+            for k in cutter_k:
+                if checked[k]:
+                    d = np.where(np.isfinite(pen[:, k]), pen[:, k], 0.0)
+                    out[in_col[:, k], k] = -t - d[in_col[:, k]]
+        for g in groups:
+            cols = np.flatnonzero(np.isin(self._piece_comp, g))
+            if not len(cols):
                 continue
-            cols = np.flatnonzero(self._piece_comp == k)
-            is_cutter = self.components[k] == "cutter"
+            comp_of = self._piece_comp[cols]
+            cut = np.isin(comp_of, cutter_k)
             for n in range(N):
-                if is_cutter and in_col[n, k]:
-                    depth = pen[n, k] if np.isfinite(pen[n, k]) else 0.0
-                    out[n, k] = -self.gouge_tol - depth
-                    continue
-                best = np.inf
-                touching = False
-                # lower bounds: margin of the checked body <= nominal distance
-                # (nominal inside checked); cutter: shrunk distance - t
-                for p in cols[np.argsort(piece_margin[n, cols])]:
-                    lb = piece_margin[n, p] - (self.gouge_tol if is_cutter else 0.0)
-                    if lb >= best:
+                best_g = np.inf
+                best = {}
+                order = np.argsort(piece_margin[n, cols])
+                for j in order:
+                    p, k = int(cols[j]), int(comp_of[j])
+                    lb = piece_margin[n, p] - (t if cut[j] else 0.0)
+                    if lb >= best_g:
                         break
-                    obj = self._objs[p] if is_cutter else self._nominal_objs[p]
-                    piece = self.pieces[p] if is_cutter else self._nominal_pieces[p]
-                    self._place(obj, p, qlist[n], tips[n] + axes[n] * piece.z_center)
-                    d = dist_fn(obj, part, dreq, fcl.DistanceResult())
-                    if d < 0:  # FCL returns -1 for intersecting bodies
-                        touching = True
-                        break
-                    best = min(best, d - (self.gouge_tol if is_cutter else 0.0))
-                if touching:
                     depth = pen[n, k] if np.isfinite(pen[n, k]) else 0.0
-                    best = min(0.0, self.clearance - depth)
-                out[n, k] = best
+                    if cut[j] and in_col[n, k]:
+                        val = -t - depth
+                    else:
+                        obj = self._objs[p] if cut[j] else self._nominal_objs[p]
+                        piece = self.pieces[p] if cut[j] else self._nominal_pieces[p]
+                        self._place(obj, p, qlist[n], tips[n] + axes[n] * piece.z_center)
+                        d = dist_fn(obj, part, dreq, fcl.DistanceResult())
+                        if d < 0:  # FCL returns -1 for intersecting bodies
+                            val = -t - depth if cut[j] else min(0.0, self.clearance - depth)
+                        else:
+                            val = d - (t if cut[j] else 0.0)
+                    best[k] = min(best.get(k, np.inf), val)
+                    best_g = min(best_g, val)
+                for k, v in best.items():
+                    out[n, k] = v
         return out
 
     # ------------------------------------------------------------------ motion
