@@ -262,3 +262,32 @@ def test_round_trip_property(fam, sense, off, tl, tip, tilt, phi):
         t2, a2 = m.forward(sols[:, b])
         np.testing.assert_allclose(t2[0], tip, atol=1e-9)
         np.testing.assert_allclose(a2, ax, atol=1e-12)
+
+
+def test_xyzbc_trt_forward_matches_linuxcnc_expanded_formula():
+    # LinuxCNC xyzbc-trt-kins forward (x-offset dx, z-offset dz + tool offset), written out
+    m = load_machine("xyzbc-trt", offsets_mm=(17.0, 0.0, -9.0), tool_length=4.0)
+    dx, dz = 17.0, -9.0 + 4.0
+    rng = np.random.default_rng(12)
+    P = rng.uniform(-90, 90, (100, 3))
+    B, C = rng.uniform(-np.pi, np.pi, (2, 100))
+    tip, _ = m.forward(np.column_stack([P, B, C]))
+    cB, sB, cC, sC = np.cos(B), np.sin(B), np.cos(C), np.sin(C)
+    x = cC * cB * (P[:, 0] - dx) + sC * P[:, 1] - cC * sB * (P[:, 2] - dz) + cC * dx
+    y = -sC * cB * (P[:, 0] - dx) + cC * P[:, 1] + sC * sB * (P[:, 2] - dz) - sC * dx
+    z = sB * (P[:, 0] - dx) + cB * (P[:, 2] - dz) + dz
+    np.testing.assert_allclose(tip, np.column_stack([x, y, z]), atol=1e-10)
+
+
+def test_xyzac_trt_forward_matches_linuxcnc_expanded_formula():
+    m = load_machine("xyzac-trt", offsets_mm=(0.0, 20.0, 10.0), tool_length=7.0)
+    dy, dz = 20.0, 17.0
+    rng = np.random.default_rng(13)
+    P = rng.uniform(-90, 90, (100, 3))
+    A, C = rng.uniform(-np.pi, np.pi, (2, 100))
+    tip, _ = m.forward(np.column_stack([P, A, C]))
+    cA, sA, cC, sC = np.cos(A), np.sin(A), np.cos(C), np.sin(C)
+    x = cC * P[:, 0] + sC * cA * (P[:, 1] - dy) + sC * sA * (P[:, 2] - dz) + sC * dy
+    y = -sC * P[:, 0] + cC * cA * (P[:, 1] - dy) + cC * sA * (P[:, 2] - dz) + cC * dy
+    z = -sA * (P[:, 1] - dy) + cA * (P[:, 2] - dz) + dz
+    np.testing.assert_allclose(tip, np.column_stack([x, y, z]), atol=1e-10)

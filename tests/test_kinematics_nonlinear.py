@@ -129,3 +129,16 @@ def test_bad_inputs():
         densify(m, tip, ax, q[:3], 0.01)
     with pytest.raises(ShapeError):
         nonlinear_error(m, q[:, :4])
+
+
+def test_densify_leaves_a_branch_flip_block_after_one_round():
+    # same tip and axis, other branch: the flip cannot be densified away
+    m = load_machine("xyzac-trt")
+    tip = np.array([[10.0, 0, 0], [10.0, 0, 0]])
+    ax = axes_from(np.radians([20.0, 20.0]), np.array([0.3, 0.3]))
+    sols = m.inverse(tip, ax)
+    q = np.stack([sols[0, 0], sols[1, 1]])
+    D = densify(m, tip, ax, q, 1e-3)
+    assert len(D.tip) <= 2 + 63
+    t2, a2 = m.forward(D.joints)
+    np.testing.assert_allclose(t2, D.tip, atol=1e-9)

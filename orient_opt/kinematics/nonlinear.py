@@ -145,7 +145,10 @@ def densify(machine, tip, axis, joints, tol: float, breaks=None, *, orient_tol_d
     error of a block falls with the square of its length); the new poses have the tip on
     the straight segment and the axis on the slerp, and are re-solved on the same branch
     continuing the unwrapping (:func:`_solve_near`, with the singular-cone rule).
-    Repeated until no block exceeds the tolerances or ``max_iter`` rounds.
+    Repeated until no block exceeds the tolerances or ``max_iter`` rounds.  An original
+    block whose worst error does not at least halve from one round to the next is a
+    discontinuity (a branch flip, a rewind) that no densification can fix; it is left as
+    it is (with the poses already inserted) and still exceeds the tolerance.
 
     Parameters
     ----------
@@ -190,6 +193,9 @@ def densify(machine, tip, axis, joints, tol: float, breaks=None, *, orient_tol_d
     cone = np.radians(float(singular_cone_deg))
     limit = 50 * n if max_points is None else int(max_points)
     src = np.arange(n, dtype=float)
+    n_blocks = max(n - 1, 0)
+    stalled = np.zeros(n_blocks, dtype=bool)
+    last = np.full(n_blocks, np.inf)
     for _ in range(int(max_iter)):
         if len(q) < 2:
             break
@@ -198,6 +204,15 @@ def densify(machine, tip, axis, joints, tol: float, breaks=None, *, orient_tol_d
         if otol is not None:
             ratio = np.maximum(ratio, od / otol)
         ratio[brk[1:]] = 0.0
+        # stall detection per original block: splitting must at least halve its error
+        # (it falls ~ parts^2 for a smooth motion); a block that does not improve is a
+        # discontinuity (e.g. a branch flip with the tool at rest) and is left alone.
+        ob = np.floor(src[:-1]).astype(int)
+        worst = np.zeros(n_blocks)
+        np.maximum.at(worst, ob, ratio)
+        stalled |= (last > 1.0) & np.isfinite(last) & (worst > 0.5 * last)
+        last = np.where(stalled, last, worst)
+        ratio[stalled[ob]] = 0.0
         bad = ratio > 1.0
         if not np.any(bad):
             break
