@@ -227,3 +227,15 @@ def test_bad_inputs():
 def test_empty_pass():
     r = select_branch(load_machine("xyzac-trt"), np.zeros((0, 3)), np.zeros((0, 3)))
     assert r.joints.shape == (0, 5)
+
+
+def test_singular_hold_mode_keeps_entry_value():
+    m = load_machine("xyzac-trt")
+    tilt = np.radians(np.concatenate([np.linspace(10, 1, 20), np.full(20, 1.0), np.linspace(1, 10, 20)]))
+    phi = np.concatenate([np.full(20, 0.0), np.linspace(0, np.pi / 2, 20), np.full(20, np.pi / 2)])
+    r = select_branch(m, np.zeros((60, 3)), axes_from(tilt, phi), singular_cone_deg=3.0,
+                      singular_mode="hold")
+    inside = np.flatnonzero(r.singular)
+    np.testing.assert_allclose(r.joints[inside, 4], r.joints[inside[0] - 1, 4], atol=1e-12)
+    with pytest.raises(InputError, match="singular_mode"):
+        select_branch(m, np.zeros((60, 3)), axes_from(tilt, phi), singular_mode="freeze")

@@ -192,8 +192,8 @@ def _arc(tip):
 
 
 def select_branch(machine, tip, axis, singular_cone_deg: float = 2.0, previous=None,
-                  breaks=None, *, jump_threshold_deg: float = 10.0, jump_cost: float = 1.0,
-                  limit_tol: float = 1e-9) -> BranchSelection:
+                  breaks=None, *, singular_mode: str = "blend", jump_threshold_deg: float = 10.0,
+                  jump_cost: float = 1.0, limit_tol: float = 1e-9) -> BranchSelection:
     """Choose branch and 2 pi wraps for a whole pass (see the module docstring).
 
     Parameters
@@ -211,6 +211,11 @@ def select_branch(machine, tip, axis, singular_cone_deg: float = 2.0, previous=N
     breaks : (N,) bool, optional
         True where the tool retracts before pose i: no jump cost there, and singular
         blending does not cross it.
+    singular_mode : {"blend", "hold"}
+        Inside the cone: interpolate the rotary angle between the entry and exit values
+        (``"blend"``), or hold the entry value (``"hold"``; the exit value at the start
+        of a segment).  Either way the angle jumps nowhere: with ``"hold"`` the change
+        from entry to exit value happens in the first block after the cone.
     jump_threshold_deg, jump_cost : float
         A move turning a rotary axis more than this per pose costs ``jump_cost`` extra
         (seconds-equivalent, on top of the travel time).
@@ -227,6 +232,8 @@ def select_branch(machine, tip, axis, singular_cone_deg: float = 2.0, previous=N
     cone = float(singular_cone_deg)
     if not np.isfinite(cone) or cone < 0 or cone >= 90:
         raise InputError(f"singular_cone_deg must be in [0, 90); received {singular_cone_deg!r}")
+    if singular_mode not in ("blend", "hold"):
+        raise InputError(f"singular_mode must be 'blend' or 'hold'; received {singular_mode!r}")
     thr = np.radians(float(jump_threshold_deg))
     if breaks is None:
         brk = np.zeros(n, dtype=bool)
@@ -345,6 +352,8 @@ def select_branch(machine, tip, axis, singular_cone_deg: float = 2.0, previous=N
         any_before = e >= 0
         any_after = x < n
         hold = np.where(any_before, ce, np.where(any_after, cx, fallback))
+        if singular_mode == "hold":
+            frac = np.zeros_like(frac)
         c = np.where(has_e & has_x, ce + frac * (cx - ce),
                      np.where(has_e, ce, np.where(has_x, cx, hold)))
         rot[sp, 1] = c
