@@ -140,3 +140,35 @@ def test_avoid_reports_unreachable_pose_as_infeasible(slot_checker):
     assert res.status == "infeasible"
     assert res.unreachable and res.unreachable[0].pose == 0
     assert "holder" in res.reasons[0]
+
+
+def test_avoid_with_the_real_optimizer_keeps_the_clearing_tilt():
+    opt = pytest.importorskip("orient_opt.optimize")
+    from orient_opt.kinematics import load_machine
+
+    m = load_machine("xyzac-trt")
+    n = 41
+    rot0 = np.c_[np.full(n, np.radians(15.0)), np.zeros(n)]
+    a0 = m.axis_from_rotary(rot0)                      # leans 15 deg toward +Y
+    floor = box((-60, -60, -10), (60, 60, 0))
+    wall = box((-5, 18, 0), (5, 28, 40))               # short wall on the +Y side
+    ch = CollisionChecker(floor, ball_tool(), fixtures=(wall,), clearance=1.0, gouge_tol=0.02)
+    x = np.linspace(-20.0, 20.0, n)
+    pivots = np.c_[x, np.zeros(n), np.full(n, R)]      # ball centres over the floor
+    before = ch.check(pivots - R * a0, a0)
+    assert 0 < len(before.colliding_poses) < n
+
+    def plan(halfspaces):
+        prob = opt.SmoothingProblem(rotary_nominal=rot0, axis_nominal=a0, s=x - x[0], machine=m,
+                                    max_deviation_deg=12.0, halfspaces=halfspaces)
+        return opt.smooth(prob).tool_axes
+
+    res = avoid(plan, ch, a0, pivots=pivots, cone_deg=12.0, steps=6, max_iter=6)
+    assert res.status == "ok", res.reasons
+    assert not ch.check(res.tips, res.axes).in_collision.any()
+    for hs in res.halfspaces:                          # the optimizer kept the constraints
+        assert np.dot(hs.normal, res.axes[hs.pose]) >= hs.offset - 1e-6
+    # the tilt leans away from the wall and is spread smoothly over the neighbours
+    assert np.all(res.axes[before.colliding_poses, 1] < a0[before.colliding_poses, 1])
+    dev = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", res.axes, a0), -1, 1)))
+    assert dev.max() <= 12.0 + 1e-6 and np.abs(np.diff(dev)).max() < 1.5
