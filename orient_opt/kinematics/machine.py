@@ -283,14 +283,21 @@ class Machine:
     def _geo(self, rotary):
         return rotary[:, 0] * self.rotary_sense[0], rotary[:, 1] * self.rotary_sense[1]
 
-    def _geo_axis(self, t, p):
-        st = np.sin(t)
-        w = np.stack([self._d[0] * st, self._d[1] * st, np.cos(t)], axis=1)
-        sp = self._sigma * p
-        return _rot_z(w, np.cos(sp), np.sin(sp))
+    @staticmethod
+    def _trig(t, p):
+        """``(cos t, sin t, cos p, sin p)``, computed once per call and shared."""
+        return np.cos(t), np.sin(t), np.cos(p), np.sin(p)
 
-    def _rot_tilt(self, v, t):
-        return (_rot_x if self._tilt_axis == "x" else _rot_y)(v, np.cos(t), np.sin(t))
+    def _geo_axis(self, t, p):
+        return self._axis_tr(self._trig(t, p))
+
+    def _axis_tr(self, tr):
+        ct, st, cp, sp = tr
+        w = np.stack([self._d[0] * st, self._d[1] * st, ct], axis=1)
+        return _rot_z(w, cp, self._sigma * sp)
+
+    def _rot_tilt(self, v, c, s):
+        return (_rot_x if self._tilt_axis == "x" else _rot_y)(v, c, s)
 
     # ---- public kinematics -------------------------------------------------------------
     def axis_from_rotary(self, rotary) -> np.ndarray:
@@ -394,7 +401,7 @@ class Machine:
             raise ShapeError(f"rotary must have one row per tip ({len(q)}); received {len(r)}")
         t, p = self._geo(r)
         out = np.empty((len(q), 5))
-        out[:, :3] = self._linear_from_tip(q, t, p)
+        out[:, :3] = self._linear_from_tip(q, self._trig(t, p))
         out[:, 3:] = r
         return out
 
@@ -421,7 +428,7 @@ class Machine:
         out = np.empty((n, 2, 5))
         for b in range(2):
             t, p = self._geo(rot[:, b])
-            out[:, b, :3] = self._linear_from_tip(q, t, p)
+            out[:, b, :3] = self._linear_from_tip(q, self._trig(t, p))
             out[:, b, 3:] = rot[:, b]
         return out
 
@@ -441,7 +448,8 @@ class Machine:
         """
         j = check_joints(joints)
         t, p = self._geo(j[:, 3:])
-        return self._tip_from_linear(j[:, :3], t, p), self._geo_axis(t, p)
+        tr = self._trig(t, p)
+        return self._tip_from_linear(j[:, :3], tr), self._axis_tr(tr)
 
     def select_branch(self, tip, axis, singular_cone_deg: float = 2.0, previous=None,
                       breaks=None, **kw):
@@ -451,10 +459,11 @@ class Machine:
                              previous=previous, breaks=breaks, **kw)
 
     # ---- family hooks (geometric angles t, p) -------------------------------------------
-    def _linear_from_tip(self, q, t, p):  # pragma: no cover - abstract
+    # tr = (cos t, sin t, cos p, sin p) of the geometric angles
+    def _linear_from_tip(self, q, tr):  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def _tip_from_linear(self, P, t, p):  # pragma: no cover - abstract
+    def _tip_from_linear(self, P, tr):  # pragma: no cover - abstract
         raise NotImplementedError
 
     def __repr__(self) -> str:
@@ -470,15 +479,17 @@ class _TableTable(Machine):
     def _pivot(self):
         return self.offsets + np.array([0.0, 0.0, self.tool_length])
 
-    def _linear_from_tip(self, q, t, p):
+    def _linear_from_tip(self, q, tr):
+        ct, st, cp, sp = tr
         D = self._pivot()
-        v = _rot_z(q, np.cos(p), np.sin(p)) - D
-        return self._rot_tilt(v, t) + D
+        v = _rot_z(q, cp, sp) - D
+        return self._rot_tilt(v, ct, st) + D
 
-    def _tip_from_linear(self, P, t, p):
+    def _tip_from_linear(self, P, tr):
+        ct, st, cp, sp = tr
         D = self._pivot()
-        v = self._rot_tilt(P - D, -t) + D
-        return _rot_z(v, np.cos(p), -np.sin(p))
+        v = self._rot_tilt(P - D, ct, -st) + D
+        return _rot_z(v, cp, -sp)
 
 
 @dataclass(frozen=True, eq=False, repr=False)
@@ -517,16 +528,16 @@ class _HeadHead(Machine):
         ox, oy, oz = self.offsets
         return np.array([ox, oy, -(oz + self.tool_length)])
 
-    def _head_vec(self, n, t, p):
+    def _head_vec(self, n, tr):
+        ct, st, cp, sp = tr
         v = np.broadcast_to(self._v(), (n, 3))
-        w = self._rot_tilt(v, t)
-        return _rot_z(w, np.cos(p), np.sin(p))
+        return _rot_z(self._rot_tilt(v, ct, st), cp, sp)
 
-    def _linear_from_tip(self, q, t, p):
-        return q - self._head_vec(len(q), t, p)
+    def _linear_from_tip(self, q, tr):
+        return q - self._head_vec(len(q), tr)
 
-    def _tip_from_linear(self, P, t, p):
-        return P + self._head_vec(len(P), t, p)
+    def _tip_from_linear(self, P, tr):
+        return P + self._head_vec(len(P), tr)
 
 
 @dataclass(frozen=True, eq=False, repr=False)
@@ -561,13 +572,15 @@ class _HeadTable(Machine):
         ox, oy, oz = self.offsets
         return np.array([ox, oy, -(oz + self.tool_length)])
 
-    def _linear_from_tip(self, q, t, p):
-        v = self._rot_tilt(np.broadcast_to(self._v(), (len(q), 3)), t)
-        return _rot_z(q, np.cos(p), np.sin(p)) - v
+    def _linear_from_tip(self, q, tr):
+        ct, st, cp, sp = tr
+        v = self._rot_tilt(np.broadcast_to(self._v(), (len(q), 3)), ct, st)
+        return _rot_z(q, cp, sp) - v
 
-    def _tip_from_linear(self, P, t, p):
-        v = self._rot_tilt(np.broadcast_to(self._v(), (len(P), 3)), t)
-        return _rot_z(P + v, np.cos(p), -np.sin(p))
+    def _tip_from_linear(self, P, tr):
+        ct, st, cp, sp = tr
+        v = self._rot_tilt(np.broadcast_to(self._v(), (len(P), 3)), ct, st)
+        return _rot_z(P + v, cp, -sp)
 
 
 @dataclass(frozen=True, eq=False, repr=False)

@@ -50,23 +50,22 @@ def slerp(k0, k1, t):
     return out / _norm(out)[..., None]
 
 
-def _block_errors(machine, q0, q1, t):
-    """Tip and orientation deviation of the blocks q0 -> q1 sampled at t (m,), t[0] = 0,
-    t[-1] = 1."""
+def _block_errors(machine, q0, q1, t, tip0, tip1, k0, k1):
+    """Tip and orientation deviation of the blocks q0 -> q1 at the interior samples t (m,)
+    (0 < t < 1); the end tips/axes are given (computed once for all poses)."""
     n, m = len(q0), len(t)
     q = q0[:, None, :] + t[None, :, None] * (q1 - q0)[:, None, :]       # (n, m, 5)
     tip, k = machine.forward(q.reshape(-1, 5))
     tip = tip.reshape(n, m, 3)
     k = k.reshape(n, m, 3)
-    a = tip[:, 0]
-    ab = tip[:, -1] - a
+    ab = tip1 - tip0
     L2 = np.einsum("ni,ni->n", ab, ab)
-    rel = tip - a[:, None]
+    rel = tip - tip0[:, None]
     u = np.einsum("nmi,ni->nm", rel, ab) / np.where(L2 > 0, L2, 1.0)[:, None]
     np.clip(u, 0.0, 1.0, out=u)
     rel -= u[..., None] * ab[:, None]
     tip_dev = np.sqrt(np.max(np.einsum("nmi,nmi->nm", rel, rel), axis=1))
-    ref = slerp(k[:, 0], k[:, -1], t)
+    ref = slerp(k0, k1, t)
     orient_dev = np.max(_angle(k, ref), axis=1)
     return tip_dev, orient_dev
 
@@ -94,14 +93,18 @@ def nonlinear_error(machine, joints, samples: int = 16, *, chunk: int = 1 << 15)
     q = check_joints(joints)
     if int(samples) != samples or samples < 2:
         raise InputError(f"samples must be an integer >= 2; received {samples!r}")
-    t = np.linspace(0.0, 1.0, int(samples) + 1)
+    t = np.linspace(0.0, 1.0, int(samples) + 1)[1:-1]        # the ends deviate by 0
     nb = max(len(q) - 1, 0)
     tip_dev = np.zeros(nb)
     orient_dev = np.zeros(nb)
+    if nb == 0:
+        return tip_dev, orient_dev
+    tips, ks = machine.forward(q)
     step = max(1, int(chunk) // (int(samples) + 1) * 8)
     for a in range(0, nb, step):
         b = min(nb, a + step)
-        tip_dev[a:b], orient_dev[a:b] = _block_errors(machine, q[a:b], q[a + 1:b + 1], t)
+        tip_dev[a:b], orient_dev[a:b] = _block_errors(
+            machine, q[a:b], q[a + 1:b + 1], t, tips[a:b], tips[a + 1:b + 1], ks[a:b], ks[a + 1:b + 1])
     return tip_dev, orient_dev
 
 
