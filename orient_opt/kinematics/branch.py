@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_float_array
+from .._validate import as_float_array, positive
 from ..errors import InputError, ShapeError
 from .machine import TWO_PI, check_axis, check_tip, wrap_angle
 
@@ -234,7 +234,8 @@ def select_branch(machine, tip, axis, singular_cone_deg: float = 2.0, previous=N
         raise InputError(f"singular_cone_deg must be in [0, 90); received {singular_cone_deg!r}")
     if singular_mode not in ("blend", "hold"):
         raise InputError(f"singular_mode must be 'blend' or 'hold'; received {singular_mode!r}")
-    thr = np.radians(float(jump_threshold_deg))
+    thr = np.radians(positive("jump_threshold_deg", jump_threshold_deg))
+    jump_cost = positive("jump_cost", jump_cost, allow_zero=True)
     if breaks is None:
         brk = np.zeros(n, dtype=bool)
     else:
@@ -273,7 +274,7 @@ def select_branch(machine, tip, axis, singular_cone_deg: float = 2.0, previous=N
 
     ds = np.flatnonzero(~singular)
     w = 1.0 / machine.velocity
-    cb = np.concatenate([[0], np.cumsum(brk)])                 # cb[i] = breaks before pose i
+    cb = np.concatenate([[0], np.cumsum(brk)])                 # cb[i] = breaks among poses < i
     cost = 0.0
     rot = np.full((n, 2), np.nan)
     branch = np.zeros(n, dtype=int)
