@@ -91,6 +91,19 @@ def test_knot_for_control_point_is_formula_6_and_7():
     assert max_change(s, t) < 1e-12
 
 
+@pytest.mark.parametrize("direction", ["u", "v"])
+def test_inverse_insertion_puts_the_new_control_point_on_the_edge_at_lam(direction):
+    rng = np.random.default_rng(21)
+    s = random_surface(rng, 3, 3)
+    i, lam = 1, 0.3
+    value = s.knot_for_control_point(direction, i, i, lam)
+    t = s.insert_knot(direction, value)
+    h, ht = s.homogeneous_control_points, t.homogeneous_control_points
+    if direction == "v":
+        h, ht = h.transpose(1, 0, 2), ht.transpose(1, 0, 2)
+    np.testing.assert_allclose(ht[i + 1], (1 - lam) * h[i] + lam * h[i + 1], rtol=1e-12, atol=1e-12)
+
+
 def test_paper_refinement_four_to_nine_control_points():
     # paper fig. 2: inserting one knot in u and one in v turns 2x2 into 3x3
     s = NurbsSurface(1, 1, [0, 0, 1, 1], [0, 0, 1, 1],

@@ -26,7 +26,8 @@ from .knots import curve_knot_ins, curve_refine_knots, multiplicity
 
 __all__ = ["NurbsSurface", "Curvatures"]
 
-_CHUNK = 4096
+_CHUNK = 4096  # points per block for evaluate (cache-sized)
+_CHUNK_DERS = 2048  # ... and for derivatives
 _DOMAIN_RTOL = 1e-12
 _DIRECTIONS = ("u", "v")
 
@@ -285,8 +286,10 @@ class NurbsSurface:
         c = self._net.shape[0]
         bu = basis_funs(self.knots_u, p, su, u)  # (p+1, N)
         bv = basis_funs(self.knots_v, q, sv, v)  # (q+1, N)
-        t = np.matmul(g.reshape(n, (p + 1) * c, q + 1), bv.T[:, :, None]).reshape(n, p + 1, c)
-        s = np.matmul(bu.T[:, None, :], t)[:, 0]  # (N, c)
+        bv = np.ascontiguousarray(bv.T)[:, :, None]  # (N, q+1, 1)
+        bu = np.ascontiguousarray(bu.T)[:, None, :]  # (N, 1, p+1)
+        t = np.matmul(g.reshape(n, (p + 1) * c, q + 1), bv).reshape(n, p + 1, c)
+        s = np.matmul(bu, t)[:, 0]  # (N, c)
         if self._rational:
             return s[:, :3] / s[:, 3:]
         return s
@@ -314,8 +317,9 @@ class NurbsSurface:
         uf, vf, shape = self._params(u, v)
         d = order + 1
         out = np.empty((uf.size, d, d, 3))
-        for a in range(0, uf.size, _CHUNK):
-            b = min(a + _CHUNK, uf.size)
+        chunk = max(256, _CHUNK_DERS * 9 // (d * d))
+        for a in range(0, uf.size, chunk):
+            b = min(a + chunk, uf.size)
             out[a:b] = self._ders_chunk(uf[a:b], vf[a:b], order)
         return out.reshape(shape + (d, d, 3))
 
@@ -325,8 +329,11 @@ class NurbsSurface:
         n = u.size
         c = self._net.shape[0]
         d = order + 1
-        du = ders_basis_funs(self.knots_u, p, su, u, order).transpose(2, 0, 1)  # (N, d, p+1)
-        dv = ders_basis_funs(self.knots_v, q, sv, v, order).transpose(2, 1, 0)  # (N, q+1, d)
+        # contiguous per-point matrices: the batched matmuls below are memory bound
+        du = np.ascontiguousarray(
+            ders_basis_funs(self.knots_u, p, su, u, order).transpose(2, 0, 1))  # (N, d, p+1)
+        dv = np.ascontiguousarray(
+            ders_basis_funs(self.knots_v, q, sv, v, order).transpose(2, 1, 0))  # (N, q+1, d)
         t = np.matmul(g.reshape(n, (p + 1) * c, q + 1), dv).reshape(n, p + 1, c * d)
         a = np.matmul(du, t).reshape(n, d, c, d)  # (N, k, c, l)
         if not self._rational:
@@ -612,6 +619,11 @@ class NurbsSurface:
         ``q[i, j] -> q[i+1, j]`` (direction "u") at ratio ``lam``,
         ``u = U[i+1] + lam * (U[i+p+1] - U[i+1])``; for the edge
         ``q[i, j] -> q[i, j+1]`` (direction "v"), ``v = V[j+1] + lam (V[j+q+1] - V[j+1])``.
+
+        After ``insert_knot(direction, value)`` the new control point with index
+        ``i + 1`` (resp. ``j + 1``) is ``(1 - lam) q[i] + lam q[i+1]`` in homogeneous
+        coordinates, i.e. the paper's ``q_u = ((1-lam) w_i q_i + lam w_{i+1} q_{i+1}) /
+        ((1-lam) w_i + lam w_{i+1})``, on every row of the net.
 
         Returns
         -------
