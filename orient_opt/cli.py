@@ -71,7 +71,7 @@ def _cmd_check(args) -> int:
 
     job = load_job(args.job)
     job.build_tool()
-    job.build_machine()
+    job.build_machine(job.build_tool())
     print(f"{job.path}: ok ({job.name})")
     return EXIT_OK
 

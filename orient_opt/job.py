@@ -107,6 +107,7 @@ class WeightsSpec(_Model):
     velocity: float = Field(0.0, ge=0)
     acceleration: float = Field(0.0, ge=0)
     jerk: float = Field(1.0, ge=0)
+    length_scale: float = Field(2.0, gt=0)
 
 
 class SmoothingSpec(_Model):
@@ -219,11 +220,19 @@ class Job:
         except OrientOptError as exc:
             raise JobError(f"{self._where()}tool: {exc}") from None
 
-    def build_machine(self):
+    def build_machine(self, tool=None):
+        """The machine preset with the job's overrides.
+
+        The kinematic tool length defaults to the tool's gauge length (tip to the
+        spindle gauge line), so joint-space programs position the real tip.
+        """
         from .kinematics import load_machine
         m = self.spec.machine
+        overrides = dict(m.overrides)
+        if tool is not None and not ({"tool_length", "tool_length_mm"} & set(overrides)):
+            overrides["tool_length"] = float(tool.gauge_length)
         try:
-            return load_machine(m.preset, **m.overrides)
+            return load_machine(m.preset, **overrides)
         except OrientOptError as exc:
             raise JobError(f"{self._where()}machine: {exc}") from None
 

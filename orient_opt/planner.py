@@ -431,7 +431,7 @@ class _Pipeline:
 
         with stage("surface"):
             self.tool = job.build_tool()          # cheap validations first
-            self.machine = job.build_machine()
+            self.machine = job.build_machine(self.tool)
             surface, trim = job.build_surface()
             self.R, self.t = job.setup_transform()
 
@@ -464,11 +464,14 @@ class _Pipeline:
                 from .collision import CollisionChecker
                 part_mesh = self._part_mesh(surface)
                 fixtures = [self._load_mesh(job.resolve(f)) for f in c.fixtures]
+                # The tessellation lies up to mesh_tol off the true surface, so the cutter's
+                # gouge allowance against a tessellated surface includes it.
+                gouge = c.gouge_tol + (c.mesh_tol if c.part_mesh is None else 0.0)
                 self.checker = CollisionChecker(part_mesh, self.tool, fixtures=fixtures,
-                                                clearance=c.clearance, gouge_tol=c.gouge_tol)
+                                                clearance=c.clearance, gouge_tol=gouge)
                 rep0 = self._check(tips_nom, axes_nom)
                 collision_info["components"] = list(rep0.components)
-                collision_info["before"] = _counts(rep0)
+                collision_info["before"] = rep0.counts()
 
         s = arc_length(tips_tab)
         smoothing_info: dict = {}
@@ -483,12 +486,15 @@ class _Pipeline:
             f = spec.feed
             idx_map = np.arange(len(joints_opt))
             if f.densify:
-                from .kinematics import densify
-                tip_tab_d, ax_tab_d, joints_d, idx_map = densify(
-                    self.machine, tip_tab_opt, axes_opt_tab, joints_opt, f.nonlinear_tol,
-                    breaks=breaks)
+                from .densify_smooth import densify_smooth
+                # tip on the CL chord (pivot_offset 0): the dense tip path is the planned
+                # polyline itself, so the rotary spline in s is smooth in the final arc length
+                dens = densify_smooth(self.machine, tip_tab_opt, joints_opt[:, 3:5], arc_length(tip_tab_opt),
+                                      f.nonlinear_tol, breaks=breaks, pivot_offset=0.0)
+                tip_tab_d, ax_tab_d, joints_d, idx_map = dens.tip, dens.axis, dens.joints, dens.source_index
             else:
-                tip_tab_d, ax_tab_d, joints_d = tip_tab_opt, axes_opt_tab, joints_opt
+                joints_d = joints_opt
+                tip_tab_d, ax_tab_d = self.machine.forward(joints_d)
             tips_d, axes_d = self._to_part(pts=tip_tab_d, vecs=ax_tab_d)
             idx_map = np.asarray(idx_map, float)
             inserted = np.abs(idx_map - np.round(idx_map)) > 1e-12
@@ -501,11 +507,11 @@ class _Pipeline:
             retract_d[~inserted] = breaks[np.round(idx_map[~inserted]).astype(int)]
 
         with stage("feed"):
-            from .feed import schedule
-            sched = schedule(self.machine, joints_d, tip_tab_d, f.feed_mm_min)
+            from .metrics import schedule_with_breaks
+            sched = schedule_with_breaks(self.machine, joints_d, tip_tab_d, f.feed_mm_min, retract_d)
 
         with stage("verify"):
-            coll = self._final_collisions(tips_d, axes_d, joints_d, retract_d, collision_info)
+            coll = self._final_collisions(tips_d, axes_d, joints_d, retract_d, inserted, collision_info)
             if coll["collisions"]:
                 reasons.append(f"{coll['collisions']} poses still collide after avoidance")
             if coll["collision_moves"]:
@@ -569,11 +575,13 @@ class _Pipeline:
         from .optimize import SmoothingProblem, SmoothingWeights, rate_limits, smooth
         w = sm.weights
         weights = SmoothingWeights(deviation=w.deviation, velocity=w.velocity,
-                                   acceleration=w.acceleration, jerk=w.jerk)
+                                   acceleration=w.acceleration, jerk=w.jerk,
+                                   length_scale=w.length_scale)
         m = self.machine
-        rate = rate_limits(m.velocity[3:5], s, self.spec.feed.feed_mm_min)
+        rate = rate_limits(m.velocity[3:5], s, self.spec.feed.feed_mm_min, breaks)
         halfspaces: list = []
         info: dict = {}
+        info_rate = ""
         result = None
         for it in range(sm.iterations):
             problem = SmoothingProblem(rotary_nominal=rotary_nom, axis_nominal=axes_tab, s=s, machine=m,
@@ -582,10 +590,19 @@ class _Pipeline:
                                        max_deviation_deg=o.max_deviation_deg, halfspaces=halfspaces,
                                        breaks=breaks)
             result = smooth(problem, backend=sm.backend)
+            if result.status == "infeasible" and rate is not None:
+                # The per-step rate limits keep the programmed feed achievable; when they
+                # cannot hold (a pass sweeping round the pole), drop them: the feed
+                # schedule then slows the tool down instead, within every axis limit.
+                rate = None
+                info_rate = f"rate limits dropped: {result.reason}"
+                problem = problem.replace(rate_max=None)
+                result = smooth(problem, backend=sm.backend)
             info = {"status": result.status, "reason": result.reason, "iterations": result.iterations,
                     "build_time_s": result.build_time_s, "solve_time_s": result.solve_time_s,
-                    "avoidance_rounds": it, "halfspaces": len(halfspaces)}
-            if result.status not in ("optimal", "solved", "ok"):
+                    "avoidance_rounds": it, "halfspaces": len(halfspaces),
+                    "rate_limits": info_rate or "kept", "residuals": result.residuals}
+            if result.status not in ("optimal", "max_iter"):
                 reasons.append(f"smoothing: {result.status}: {result.reason}")
                 break
             if self.checker is None:
@@ -593,35 +610,43 @@ class _Pipeline:
             axes_part = self._to_part(vecs=result.tool_axes)
             tips_part = tp.cl_points(self.tool, axes_part)
             rep = self._check(tips_part, axes_part)
-            colliding = np.flatnonzero(rep.any_collision)
+            colliding = np.flatnonzero(rep.pose_in_collision)
             if colliding.size == 0:
                 break
             from .collision import find_admissible
-            adm = find_admissible(self.checker, tp, self.tool, axes_part, colliding,
+            from .optimize import AxisHalfSpace
+            adm = find_admissible(self.checker, tips_part, axes_part, poses=colliding,
+                                  nominal=self._to_part(vecs=axes_tab), feed_dirs=tp.feed_dirs,
                                   cone_deg=o.max_deviation_deg)
-            new_hs = [type(h)(pose=h.pose, normal=self.R @ np.asarray(h.normal), offset=h.offset)
-                      for h in adm.halfspaces]
+            new_hs = [AxisHalfSpace(pose=int(h.pose), normal=self.R @ np.asarray(h.normal, float),
+                                    offset=float(h.offset)) for h in adm.halfspaces]
             if adm.unreachable:
-                reasons.extend(adm.unreachable_reasons[:5])
+                reasons.extend(f"pose {u.pose} unreachable ({', '.join(u.components)}): {u.reason}"
+                               for u in adm.unreachable[:5])
+                break
             if not new_hs:
                 break
             halfspaces = halfspaces + new_hs
         return result.joints, result.tool_axes, info, halfspaces
 
-    def _final_collisions(self, tips, axes, joints, retract, info):
+    def _final_collisions(self, tips, axes, joints, retract, inserted, info):
         out = {"collisions": 0, "collision_moves": 0, "min_clearance_mm": None}
         if self.checker is None:
             return out
-        rep = self.checker.check(tips, axes, distances=True)
-        coll = rep.any_collision
+        rep = self.checker.check(tips, axes, distances=False)
+        coll = rep.pose_in_collision
         out["collisions"] = int(np.count_nonzero(coll))
-        info["after"] = _counts(rep)
-        clr = np.asarray(rep.min_clearance(), float) if hasattr(rep, "min_clearance") else None
-        if clr is not None and clr.size:
+        info["after"] = rep.counts()
+        # Clearance (FCL distance queries, ~0.5 ms a pose) on the planned CC poses, at
+        # most ~2000 of them evenly spread; densified poses lie between them.
+        idx = np.flatnonzero(~inserted)
+        idx = idx[:: max(1, len(idx) // 2000)]
+        drep = self.checker.check(tips[idx], axes[idx], distances=True, contacts=False)
+        clr = np.asarray(drep.min_clearance(), float)
+        if clr.size and np.any(np.isfinite(clr)):
             out["min_clearance_mm"] = float(np.nanmin(clr))
-            stride = max(1, len(clr) // 2000)
-            out["_clearance"] = clr[::stride].tolist()
-            out["_clearance_index"] = np.arange(len(clr))[::stride].tolist()
+            out["_clearance"] = clr.tolist()
+            out["_clearance_index"] = idx.tolist()
         for i in np.flatnonzero(coll)[:200]:
             for ci, name in enumerate(rep.components):
                 if rep.in_collision[i, ci]:
@@ -630,7 +655,7 @@ class _Pipeline:
         mt, ma, blk = self._motion_poses(joints, retract)
         if mt is not None and len(mt):
             mrep = self.checker.check(mt, ma, distances=False)
-            out["collision_moves"] = int(np.unique(blk[mrep.any_collision]).size)
+            out["collision_moves"] = int(np.unique(blk[mrep.pose_in_collision]).size)
         return out
 
     def _baselines(self, surface, trim, tp, joints_nom, tips_tab, axes_tab, breaks, s, rotary_opt,
@@ -644,8 +669,8 @@ class _Pipeline:
         series = {"s_mm": s.tolist(), "methods": {}}
 
         def evaluate(name, joints, tips, axes, toolpath, brk):
-            from .feed import schedule
-            sched = schedule(m, joints, tips, f.feed_mm_min)
+            from .metrics import schedule_with_breaks
+            sched = schedule_with_breaks(m, joints, tips, f.feed_mm_min, brk)
             coll = self._baseline_collisions(joints, tips, axes, brk)
             met = compute_metrics(machine=m, joints=joints, tip=tips, tool_axes=axes, s=arc_length(tips),
                                   feed_mm_min=f.feed_mm_min, surface=surface, toolpath=toolpath,
@@ -681,14 +706,11 @@ class _Pipeline:
             return {"collisions": 0, "collision_moves": 0, "min_clearance_mm": None}
         tips, axes = self._to_part(pts=tips_tab, vecs=axes_tab)
         rep = self.checker.check(tips, axes, distances=False)
-        out = {"collisions": int(np.count_nonzero(rep.any_collision)), "collision_moves": 0,
+        out = {"collisions": int(np.count_nonzero(rep.pose_in_collision)), "collision_moves": 0,
                "min_clearance_mm": None}
         mt, ma, blk = self._motion_poses(joints, np.asarray(brk, bool))
         if mt is not None and len(mt):
             mrep = self.checker.check(mt, ma, distances=False)
-            out["collision_moves"] = int(np.unique(blk[mrep.any_collision]).size)
+            out["collision_moves"] = int(np.unique(blk[mrep.pose_in_collision]).size)
         return out
 
-
-def _counts(rep) -> dict:
-    return {name: int(np.count_nonzero(rep.in_collision[:, i])) for i, name in enumerate(rep.components)}

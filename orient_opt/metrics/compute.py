@@ -68,7 +68,7 @@ def _nonlinear(machine, joints, breaks, samples):
     return tmax, omax
 
 
-def _schedule_with_breaks(machine, joints, tip, feed_mm_min, breaks):
+def schedule_with_breaks(machine, joints, tip, feed_mm_min, breaks):
     """Feed schedule where each linking move into a break pose is a stop-to-stop rapid."""
     from ..feed import schedule
     n = len(joints)
@@ -152,7 +152,7 @@ def compute_metrics(*, machine, joints, tip, tool_axes, s, feed_mm_min, surface=
     out.update(rotary_smoothness(q[:, 3:5], sv, letters=letters, breaks=breaks))
 
     if schedule is None and n > 1:
-        schedule = _schedule_with_breaks(machine, q, p, feed_mm_min, breaks)
+        schedule = schedule_with_breaks(machine, q, p, feed_mm_min, breaks)
     out["cycle_time_s"] = _plain(schedule.cycle_time_s) if schedule is not None else 0.0
     if schedule is not None:
         out.update(rotary_smoothness_time(q[:, 3:5], schedule.times, letters=letters, breaks=breaks))
