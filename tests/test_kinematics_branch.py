@@ -239,3 +239,17 @@ def test_singular_hold_mode_keeps_entry_value():
     np.testing.assert_allclose(r.joints[inside, 4], r.joints[inside[0] - 1, 4], atol=1e-12)
     with pytest.raises(InputError, match="singular_mode"):
         select_branch(m, np.zeros((60, 3)), axes_from(tilt, phi), singular_mode="freeze")
+
+
+def test_vertical_tool_everywhere_holds_c():
+    m = load_machine("xyzac-trt")
+    n = 50
+    tip = np.column_stack([np.linspace(-20, 20, n), np.zeros(n), np.zeros(n)])
+    ax = np.tile([0.0, 0.0, 1.0], (n, 1))
+    r = select_branch(m, tip, ax)
+    assert r.singular.all()
+    np.testing.assert_allclose(r.joints[:, 3:], 0.0, atol=1e-15)
+    np.testing.assert_allclose(r.joints[:, :3], tip, atol=1e-12)
+    prev = np.array([0, 0, 0, 0.2, 1.0 + 4 * np.pi])
+    r2 = select_branch(m, tip, ax, previous=prev)
+    np.testing.assert_allclose(r2.joints[:, 4], prev[4])
