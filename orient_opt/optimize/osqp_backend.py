@@ -47,10 +47,11 @@ from .verify import DEFAULT_TOL, verify
 __all__ = ["solve", "DEFAULT_OPTIONS", "QPAssembly", "tangent_basis"]
 
 DEFAULT_OPTIONS = {
-    "facets": 6,            # polygon facets of the linearised cone
+    "facets": 8,            # polygon facets of the linearised cone
     "max_sqp": 25,          # SQP re-linearisations (outer iterations)
     "step_tol": 1e-8,       # rad: SQP converged when max |r_{k+1} - r_k| below this
-    "margin": 2e-6,         # constraint tightening against OSQP's primal tolerance
+    "margin": None,         # constraint tightening against the QP's primal tolerance
+                            # (None: 2e-6 with OSQP, 1e-8 with the banded IPM)
     "shrink_rounds": 4,     # extra rounds tightening poses that fail exact verification
     "trust_region": 0.5,    # rad: max change of a joint per SQP step (None = off)
     "verify_tol": DEFAULT_TOL,
@@ -64,8 +65,10 @@ DEFAULT_OPTIONS = {
     "verbose": False,
     "scaling": 10,
     "rho": 0.1,
-    "banded_start": True,
-    "objective_scale": 1e-3,  # extra factor on the internal N / sin^2(theta) scaling   # start from the unconstrained banded solution pulled into the cone
+    "banded_start": True,     # start from the unconstrained banded solution pulled into the cone
+    "objective_scale": 1e-3,  # extra factor on the internal N / sin^2(theta) scaling
+    "cone_model": "tangent",  # "tangent" (exact at convergence) or "inner" (fixed inscribed polygon)
+    "qp_solver": "osqp",      # "osqp" (ADMM) or "ipm" (banded interior point, ipm.py)
 }
 _OSQP_KEYS = ("eps_abs", "eps_rel", "max_iter", "polish", "adaptive_rho", "time_limit", "verbose",
               "scaling", "rho")
@@ -115,17 +118,23 @@ class QPAssembly:
     Built once (vectorised); :meth:`values` evaluates P, q, A, l, u at an iterate.
     """
 
-    def __init__(self, problem: SmoothingProblem, facets: int = 6, margin: float = 2e-6,
-                 objective_scale: float = 1e-3):
+    def __init__(self, problem: SmoothingProblem, facets: int = 8, margin: float = 2e-6,
+                 objective_scale: float = 1e-3, cone_model: str = "tangent"):
         self.problem = pb = problem
         n = self.n = pb.n
         nv = self.nv = 2 * n
-        self.m_facets = int(facets)
-        if self.m_facets < 3:
+        self.n_facets = int(facets)
+        self.cone_model = cone_model
+        if cone_model not in ("tangent", "inner"):
+            raise ValueError("cone_model must be 'tangent' or 'inner'")
+        # rows per pose: the polygon, plus the moving tangent cut for the "tangent" model
+        self.m_facets = self.n_facets + (1 if cone_model == "tangent" else 0)
+        if self.n_facets < 3:
             raise ValueError("facets must be >= 3")
         self.margin = float(margin)
         w = pb.weights
         self.bw = bw = w.order
+        self.band = max(2 * bw, 2)      # half-bandwidth of P + A^T W A (rate rows span 2)
         self.omega = deviation_weights(pb.s, pb.breaks)
         self.Q = smoothness_matrix(pb.s, pb.breaks, w)
         self.scale = objective_scale * n / np.sin(pb.max_deviation) ** 2
@@ -141,7 +150,8 @@ class QPAssembly:
             prow += [2 * i, 2 * i + 1]
             pcol += [2 * (i + d), 2 * (i + d) + 1]
             self.qdiag.append(np.asarray(self.Q.diagonal(d)))
-        self.P_pattern = _Pattern(np.concatenate(prow), np.concatenate(pcol), (nv, nv))
+        self.p_rows, self.p_cols = np.concatenate(prow), np.concatenate(pcol)
+        self.P_pattern = _Pattern(self.p_rows, self.p_cols, (nv, nv))
 
         # ---- A rows: box | rate | cone | half-spaces ----
         rows, cols, self.families = [], [], []
@@ -189,7 +199,8 @@ class QPAssembly:
         # value layout follows the concatenation order above
         self.nnz_box, self.nnz_rate = nv, 2 * nr
         self.nnz_cone, self.nnz_hs = 2 * n * m, 2 * nh
-        self.A_pattern = _Pattern(np.concatenate(rows), np.concatenate(cols), (r, nv))
+        self.a_rows, self.a_cols = np.concatenate(rows), np.concatenate(cols)
+        self.A_pattern = _Pattern(self.a_rows, self.a_cols, (r, nv))
 
         # constant pieces
         r0 = pb.rotary_nominal
@@ -208,7 +219,6 @@ class QPAssembly:
         # by the shrink rounds
         self.cone_angle = np.full(n, pb.max_deviation - self.margin)
         self.hs_offset = hs.offset + self.margin
-        self.phi = np.zeros(n)
 
     # ---------------------------------------------------------------------------
     def linearise(self, r: np.ndarray):
@@ -218,11 +228,14 @@ class QPAssembly:
         J = np.asarray(pb.machine.axis_jacobian(r), float)
         return a, J
 
-    def P_values(self, J: np.ndarray) -> np.ndarray:
-        """Upper-triangle values of P at Jacobian ``J (N,3,2)`` (pattern order)."""
+    def P_values(self, J: np.ndarray, extra: np.ndarray | None = None) -> np.ndarray:
+        """Upper-triangle values of P at Jacobian ``J (N,3,2)`` (raw pattern order);
+        ``extra (N,2,2)`` is added (already scaled) to the per-pose blocks."""
         w = self.problem.weights.deviation
         JtJ = np.einsum("nki,nkj->nij", J, J)                          # (n, 2, 2)
         h = (2.0 * w) * self.omega[:, None, None] * JtJ
+        if extra is not None:
+            h = h + extra / self.scale
         diag = np.empty(self.nv)
         diag[0::2] = 2.0 * self.qdiag[0] + h[:, 0, 0]
         diag[1::2] = 2.0 * self.qdiag[0] + h[:, 1, 1]
@@ -232,30 +245,59 @@ class QPAssembly:
             vals += [qd, qd]
         return self.scale * np.concatenate(vals)
 
-    def values(self, r: np.ndarray, a: np.ndarray, J: np.ndarray, trust: float | None = None):
-        """``(Px, q, Ax, l, u)`` of the QP linearised at ``r`` (A/C interleaved)."""
+    def values(self, r: np.ndarray, a: np.ndarray, J: np.ndarray, trust: float | None = None,
+               y: np.ndarray | None = None):
+        """``(Px, q, Ax, l, u)`` of the QP linearised at ``r`` (A/C interleaved); ``Px`` and
+        ``Ax`` in raw pattern order (``P_pattern.data`` / ``A_pattern.data`` give CSC order)."""
         pb = self.problem
         n, m = self.n, self.m_facets
         dk = r - pb.rotary_nominal                                      # (n, 2)
-        Px = self.P_values(J)
+        D = np.einsum("nij,nj->ni", self.T, a)                          # (n, 2) tangent deviation
+        G = np.einsum("nij,njk->nik", self.T, J)                        # (n, 2, 2)
+        nd = np.hypot(D[:, 0], D[:, 1])
+        extra = None
+        if y is not None and self.cone_model == "tangent":
+            # SQP Lagrangian Hessian: multiplier of the tangent cut times the curvature of
+            # |D| (tangential, 1/|D|), mapped to the joints: lam/|D| G^T (I - u u^T) G
+            lam = np.maximum(np.asarray(y[self.cone_row0:self.cone_row0 + n * m]).reshape(n, m)[:, -1], 0.0)
+            uu = D / np.maximum(nd, 1e-300)[:, None]
+            tdir = np.stack([-uu[:, 1], uu[:, 0]], axis=1)               # tangential unit
+            gt = np.einsum("ni,nik->nk", tdir, G)                         # (n, 2)
+            coef = np.where(nd > 1e-9, lam / np.maximum(nd, 1e-300), 0.0)
+            extra = coef[:, None, None] * np.einsum("ni,nj->nij", gt, gt)
+        Px = self.P_values(J, extra)
+        if extra is not None:
+            # keep the model's gradient unchanged at the iterate (the curvature term is
+            # centred at the current point)
+            qx = np.einsum("nij,nj->ni", extra, dk)
+        else:
+            qx = None
         # deviation linear term: 2 w omega J^T b, b = e - J dk
         e = a - pb.axis_nominal
         b = e - np.einsum("nij,nj->ni", J, dk)
         qd = (2.0 * pb.weights.deviation) * self.omega[:, None] * np.einsum("nki,nk->ni", J, b)
         q = self.scale * (self.q_smooth + qd.reshape(-1))
+        if qx is not None:
+            q = q - qx.reshape(-1)
 
         # cone: tangent deviation D = T a, G = T J
-        D = np.einsum("nij,nj->ni", self.T, a)                          # (n, 2)
-        G = np.einsum("nij,njk->nik", self.T, J)                        # (n, 2, 2)
         R = np.sin(self.cone_angle)
-        nd = np.hypot(D[:, 0], D[:, 1])
-        move = nd > 1e-3 * R
-        self.phi = np.where(move, np.arctan2(D[:, 1], D[:, 0]), self.phi)
-        psi = self.phi[:, None] + np.pi / m + (2 * np.pi / m) * np.arange(m)[None, :]
+        mf = self.n_facets
+        if self.cone_model == "inner":
+            # fixed regular polygon inscribed in the circle |D| <= R (conservative)
+            psi = np.broadcast_to(np.pi / mf + (2 * np.pi / mf) * np.arange(mf), (n, mf))
+            offs = np.broadcast_to((np.cos(np.pi / mf) * R)[:, None], (n, mf))
+        else:
+            # fixed circumscribed polygon (bounds every step to within 1/cos(pi/m) of the
+            # circle) + the exact SQP linearisation of |D| <= R at the current direction
+            phi = np.where(nd > 1e-9, np.arctan2(D[:, 1], D[:, 0]), 0.0)
+            psi = np.concatenate([np.broadcast_to((2 * np.pi / mf) * np.arange(mf), (n, mf)),
+                                  phi[:, None]], axis=1)
+            offs = np.broadcast_to(R[:, None], (n, mf + 1))
         U = np.stack([np.cos(psi), np.sin(psi)], axis=-1)               # (n, m, 2)
         cone_vals = np.einsum("nmi,nik->nmk", U, G)                      # (n, m, 2)
         c = D - np.einsum("nik,nk->ni", G, dk)                           # constant part
-        cone_u = (np.cos(np.pi / m) * R)[:, None] - np.einsum("nmi,ni->nm", U, c)
+        cone_u = offs - np.einsum("nmi,ni->nm", U, c)
         # half-spaces
         hs = pb.halfspaces
         if len(hs):
@@ -280,13 +322,11 @@ class QPAssembly:
             box_u = np.minimum(box_u, np.maximum(x + trust, box_l))
         l = np.concatenate([box_l, self.rate_l, np.full(n * m, -np.inf), hs_l])
         u = np.concatenate([box_u, self.rate_u, cone_u.reshape(-1), np.full(len(hs), np.inf)])
-        return self.P_pattern.data(Px), q, self.A_pattern.data(Ax), l, u
+        return Px, q, Ax, l, u          # raw (pattern construction) order
 
     def matrices(self, Px: np.ndarray, Ax: np.ndarray):
-        """CSC ``P`` (upper) and ``A`` from data vectors in pattern (CSC) order."""
-        P = sp.csc_matrix((Px, self.P_pattern.indices, self.P_pattern.indptr), shape=self.P_pattern.shape)
-        A = sp.csc_matrix((Ax, self.A_pattern.indices, self.A_pattern.indptr), shape=self.A_pattern.shape)
-        return P, A
+        """CSC ``P`` (upper) and ``A`` from raw-order values."""
+        return self.P_pattern.csc(Px), self.A_pattern.csc(Ax)
 
     def rows_to_poses(self, rows: np.ndarray) -> np.ndarray:
         """Poses touched by constraint ``rows``."""
@@ -302,12 +342,10 @@ def banded_solve(asm: "QPAssembly", r: np.ndarray, a: np.ndarray, J: np.ndarray)
     from scipy.linalg import solveh_banded
 
     Px, q, _, _, _ = asm.values(r, a, J)
-    P, _ = asm.matrices(Px, asm.A_pattern.data(np.zeros(asm.A_pattern.indices.size)))
-    u = 2 * asm.bw if asm.bw else 1
+    u = asm.band
     nv = asm.nv
     ab = np.zeros((u + 1, nv))
-    Pc = P.tocoo()
-    ab[u + Pc.row - Pc.col, Pc.col] = Pc.data
+    np.add.at(ab, (u + asm.p_rows - asm.p_cols, asm.p_cols), Px)
     ab[u] += 1e-12 * max(np.max(ab[u]), 1.0)        # PSD -> PD (C exactly at the pole)
     x = solveh_banded(ab, -q, lower=False, check_finite=False)
     return asm.problem.rotary_nominal + x.reshape(asm.n, 2)
@@ -329,6 +367,60 @@ def banded_start(asm: "QPAssembly", r: np.ndarray, a: np.ndarray, J: np.ndarray)
     return np.clip(out, pb.rotary_min, pb.rotary_max)
 
 
+class _OSQPEngine:
+    """OSQP with a fixed sparsity pattern; ``update`` changes values only."""
+
+    def __init__(self, asm, settings, Px, q, Ax, l, u):
+        import osqp
+
+        self.asm = asm
+        self.solver = osqp.OSQP()
+        P, A = asm.matrices(Px, Ax)
+        self.solver.setup(P, q, A, l, u, warm_starting=True, **settings)
+        self.first = True
+
+    def solve(self, x_ws):
+        if self.first:
+            self.solver.warm_start(x=x_ws)
+            self.first = False
+        res = self.solver.solve(raise_error=False)
+        return {"status": _status_name(res.info.status_val), "x": res.x, "iter": res.info.iter,
+                "time": res.info.run_time, "cert": res.prim_inf_cert, "y": res.y}
+
+    def update(self, Px, q, Ax, l, u):
+        self.solver.update(Px=self.asm.P_pattern.data(Px), q=q, Ax=self.asm.A_pattern.data(Ax), l=l, u=u)
+
+
+class _IPMEngine:
+    """The banded interior-point QP solver (:mod:`orient_opt.optimize.ipm`); falls back on
+    OSQP for an infeasibility certificate when the interior point method fails."""
+
+    def __init__(self, asm, settings, Px, q, Ax, l, u):
+        from .ipm import BandedQP
+
+        self.asm, self.settings = asm, settings
+        self.qp = BandedQP(asm.nv, asm.band, asm.p_rows, asm.p_cols, asm.a_rows, asm.a_cols, asm.m_rows)
+        self.vals = (Px, q, Ax, l, u)
+
+    def solve(self, x_ws):
+        t = time.perf_counter()
+        Px, q, Ax, l, u = self.vals
+        res = self.qp.solve(Px, q, Ax, l, u, x0=x_ws)
+        out = {"status": res.status, "x": res.x, "iter": res.iterations,
+               "time": time.perf_counter() - t, "cert": None, "y": res.z}
+        if res.status != "solved":
+            # ask OSQP: a certificate of infeasibility, or a solution
+            eng = _OSQPEngine(self.asm, self.settings, Px, q, Ax, l, u)
+            o = eng.solve(res.x if np.all(np.isfinite(res.x)) else x_ws)
+            o["iter"] += res.iterations
+            o["time"] += out["time"]
+            return o
+        return out
+
+    def update(self, Px, q, Ax, l, u):
+        self.vals = (Px, q, Ax, l, u)
+
+
 def _status_name(val) -> str:
     import osqp
 
@@ -348,7 +440,7 @@ def _status_name(val) -> str:
 
 
 def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
-          options: dict | None = None) -> SmoothingResult:
+          options: dict | None = None, backend_name: str = "osqp") -> SmoothingResult:
     """Smooth ``problem`` with the OSQP sequential QP.
 
     Parameters
@@ -365,8 +457,6 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     -------
     SmoothingResult
     """
-    import osqp
-
     opt = dict(DEFAULT_OPTIONS)
     if options:
         unknown = set(options) - set(DEFAULT_OPTIONS)
@@ -375,9 +465,11 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
             raise OptimizerError(f"options: unknown key(s) {sorted(unknown)} for the osqp backend; "
                                  f"known: {sorted(DEFAULT_OPTIONS)}")
         opt.update(options)
+    if opt["margin"] is None:
+        opt["margin"] = 1e-8 if opt["qp_solver"] == "ipm" else 2e-6
     t0 = time.perf_counter()
     asm = QPAssembly(problem, facets=opt["facets"], margin=opt["margin"],
-                     objective_scale=opt["objective_scale"])
+                     objective_scale=opt["objective_scale"], cone_model=opt["cone_model"])
     pb = problem
     r = pb.rotary_nominal.copy() if initial is None else np.asarray(initial, float).reshape(pb.n, 2)
     r = np.clip(r, pb.rotary_min, pb.rotary_max)
@@ -387,15 +479,19 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         a, J = asm.linearise(r)
     trust = opt["trust_region"]
     Px, q, Ax, l, u = asm.values(r, a, J, trust)
-    solver = osqp.OSQP()
     settings = {k: opt[k] for k in _OSQP_KEYS}
-    P, A = asm.matrices(Px, Ax)
-    solver.setup(P, q, A, l, u, warm_starting=True, **settings)
+    engine_name = opt["qp_solver"]
+    if engine_name == "osqp":
+        solver = _OSQPEngine(asm, settings, Px, q, Ax, l, u)
+    elif engine_name == "ipm":
+        solver = _IPMEngine(asm, settings, Px, q, Ax, l, u)
+    else:
+        from ..errors import OptimizerError
+        raise OptimizerError(f"options['qp_solver'] must be 'osqp' or 'ipm'; received {engine_name!r}")
     build_time = time.perf_counter() - t0
 
     t1 = time.perf_counter()
     x_ws = (r - pb.rotary_nominal).reshape(-1)
-    solver.warm_start(x=x_ws)
     history, inner_iters = [], 0
     status, reason = "max_iter", ""
     offending = np.zeros(0, np.int64)
@@ -406,13 +502,12 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     step = np.inf
     while True:
         it += 1
-        res = solver.solve(raise_error=False)
-        st = _status_name(res.info.status_val)
-        inner_iters += int(res.info.iter)
-        history.append({"osqp_status": st, "osqp_iter": int(res.info.iter),
-                        "osqp_time_s": float(res.info.run_time)})
+        res = solver.solve(x_ws)
+        st = res["status"]
+        inner_iters += int(res["iter"])
+        history.append({"qp_status": st, "qp_iter": int(res["iter"]), "qp_time_s": float(res["time"])})
         if st == "primal_infeasible":
-            cert = np.asarray(res.prim_inf_cert, float)
+            cert = np.asarray(res["cert"], float)
             big = np.flatnonzero(np.abs(cert) > 1e-6 * max(np.max(np.abs(cert)), 1e-300))
             offending = asm.rows_to_poses(big)
             fams = asm.row_families(big)
@@ -422,10 +517,11 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
                       + (" ..." if offending.size > 20 else "")
                       + f" (OSQP primal infeasibility certificate, SQP iteration {it})")
             break
-        if st in ("dual_infeasible", "non_convex", "error"):
-            status, reason = "solver_error", f"OSQP returned {st} at SQP iteration {it}"
+        if st in ("dual_infeasible", "non_convex", "error", "numerical_error"):
+            status, reason = "solver_error", f"QP solver returned {st} at SQP iteration {it}"
             break
-        x = np.asarray(res.x, float)
+        x = np.asarray(res["x"], float)
+        x_ws = x
         if not np.all(np.isfinite(x)):
             status, reason = "solver_error", f"OSQP returned non-finite values ({st})"
             break
@@ -435,7 +531,7 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         r = r_new
         a, J = asm.linearise(r)
         if st in ("max_iter", "time_limit"):
-            status, reason = "max_iter", f"OSQP stopped ({st}) at SQP iteration {it}"
+            status, reason = "max_iter", f"QP solver stopped ({st}) at SQP iteration {it}"
             break
         if step < opt["step_tol"]:
             ver = verify(pb, np.clip(r, pb.rotary_min, pb.rotary_max), tol=0.0)
@@ -456,8 +552,8 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
             status, reason = "max_iter", (f"SQP did not converge in {it} iterations "
                                           f"(last step {step:.3g} rad > step_tol {opt['step_tol']:g})")
             break
-        Px, q, Ax, l, u = asm.values(r, a, J, trust)
-        solver.update(Px=Px, q=q, Ax=Ax, l=l, u=u)
+        Px, q, Ax, l, u = asm.values(r, a, J, trust, y=res.get("y"))
+        solver.update(Px, q, Ax, l, u)
     solve_time = time.perf_counter() - t1
 
     r = np.clip(r, pb.rotary_min, pb.rotary_max)      # exact projection onto the box
@@ -472,7 +568,7 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         reason += "; " + ver.describe()
         offending = ver.offending_poses
     terms = objective_terms(pb, r, axes=ver.axes, Q=asm.Q, omega=asm.omega)
-    info = {"sqp_iterations": it, "osqp_iterations": inner_iters, "history": history,
+    info = {"sqp_iterations": it, "qp_solver": engine_name, "qp_iterations": inner_iters, "history": history,
             "shrink_rounds": shrink_round, "facets": asm.m_facets, "n_variables": asm.nv,
             "n_constraints": asm.m_rows, "settings": settings, "margin": opt["margin"]}
     return SmoothingResult(status=status, reason=reason, joints=r, tool_axes=ver.axes,
@@ -480,5 +576,5 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
                            offending_poses=np.asarray(offending, np.int64),
                            deviation_deg=np.degrees(ver.angle), build_time_s=build_time,
                            solve_time_s=solve_time, iterations=it, solver_info=info,
-                           backend="osqp")
+                           backend=backend_name)
 

@@ -18,6 +18,7 @@ __all__ = ["smooth", "register_backend", "available_backends", "get_backend"]
 _BACKENDS: dict[str, tuple[str, str, str]] = {
     "osqp": ("orient_opt.optimize.osqp_backend", "osqp", "pip install 'osqp>=1.0'"),
     "casadi": ("orient_opt.optimize.casadi_backend", "casadi", "pip install 'casadi>=3.6'"),
+    "banded-ipm": ("orient_opt.optimize.ipm_backend", "osqp", "pip install 'osqp>=1.0'"),
 }
 
 
@@ -70,8 +71,9 @@ def smooth(problem: SmoothingProblem, backend: str = "osqp", *, initial=None,
     ----------
     problem : SmoothingProblem
     backend : str
-        ``"osqp"`` (sequential sparse QP) or ``"casadi"`` (exact NLP with IPOPT,
-        warm-started from the QP); see :func:`available_backends`.
+        ``"osqp"`` (sequential sparse QP, OSQP), ``"banded-ipm"`` (the same sequential
+        QP, each QP by a banded interior-point method) or ``"casadi"`` (exact NLP
+        with IPOPT, warm-started from the QP); see :func:`available_backends`.
     initial : (N, 2) float or SmoothingResult, optional
         Warm start (e.g. the previous pass of the collision loop).
     options : dict, optional

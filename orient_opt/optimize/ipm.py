@@ -1,0 +1,179 @@
+"""A primal-dual interior-point QP solver specialised to banded problems.
+
+Solves ``min 1/2 x^T P x + q^T x  s.t.  l <= A x <= u`` where ``P`` is banded and every
+row of ``A`` has at most two entries within the band (true for the smoothing QP:
+box rows, rate rows, cone facets and half-spaces touch one pose, or two
+neighbouring values of one axis).  Mehrotra's predictor-corrector method (Nocedal &
+Wright, *Numerical Optimization*, 2nd ed., Alg. 16.4 adapted to inequality QPs);
+each iteration forms the reduced normal matrix ``P + G^T W G`` directly in banded
+storage (``np.bincount``, no sparse product) and factors it once with
+:func:`scipy.linalg.cholesky_banded` for both the predictor and the corrector
+solve -- O(N) per iteration.
+
+Why hand-written: OSQP (first-order ADMM) needs 1e4-1e5 iterations on the stiff
+jerk-penalised QPs of this problem (condition numbers 1e7 and more); no installed
+library offers a banded interior-point QP.  This solver is used by the
+``banded-ipm`` backend; infeasibility certificates still come from OSQP.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import cho_solve_banded, cholesky_banded, LinAlgError
+
+__all__ = ["BandedQP", "IPMResult"]
+
+
+class IPMResult:
+    __slots__ = ("status", "x", "iterations", "primal_residual", "dual_residual", "mu", "z")
+
+    def __init__(self, status, x, iterations, rp, rd, mu, z):
+        self.status, self.x, self.iterations = status, x, iterations
+        self.primal_residual, self.dual_residual, self.mu, self.z = rp, rd, mu, z
+
+
+class BandedQP:
+    """Structure of a banded QP: P band pattern and two-entry rows of A.
+
+    Parameters
+    ----------
+    nv : int
+        Number of variables.
+    bandwidth : int
+        Upper half-bandwidth of ``P`` and of ``A^T A``.
+    p_rows, p_cols : (K,) int
+        Upper-triangle pattern of ``P`` (raw order of its values).
+    a_rows, a_cols : (L,) int
+        Pattern of ``A`` (raw order of its values); each row has 1 or 2 entries.
+    m : int
+        Rows of ``A``.
+    """
+
+    def __init__(self, nv, bandwidth, p_rows, p_cols, a_rows, a_cols, m):
+        self.nv, self.u, self.m = int(nv), int(bandwidth), int(m)
+        p_rows, p_cols = np.asarray(p_rows), np.asarray(p_cols)
+        self.p_band = (self.u + p_rows - p_cols) * self.nv + p_cols     # flat index in (u+1, nv)
+        self.p_diag = p_rows == p_cols
+        self.p_rows, self.p_cols = p_rows, p_cols
+        a_rows, a_cols = np.asarray(a_rows), np.asarray(a_cols)
+        order = np.lexsort((a_cols, a_rows))
+        counts = np.bincount(a_rows, minlength=m)
+        if np.any(counts > 2) or np.any(counts < 1):
+            raise ValueError("every row of A must have one or two entries")
+        start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        self.e1 = order[start]                                          # raw index, first entry
+        two = counts == 2
+        self.e2 = np.where(two, order[np.minimum(start + 1, len(order) - 1)], -1)
+        self.c1 = a_cols[self.e1]
+        self.c2 = np.where(two, a_cols[np.maximum(self.e2, 0)], self.c1)
+        self.two = two
+        if np.any(np.abs(self.c2 - self.c1) > self.u):
+            raise ValueError("a row of A spans more than the bandwidth")
+
+    # ------------------------------------------------------------------------
+    def solve(self, Px, q, Ax, l, u, x0=None, *, tol_p=1e-9, tol_d=1e-7, tol_mu=1e-11,
+              max_iter=80) -> IPMResult:
+        """Solve the QP with values ``Px`` (raw P order), ``Ax`` (raw A order)."""
+        nv, ub = self.nv, self.u
+        g1 = Ax[self.e1]
+        g2 = np.where(self.two, Ax[np.maximum(self.e2, 0)], 0.0)
+        # inequality form G x <= h: finite upper rows, then negated finite lower rows
+        iu = np.flatnonzero(np.isfinite(u) & (u < 1e19))
+        il = np.flatnonzero(np.isfinite(l) & (l > -1e19))
+        rows = np.concatenate([iu, il])
+        sg = np.concatenate([np.ones(iu.size), -np.ones(il.size)])
+        G1, G2 = sg * g1[rows], sg * g2[rows]
+        C1, C2 = self.c1[rows], self.c2[rows]
+        two = self.two[rows]
+        h = np.concatenate([u[iu], -l[il]])
+        mg = h.size
+
+        band0 = np.zeros((ub + 1) * nv)
+        np.add.at(band0, self.p_band, Px)
+        band0 = band0.reshape(ub + 1, nv)
+        Pu_rows, Pu_cols = self.p_rows, self.p_cols
+        off = ~self.p_diag
+
+        def Pmul(x):
+            y = np.bincount(Pu_rows, Px * x[Pu_cols], minlength=nv)
+            y += np.bincount(Pu_cols[off], Px[off] * x[Pu_rows[off]], minlength=nv)
+            return y
+
+        def Gmul(x):
+            return G1 * x[C1] + G2 * x[C2]
+
+        def GTmul(v):
+            return np.bincount(C1, G1 * v, minlength=nv) + np.bincount(C2, G2 * v, minlength=nv)
+
+        diag_idx = ub * nv + np.arange(nv)
+        cross_idx = (ub + C1 - C2) * nv + C2          # C1 <= C2, upper band
+        dscale = max(float(np.max(np.abs(band0[ub]))), 1.0)
+
+        def factor(w):
+            ab = band0.copy().reshape(-1)
+            dg = np.bincount(C1, w * G1 * G1, minlength=nv) + np.bincount(C2, w * G2 * G2, minlength=nv)
+            ab[diag_idx] += dg + 1e-13 * dscale
+            if np.any(two):
+                np.add.at(ab, cross_idx[two], (w * G1 * G2)[two])
+            return cholesky_banded(ab.reshape(ub + 1, nv), lower=False, check_finite=False)
+
+        x = np.zeros(nv) if x0 is None else np.array(x0, float)
+        s = h - Gmul(x)
+        s = np.maximum(s, 1e-4)
+        z = np.ones(mg)
+        qn = max(1.0, float(np.max(np.abs(q))) if q.size else 1.0)
+        status = "max_iter"
+        it = 0
+        rp = rd = mu = np.inf
+        for it in range(1, max_iter + 1):
+            rd_v = Pmul(x) + q + GTmul(z)
+            rp_v = Gmul(x) + s - h
+            mu = float(s @ z) / mg if mg else 0.0
+            rp = float(np.max(np.abs(rp_v))) if mg else 0.0
+            rd = float(np.max(np.abs(rd_v)))
+            if rp < tol_p and rd < tol_d * qn and mu < tol_mu:
+                status = "solved"
+                break
+            w = z / s
+            try:
+                L = factor(w)
+            except LinAlgError:
+                status = "numerical_error"
+                break
+            # predictor (affine)
+            rc = s * z
+
+            def direction(rc):
+                rhs = -rd_v - GTmul(w * rp_v - rc / s)
+                dx = cho_solve_banded((L, False), rhs, check_finite=False)
+                dz = w * (Gmul(dx) + rp_v) - rc / s
+                ds = -(rc + s * dz) / z
+                return dx, ds, dz
+
+            dx, ds, dz = direction(rc)
+            a_aff = min(_step(s, ds), _step(z, dz))
+            mu_aff = float((s + a_aff * ds) @ (z + a_aff * dz)) / mg
+            sigma = (mu_aff / mu) ** 3 if mu > 0 else 0.0
+            rc = s * z + ds * dz - sigma * mu
+            dx, ds, dz = direction(rc)
+            alpha = min(1.0, 0.995 * min(_step(s, ds), _step(z, dz)))
+            x += alpha * dx
+            s += alpha * ds
+            z += alpha * dz
+            if not (np.all(np.isfinite(x)) and np.all(np.isfinite(z))):
+                status = "numerical_error"
+                break
+        # primal-infeasibility symptom: dual variables diverge while primal residual stays
+        if status != "solved" and rp > 1e-6 and np.max(z) > 1e8:
+            status = "primal_infeasible"
+        zfull = np.zeros(self.m)
+        np.add.at(zfull, rows, z * sg)
+        return IPMResult(status, x, it, rp, rd, mu, zfull)
+
+
+def _step(v, dv):
+    """Largest ``a`` in (0, 1/0.995] with ``v + a dv >= 0``."""
+    neg = dv < 0
+    if not np.any(neg):
+        return 1.0 / 0.995
+    return float(min(1.0 / 0.995, np.min(-v[neg] / dv[neg])))
