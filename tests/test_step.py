@@ -197,3 +197,10 @@ def test_missing_ocp_names_the_step_extra(monkeypatch, tmp_path):
     monkeypatch.setitem(sys.modules, "OCP", None)
     with pytest.raises(errors.MissingDependencyError, match=r"'step' extra"):
         read_step(IMPELLER)
+
+
+def test_repeated_reads_share_immutable_faces(faces):
+    again = read_step(IMPELLER)
+    assert again is not faces and again[0] is faces[0]
+    with pytest.raises(ValueError):
+        again[0].trim_loops[0][0, 0] = 1.0

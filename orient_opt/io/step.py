@@ -215,8 +215,15 @@ def _shift_periodic(loops, bounds, domain, period_u, period_v):
     return loops, bounds
 
 
+_CACHE: dict = {}
+_CACHE_SIZE = 8
+
+
 def read_step(path, faces: str = "bspline") -> list[StepFace]:
     """Read the B-spline faces of a STEP file.
+
+    Results are cached per (resolved path, size, mtime, faces); the faces are
+    immutable (read-only arrays), and a new list is returned on every call.
 
     Parameters
     ----------
@@ -242,6 +249,23 @@ def read_step(path, faces: str = "bspline") -> list[StepFace]:
     """
     if faces not in ("bspline", "all"):
         raise InputError(f"faces must be 'bspline' or 'all'; received {faces!r}")
+    p = Path(path)
+    key = None
+    if p.is_file():
+        st = p.stat()
+        key = (str(p.resolve()), st.st_size, st.st_mtime_ns, faces)
+        if key in _CACHE:
+            _require_ocp()
+            return list(_CACHE[key])
+    out = _read_step_uncached(path, faces)
+    if key is not None:
+        if len(_CACHE) >= _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = tuple(out)
+    return out
+
+
+def _read_step_uncached(path, faces: str) -> list[StepFace]:
     reader, shape = _load_shape(path)
     from OCP.BRep import BRep_Tool
     from OCP.BRepBuilderAPI import BRepBuilderAPI_NurbsConvert
@@ -285,6 +309,8 @@ def read_step(path, faces: str = "bspline") -> list[StepFace]:
                   (max(bounds[1][0], dv0), min(bounds[1][1], dv1)))
         loops = [np.column_stack([np.clip(lp[:, 0], du0, du1), np.clip(lp[:, 1], dv0, dv1)])
                  for lp in loops]
+        for lp in loops:
+            lp.setflags(write=False)
         name = ""
         if treader is not None:
             try:
