@@ -1,10 +1,16 @@
 """Benchmark: CollisionChecker pose checks/s vs a bare ``fcl.collide`` loop (issue 6).
 
-Part: a closed, watertight block whose top is a bumpy height field
-(``z = 4 sin(x/9) cos(y/11) + 2 sin((x + y)/5)``), ~100k triangles (``--quick``: ~25k).
-Poses: a zig-zag raster over the top, ball-end contact (tip = cc + R n - R a) with
-the axis = surface normal tilted by a random 0-6 deg (seeded), so the cutter is
-always at the surface and a few poses gouge.
+Parts (both closed and watertight, ~100k triangles):
+
+* ``heightfield``: a block whose top is a bumpy height field
+  (``z = 4 sin(x/9) cos(y/11) + 2 sin((x + y)/5)``; ``--quick``: ~50k triangles);
+  poses: a zig-zag raster over the top;
+* ``impeller``: ``meshes/impeller.step`` tessellated with ``read_step_mesh`` until it
+  has >= 100k triangles; poses: a uv grid inside the trims of its 48 B-spline
+  faces (blades and hub; ``read_step``), outward normals, random subset.
+
+Ball-end contact (tip = cc + R n - R a), axis = face normal tilted by a random
+0-6 deg (seeded): the cutter is always at the surface, a few poses gouge.
 Tool: ball end R3 (flutes 12), shank R3 to z 30, holder cone R10 -> R15 to z 60,
 spindle nose R30 to z 100 (5 FCL pieces).
 
@@ -78,6 +84,61 @@ def raster_poses(mesh, n_poses: int, R: float, rng):
     return tips, ax
 
 
+def impeller_part(min_triangles: int):
+    """The impeller STEP tessellated finely enough for ``min_triangles`` (or None)."""
+    from orient_opt.io import read_step_mesh
+
+    path = Path(__file__).resolve().parents[1] / "meshes" / "impeller.step"
+    if not path.exists():
+        return None
+    tol = 0.05 if min_triangles <= 20_000 else 0.01
+    for _ in range(4):
+        mesh = read_step_mesh(path, tol=tol)
+        if len(mesh.faces) >= min_triangles:
+            return mesh
+        tol *= 0.7
+    return mesh
+
+
+def blade_poses(n_poses: int, R: float, rng):
+    """Poses on the impeller's B-spline faces: uv grid inside the trims, outward normals."""
+    from orient_opt.io import read_step
+
+    path = Path(__file__).resolve().parents[1] / "meshes" / "impeller.step"
+    faces = read_step(path)
+    per = int(np.ceil(n_poses / len(faces) * 1.6))
+    pts, nrm = [], []
+    for f in faces:
+        (u0, u1), (v0, v1) = f.bounds
+        m = int(np.ceil(np.sqrt(per)))
+        U, V = np.meshgrid(np.linspace(u0, u1, m + 2)[1:-1], np.linspace(v0, v1, m + 2)[1:-1],
+                           indexing="ij")
+        U, V = U.ravel(), V.ravel()
+        keep = f.contains(U, V)
+        if not keep.any():
+            continue
+        n = f.outward_normals(U[keep], V[keep], on_degenerate="nan")
+        ok = np.all(np.isfinite(n), axis=1)
+        pts.append(f.surface.evaluate(U[keep][ok], V[keep][ok]))
+        nrm.append(n[ok])
+    pts, nrm = np.vstack(pts), np.vstack(nrm)
+    pick = rng.choice(len(pts), size=min(n_poses, len(pts)), replace=False)
+    pts, nrm = pts[pick], nrm[pick]
+    return _tilted(pts, nrm, R, rng)
+
+
+def _tilted(pts, nrm, R, rng):
+    tilt = np.radians(rng.uniform(0, 6, len(pts)))
+    phi = rng.uniform(0, 2 * np.pi, len(pts))
+    ref = np.where(np.abs(nrm[:, [1]]) < 0.9, [[0, 1.0, 0]], [[1.0, 0, 0]])
+    e1 = np.cross(nrm, ref)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(nrm, e1)
+    ax = (np.cos(tilt)[:, None] * nrm
+          + np.sin(tilt)[:, None] * (np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2))
+    return pts + R * nrm - R * ax, ax
+
+
 def cpu_model() -> str:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -88,42 +149,25 @@ def cpu_model() -> str:
     return platform.processor()
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="reduced sizes (~25k triangles)")
-    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_collision.json"))
-    args = ap.parse_args(argv)
-
+def run_case(mesh, tool, tips, axes) -> dict:
+    """Time the checker and the bare loop on one part; returns the figures."""
     import fcl
 
     from orient_opt.collision import CollisionChecker, axis_quaternions
-    from orient_opt.tools import BallEnd, HolderSegment, ToolAssembly
 
-    rng = np.random.default_rng(20261213)
-    n_grid = 113 if args.quick else 224
-    n_poses = 5_000 if args.quick else 40_000
-    mesh = heightfield_block(n_grid)
-    tool = ToolAssembly(cutter=BallEnd(radius=3, flute_length=12, overall_length=50),
-                        shank_diameter=6,
-                        holder=(HolderSegment(length=30, bottom_diameter=20, top_diameter=30),),
-                        gauge_length=60,
-                        spindle_nose=HolderSegment(length=40, bottom_diameter=60, top_diameter=60))
-    tips, axes = raster_poses(mesh, n_poses, 3.0, rng)
     N = len(tips)
-
     t0 = time.perf_counter()
     checker = CollisionChecker(mesh, tool, clearance=1.0, gouge_tol=0.05)
     t_build = time.perf_counter() - t0
     P = len(checker.pieces)
-
     checker.check(tips[:200], axes[:200])  # warm-up
     t0 = time.perf_counter()
     rep = checker.check(tips, axes)
     t_check = time.perf_counter() - t0
-
     t0 = time.perf_counter()
     rep_nc = checker.check(tips, axes, contacts=False)
     t_check_nc = time.perf_counter() - t0
+    assert np.array_equal(rep.in_collision, rep_nc.in_collision)
 
     # bare loop: one cylinder, same BVH, one fcl.collide per pose
     cyl = fcl.CollisionObject(fcl.Cylinder(3.0, 30.0), fcl.Transform())
@@ -138,61 +182,91 @@ def main(argv=None):
         cyl.setTranslation(centres[i])
         hits += fcl.collide(cyl, part, req, fcl.CollisionResult()) > 0
     t_bare = time.perf_counter() - t0
-
     wrapper_per_pair = t_check / (N * P)
     bare_per_call = t_bare / N
-    res = {
-        "machine": {"cpu": cpu_model(), "python": sys.version.split()[0],
-                    "numpy": np.__version__, "fcl": getattr(fcl, "__version__", "?")},
-        "quick": bool(args.quick),
-        "triangles": int(len(mesh.faces)),
-        "watertight": bool(mesh.is_watertight),
-        "poses": int(N),
-        "pieces": int(P),
-        "components": list(checker.components),
-        "build_s": t_build,
-        "grid_shape": list(checker.field.lower.shape),
-        "checker_s": t_check,
-        "checker_poses_per_s": N / t_check,
-        "checker_no_contacts_poses_per_s": N / t_check_nc,
-        "checker_fcl_calls": int(rep.fcl_calls),
-        "checker_pruned_pairs": int(rep.pruned),
-        "colliding_poses": int(rep.pose_in_collision.sum()),
-        "collision_counts": rep.counts(),
-        "bare_s": t_bare,
-        "bare_poses_per_s": N / t_bare,
-        "bare_hits": int(hits),
+    return {
+        "triangles": int(len(mesh.faces)), "watertight": bool(mesh.is_watertight),
+        "poses": int(N), "pieces": int(P), "components": list(checker.components),
+        "build_s": t_build, "grid_shape": list(checker.field.lower.shape),
+        "checker_s": t_check, "checker_poses_per_s": N / t_check,
+        "checker_no_contacts_s": t_check_nc, "checker_no_contacts_poses_per_s": N / t_check_nc,
+        "checker_fcl_calls": int(rep.fcl_calls), "checker_pruned_pairs": int(rep.pruned),
+        "fcl_calls_per_pose": rep.fcl_calls / N,
+        "colliding_poses": int(rep.pose_in_collision.sum()), "collision_counts": rep.counts(),
+        "contained": int(rep.contained.any(axis=1).sum()),
+        "bare_s": t_bare, "bare_calls_per_s": N / t_bare, "bare_hits": int(hits),
         "wrapper_us_per_pose_piece": 1e6 * wrapper_per_pair,
         "wrapper_us_per_fcl_call": 1e6 * t_check / max(rep.fcl_calls, 1),
         "bare_us_per_call": 1e6 * bare_per_call,
         "per_primitive_ratio": wrapper_per_pair / bare_per_call,
-        "target_poses_per_s": 20_000,
-        "target_ratio": 3.0,
+        "per_fcl_call_ratio": (t_check / max(rep.fcl_calls, 1)) / bare_per_call,
     }
-    assert np.array_equal(rep.in_collision, rep_nc.in_collision)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(res, indent=2))
+
+
+def print_case(name: str, r: dict) -> None:
     rows = [
-        ("part triangles", f"{res['triangles']}"),
-        ("poses x pieces", f"{N} x {P}"),
-        ("build (BVH + grid)", f"{t_build:.2f} s  grid {res['grid_shape']}"),
-        ("checker", f"{res['checker_poses_per_s']:.0f} poses/s  ({t_check:.2f} s)"),
-        ("checker, contacts=False", f"{res['checker_no_contacts_poses_per_s']:.0f} poses/s"),
-        ("  fcl calls / pruned pairs", f"{rep.fcl_calls} / {rep.pruned}"),
-        ("  colliding poses", f"{res['colliding_poses']}  {rep.counts()}"),
-        ("bare fcl.collide cylinder", f"{res['bare_poses_per_s']:.0f} calls/s  ({t_bare:.2f} s)"),
+        ("part triangles", f"{r['triangles']} (watertight {r['watertight']})"),
+        ("poses x pieces", f"{r['poses']} x {r['pieces']}"),
+        ("build (BVH + grid)", f"{r['build_s']:.2f} s  grid {r['grid_shape']}"),
+        ("checker", f"{r['checker_poses_per_s']:.0f} poses/s  ({r['checker_s']:.2f} s)"),
+        ("checker, contacts=False", f"{r['checker_no_contacts_poses_per_s']:.0f} poses/s"),
+        ("  fcl calls / pruned pairs", f"{r['checker_fcl_calls']} / {r['checker_pruned_pairs']} "
+                                       f"({r['fcl_calls_per_pose']:.2f} calls/pose)"),
+        ("  colliding poses", f"{r['colliding_poses']}  {r['collision_counts']}"),
+        ("bare fcl.collide cylinder", f"{r['bare_calls_per_s']:.0f} calls/s  ({r['bare_s']:.2f} s)"),
         ("per primitive: checker / bare",
-         f"{res['wrapper_us_per_pose_piece']:.2f} us / {res['bare_us_per_call']:.2f} us "
-         f"= {res['per_primitive_ratio']:.2f}x (target <= 3x)"),
-        ("target >= 20000 poses/s", "met" if res["checker_poses_per_s"] >= 20_000 else "NOT met"),
+         f"{r['wrapper_us_per_pose_piece']:.2f} us / {r['bare_us_per_call']:.2f} us "
+         f"= {r['per_primitive_ratio']:.2f}x (target <= 3x)"),
+        ("per narrow-phase call", f"{r['wrapper_us_per_fcl_call']:.2f} us = "
+                                  f"{r['per_fcl_call_ratio']:.2f}x bare"),
+        ("target >= 20000 poses/s", "met" if r["checker_poses_per_s"] >= 20_000 else "NOT met"),
     ]
-    w = max(len(r[0]) for r in rows)
-    print(f"bench_collision  ({res['machine']['cpu']}, Python {res['machine']['python']}, "
-          f"numpy {res['machine']['numpy']})")
+    w = max(len(k) for k, _ in rows)
+    print(f"[{name}]")
     for k, v in rows:
         print(f"  {k:<{w}}  {v}")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="reduced sizes (~25k triangles)")
+    ap.add_argument("--part", choices=("both", "heightfield", "impeller"), default="both",
+                    help="parts to run (both: --quick runs the heightfield only)")
+    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_collision.json"))
+    args = ap.parse_args(argv)
+
+    import fcl
+
+    from orient_opt.tools import BallEnd, HolderSegment, ToolAssembly
+
+    rng = np.random.default_rng(20261213)
+    n_grid = 113 if args.quick else 224
+    n_poses = 5_000 if args.quick else 40_000
+    tool = ToolAssembly(cutter=BallEnd(radius=3, flute_length=12, overall_length=50),
+                        shank_diameter=6,
+                        holder=(HolderSegment(length=30, bottom_diameter=20, top_diameter=30),),
+                        gauge_length=60,
+                        spindle_nose=HolderSegment(length=40, bottom_diameter=60, top_diameter=60))
+    cases = [("heightfield", heightfield_block(n_grid), raster_poses)]
+    if args.part == "impeller" or (not args.quick and args.part == "both"):
+        imp = impeller_part(20_000 if args.quick else 100_000)
+        if imp is not None:
+            cases.append(("impeller", imp, lambda mesh, n, R, rng: blade_poses(n, R, rng)))
+    if args.part == "impeller":
+        cases = cases[1:]
+    results = {"machine": {"cpu": cpu_model(), "python": sys.version.split()[0],
+                           "numpy": np.__version__, "fcl": getattr(fcl, "__version__", "?")},
+               "quick": bool(args.quick), "target_poses_per_s": 20_000, "target_ratio": 3.0,
+               "parts": {}}
+    for name, mesh, make_poses in cases:
+        tips, axes = make_poses(mesh, n_poses, 3.0, rng)
+        res = run_case(mesh, tool, tips, axes)
+        results["parts"][name] = res
+        print_case(name, res)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(results, indent=2))
     print(f"wrote {args.out}")
-    return res
+    return results
 
 
 if __name__ == "__main__":

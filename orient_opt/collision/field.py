@@ -141,16 +141,17 @@ def build_field(mesh, *, cell: float | None = None, max_nodes: int = 300_000,
     aabb = np.asarray(mesh.bounds, dtype=np.float64)
     ext = np.maximum(aabb[1] - aabb[0], 1e-9)
     if cell is None:
-        # nodes ~ prod(ext / h + 5): solve for h on the padded box
-        h = float(np.cbrt(np.prod(ext + 1e-9) / max_nodes))
-        for _ in range(20):
-            n = np.prod(np.ceil(ext / h) + 5)
-            if n <= max_nodes:
+        # smallest h (growing geometrically from a lower estimate) whose padded grid
+        # fits the node budget; robust to flat meshes (one extent ~ 0)
+        h = max(float(np.cbrt(np.prod(ext) / max_nodes)), float(ext.max()) / 2000.0)
+        for _ in range(400):
+            if np.prod(np.ceil(ext / h) + 5) <= max_nodes:
                 break
-            h *= 1.1
-        h = max(h, float(ext.max()) / 400.0)
+            h *= 1.05
     else:
         h = float(cell)
+        if not np.isfinite(h) or h <= 0:
+            raise ValueError(f"cell must be > 0; received {cell}")
     origin = aabb[0] - 2.0 * h
     shape = (np.ceil((aabb[1] + 2.0 * h - origin) / h).astype(int) + 1)
 
