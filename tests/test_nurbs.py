@@ -233,3 +233,13 @@ def test_uniform_weights_are_treated_as_non_rational():
                      np.full(s.shape, 2.5))
     assert not t.is_rational
     np.testing.assert_allclose(t.evaluate(0.3, 0.7), s.evaluate(0.3, 0.7), atol=1e-13)
+
+
+def test_direct_gather_for_huge_nets_matches_the_cached_windows(monkeypatch):
+    import orient_opt.nurbs.surface as surface_mod
+    s = random_surface(np.random.default_rng(13), 3, 2)
+    u, v = np.random.default_rng(14).random((2, 40))
+    ref = s.derivatives(u, v, order=2)
+    monkeypatch.setattr(surface_mod, "_WINDOW_BYTES", 0)
+    t = NurbsSurface(s.degree_u, s.degree_v, s.knots_u, s.knots_v, s.control_points, s.weights)
+    np.testing.assert_array_equal(t.derivatives(u, v, order=2), ref)

@@ -28,6 +28,7 @@ __all__ = ["NurbsSurface", "Curvatures"]
 
 _CHUNK = 4096  # points per block for evaluate (cache-sized)
 _CHUNK_DERS = 2048  # ... and for derivatives
+_WINDOW_BYTES = 64 * 2**20  # cache the per-span local nets up to this size
 _DOMAIN_RTOL = 1e-12
 _DIRECTIONS = ("u", "v")
 
@@ -272,11 +273,19 @@ class NurbsSurface:
         return win
 
     def _local(self, u, v):
+        """Spans and the local homogeneous nets ``(N, (p+1)*c*(q+1))`` in (i, c, j) order."""
         p, q = self.degree_u, self.degree_v
         nu, nv = self.shape
         su = find_spans(self.knots_u, p, nu, u)
         sv = find_spans(self.knots_v, q, nv, v)
-        g = np.take(self._window(), (su - p) * (nv - q) + (sv - q), axis=0)
+        c = self._net.shape[0]
+        if (nu - p) * (nv - q) * (p + 1) * (q + 1) * c * 8 <= _WINDOW_BYTES:
+            g = np.take(self._window(), (su - p) * (nv - q) + (sv - q), axis=0)
+        else:  # huge nets: gather directly instead of caching every span window
+            net3 = self._net.T.reshape(nu, nv, c)
+            rows = (su - p)[:, None, None] + np.arange(p + 1)[None, :, None]
+            cols = (sv - q)[:, None, None] + np.arange(q + 1)[None, None, :]
+            g = np.ascontiguousarray(net3[rows, cols].transpose(0, 1, 3, 2)).reshape(u.size, -1)
         return su, sv, g
 
     def _eval_chunk(self, u, v) -> np.ndarray:
