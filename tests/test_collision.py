@@ -223,3 +223,19 @@ def test_min_distance_mode_gives_the_exact_per_pose_minimum(pocket_checker):
     fast = pocket_checker.check(tips, axes, distances="min")
     np.testing.assert_allclose(fast.min_clearance(), full.min_clearance(), atol=1e-9)
     assert np.isnan(fast.clearance).sum() > np.isnan(full.clearance).sum()
+
+
+@pytest.mark.parametrize("depth", [0.3, 1.2])
+def test_bisected_penetration_is_the_gouge_beyond_tolerance(plane_checker, depth):
+    rep = plane_checker.check(*vertical([[5.0, 5.0, -depth]]), distances=True,
+                              penetration="bisect")
+    c = rep.column("cutter")
+    assert rep.in_collision[0, c]
+    np.testing.assert_allclose(rep.penetration[0, c], depth - GOUGE, atol=3e-3)
+    np.testing.assert_allclose(rep.clearance[0, c], -depth, atol=3e-3)
+
+
+def test_bisected_penetration_of_holder_into_clearance(plane_checker):
+    # axis along +X at height 10.5: the inflated holder (radius 11) dips 0.5 into the plane
+    rep = plane_checker.check([[0.0, 0.0, 10.5]], [[1.0, 0.0, 0.0]], penetration="bisect")
+    np.testing.assert_allclose(rep.penetration[0, rep.column("holder")], 0.5, atol=5e-3)

@@ -179,7 +179,8 @@ def tool_components(tool) -> list:
 
 
 def component_pieces(comps, *, clearance: float, gouge_tol: float,
-                     n_sides: int = 16, use_capsule: bool = False) -> list[Piece]:
+                     n_sides: int = 16, use_capsule: bool = False,
+                     only: str | None = None) -> list[Piece]:
     """Checked pieces for a component list (see the module docstring for the offsets).
 
     Parameters
@@ -192,6 +193,9 @@ def component_pieces(comps, *, clearance: float, gouge_tol: float,
         Inward offset of the cutter (mm).
     n_sides : int
         Sides of the polygons approximating circles of cones and bull noses.
+    only : str, optional
+        Build the pieces of this component only (neighbours still decide its
+        axial extensions).
     use_capsule : bool
         Ball end as capsule + slice instead of sphere + cylinder (one FCL call
         fewer, but measured ~10 % slower per pose with python-fcl 0.7: the capsule-
@@ -200,6 +204,8 @@ def component_pieces(comps, *, clearance: float, gouge_tol: float,
     pieces: list[Piece] = []
     ordered = sorted(comps, key=lambda c: (float(c.z0), float(c.z1)))
     for i, c in enumerate(ordered):
+        if only is not None and c.name != only:
+            continue
         z0, z1, r0, r1 = float(c.z0), float(c.z1), float(c.r0), float(c.r1)
         kind = str(c.kind)
         if c.name == "cutter":

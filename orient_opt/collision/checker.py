@@ -253,6 +253,7 @@ class CollisionChecker:
         self.solid = all(m.is_watertight for m in meshes) if solid is None else bool(solid)
 
         self.tool_components = tool_components(tool)
+        self._n_sides = int(n_sides)
         self.pieces: list[Piece] = component_pieces(self.tool_components, clearance=self.clearance,
                                                     gouge_tol=self.gouge_tol, n_sides=n_sides)
         names: list[str] = []
@@ -358,7 +359,7 @@ class CollisionChecker:
 
     # ------------------------------------------------------------------ check
     def check(self, tips, axes, distances: bool | str = False, *, contacts: bool = True,
-              components=None) -> CollisionReport:
+              components=None, penetration: str = "contact") -> CollisionReport:
         """Check poses ``tips (N, 3)``, ``axes (N, 3)`` (unit, tip -> spindle).
 
         Parameters
@@ -376,12 +377,22 @@ class CollisionChecker:
             Compute contact point and penetration for colliding pairs.
         components : sequence of str, optional
             Check only these components (others: False / NaN).
+        penetration : {"contact", "bisect"}
+            ``"contact"``: the deepest of FCL's contacts (up to 8; an estimate, poor
+            against large triangles).  ``"bisect"``: the smallest extra inward offset
+            of the checked body that clears it, by bisection (12 FCL calls per
+            colliding pair; exact to ~size/4000 — e.g. the gouge depth of a flat end
+            below a plane).
 
         Returns
         -------
         CollisionReport
         """
         import fcl
+
+        if penetration not in ("contact", "bisect"):
+            raise CollisionSetupError(f"penetration must be 'contact' or 'bisect'; received "
+                                      f"{penetration!r}")
 
         tips, axes = self._validate_poses(tips, axes)
         N, P, K = len(tips), len(self.pieces), len(self.components)
@@ -496,6 +507,12 @@ class CollisionChecker:
                 closest, dist, _ = trimesh.proximity.closest_point(self.mesh, probe)
                 pen[nc, kc] = np.maximum(pen[nc, kc], dist)
                 cpts[nc, kc] = closest
+            if penetration == "bisect":
+                hk = np.zeros((N, K), dtype=bool)
+                for k in range(K):
+                    hk[:, k] = hit[:, self._piece_comp == k].any(axis=1)
+                for n, k in zip(*[a.tolist() for a in np.nonzero(hk)]):
+                    pen[n, k] = self._bisect_depth(k, tips[n], axes[n], qlist[n])
         else:
             pen[in_col] = np.nan
 
@@ -567,6 +584,49 @@ class CollisionChecker:
                 for k, v in best.items():
                     out[n, k] = v
         return out
+
+    def _bisect_depth(self, k: int, tip, axis, q, iters: int = 12) -> float:
+        """Depth of the part in the checked body of component ``k`` at one pose.
+
+        Bisection on ``delta``: the component's pieces rebuilt with clearance
+        ``clearance - delta`` (cutter: ``gouge_tol + delta``); the depth is the
+        smallest ``delta`` for which they no longer touch the surface.
+        """
+        import fcl
+
+        name = self.components[k]
+        comps = self.tool_components
+        radius = max(max(float(c.r0), float(c.r1)) for c in comps if c.name == name)
+        hi = radius + (self.clearance if name != "cutter" else 0.0) + 1e-6
+
+        def hits(delta: float) -> bool:
+            try:
+                ps = component_pieces(comps, clearance=self.clearance - delta,
+                                      gouge_tol=self.gouge_tol + delta, n_sides=self._n_sides,
+                                      only=name)
+            except CollisionSetupError:  # body vanished
+                return False
+            for p in ps:
+                if p.component != name:
+                    continue
+                obj = self._fcl_object(p)
+                if p.kind != "sphere":
+                    obj.setQuatRotation(q)
+                obj.setTranslation(tip + axis * p.z_center)
+                if fcl.collide(obj, self._part, self._req, fcl.CollisionResult()):
+                    return True
+            return False
+
+        if hits(hi):
+            return hi
+        lo = 0.0
+        for _ in range(iters):
+            mid = 0.5 * (lo + hi)
+            if hits(mid):
+                lo = mid
+            else:
+                hi = mid
+        return 0.5 * (lo + hi)
 
     # ------------------------------------------------------------------ motion
     def check_motion(self, machine, joints, samples: int = 8, *, components=None) -> MotionReport:
