@@ -41,9 +41,9 @@ import numpy as np
 
 from ..errors import InputError, ToleranceError, ToolpathError
 from ..tools import BallEnd, as_cutter
-from ._geom import chord_deviation, evaluate_uv, pass_frame, stepover_width, chord_step, to_uv
+from ._geom import chord_deviation, chord_step, evaluate_uv, pass_frame, stepover_width, to_uv
 from ._trim import TrimRegion, inside_intervals
-from .measure import _gap_columns_valid, gap_scallop, scallop_radius
+from .measure import _gap_columns_valid, gap_scallop, scallop_radius, uncovered_scallop
 from .path import Toolpath
 
 __all__ = ["isoparametric"]
@@ -200,6 +200,8 @@ class _Builder:
             r = cutter.effective_radius(tilt_rad)
             self.R = r if math.isfinite(r) else None  # None: flat bottom, no ball equivalent
         self.info = {"candidates": 0, "gap_scallop": []}
+        # trimmed faces: passes span the trim's extent across (first/last pass touch it)
+        self.w0, self.w1 = self.trim_extent()
 
     def intervals(self, w):
         return inside_intervals(self.region, self.dir, w, self.t0, self.t1, self.trim_samples)
@@ -219,36 +221,55 @@ class _Builder:
         return _Pass(w, pieces).evaluate(self.s, self.dir, self.flip)
 
     # --- measurements
-    def gap(self, pa: _Pass, pb: _Pass):
-        """Worst measured scallop between two passes; None when not measurable (a pass
-        is empty after trimming, or they share no column)."""
+    def gap(self, pa: _Pass, pb: _Pass, uncovered: bool = True):
+        """Worst measured scallop between two passes (DESIGN.md §8).
+
+        Columns covered by both passes: the exact worst point per column
+        (:func:`gap_scallop`); this is what the step-over controls, and what
+        :func:`measure_scallop` reports.  When the passes share no column (a pass
+        empty or reduced to a sliver by the trim) the gap is sampled on rows
+        (:func:`uncovered_scallop`; ``inf`` where no pass covers inside material);
+        None when nothing inside lies in the gap, or with ``uncovered=False`` (the
+        uniform search, which applies exactly :func:`measure_scallop`'s criterion).
+        """
         if self.R is None:
             return 0.0
-        if not pa.pieces or not pb.pieces:
-            return None
-        t_cols = np.linspace(self.t0, self.t1, max(self.n_cols, 2 * max(pa.count, pb.count) + 1))
+        n = max(self.n_cols, 2 * max(pa.count, pb.count) + 1)
+        t_cols = np.linspace(self.t0, self.t1, n)
         valid = _gap_columns_valid(t_cols, pa.pieces, pb.pieces)
-        if not valid.any():
+        if valid.any():
+            h = gap_scallop(self.s, self.dir, pa.w, pb.w, pa.centre_segments(self.R),
+                            pb.centre_segments(self.R), self.R, t_cols[valid], region=self.region)
+            if np.any(np.isfinite(h)):
+                return float(np.nanmax(h))
+        if self.region is None or not uncovered:
             return None
-        h = gap_scallop(self.s, self.dir, pa.w, pb.w, pa.centre_segments(self.R),
-                        pb.centre_segments(self.R), self.R, t_cols[valid], region=self.region)
-        return float(np.nanmax(h)) if np.any(np.isfinite(h)) else None
+        return uncovered_scallop(self.s, self.dir, pa.w, pb.w, pa.centre_segments(self.R),
+                                 pb.centre_segments(self.R), self.R, t_cols, self.region)
 
-    def first_w(self):
-        """Lowest cross parameter whose pass has a piece inside the trim."""
-        if self.region is None or self.intervals(self.w0):
-            return self.w0
+    def trim_extent(self):
+        """Lowest and highest cross parameters whose passes have a piece inside the trim
+        (scan on 257 rows, then bisection); the bounds when there is no trim."""
+        if self.region is None:
+            return self.w0, self.w1
         ws = np.linspace(self.w0, self.w1, 257)
-        prev = self.w0
-        for w in ws[1:]:
-            if self.intervals(w):
-                lo, hi = prev, w
-                for _ in range(30):
-                    mid = 0.5 * (lo + hi)
-                    lo, hi = (lo, mid) if self.intervals(mid) else (mid, hi)
-                return hi
-            prev = w
-        raise ToolpathError("the trim loops leave nothing inside the bounds to machine")
+        hit = np.array([bool(self.intervals(w)) for w in ws])
+        if not hit.any():
+            raise ToolpathError("the trim loops leave nothing inside the bounds to machine")
+        out = []
+        for j, step in ((int(np.argmax(hit)), -1), (len(ws) - 1 - int(np.argmax(hit[::-1])), 1)):
+            if j + step < 0 or j + step >= len(ws):
+                out.append(float(ws[j]))
+                continue
+            inside, outside = ws[j], ws[j + step]
+            for _ in range(30):
+                mid = 0.5 * (inside + outside)
+                if self.intervals(mid):
+                    inside = mid
+                else:
+                    outside = mid
+            out.append(float(inside))
+        return out[0], out[1]
 
     def stepover_estimate(self, w) -> float:
         """Smallest parameter step-over along the pass at ``w`` from the curvature formula."""
@@ -276,7 +297,7 @@ class _Builder:
     # --- adaptive across
     def adaptive(self):
         span = self.w1 - self.w0
-        w = self.first_w()
+        w = self.w0
         passes = [self.adaptive_pass(w)]
         corr = 1.0
         while w < self.w1 - 1e-12 * span:
@@ -397,7 +418,7 @@ class _Builder:
 
     def _scallop_ok(self, n_a, n_p):
         ps = self._uniform_passes(n_a, n_p)
-        hs = [self.gap(a, b) or 0.0 for a, b in zip(ps, ps[1:])]
+        hs = [self.gap(a, b, uncovered=False) or 0.0 for a, b in zip(ps, ps[1:])]
         return max(hs, default=0.0) <= self.h, hs
 
     @staticmethod

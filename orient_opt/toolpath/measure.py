@@ -159,8 +159,30 @@ def gap_scallop(surface, direction: str, wa: float, wb: float, seg_a, seg_b, R: 
     return h
 
 
+def uncovered_scallop(surface, direction: str, wa: float, wb: float, seg_a, seg_b, R: float,
+                      t_cols: np.ndarray, region, rows: int = 17):
+    """Scallop in the columns of a gap that not both passes cover (trimmed faces).
+
+    Samples ``rows`` parameter rows across ``[wa, wb]`` in the given columns, keeps
+    the points inside ``region`` and returns the max of ``min(d_a, d_b) - R`` over
+    them (``inf`` where neither centre polyline exists), or None when no sample is
+    inside.  Brute-force distances to all segments.
+    """
+    if len(t_cols) == 0:
+        return None
+    T, W = np.meshgrid(np.asarray(t_cols, float), np.linspace(wa, wb, rows))
+    uv = to_uv(direction, T.ravel(), W.ravel())
+    ins = region.contains(uv)
+    if not ins.any():
+        return None
+    P = evaluate_uv(surface, uv[ins])
+    da = point_segments_distance(P, seg_a[0], seg_a[1])
+    db = point_segments_distance(P, seg_b[0], seg_b[1])
+    return float(np.max(np.minimum(da, db))) - R
+
+
 def measure_scallop(surface, toolpath, tool, samples: int = 129, trim=None,
-                    tilt_rad: float = 0.0, per_gap: bool = False):
+                    tilt_rad: float = 0.0, per_gap: bool = False, boundary: bool = False):
     """Maximum scallop height of ``toolpath`` (DESIGN.md §8, ball end).
 
     ``h(p) = min over tool-centre polylines of dist(p, polyline) - R`` for surface
@@ -169,7 +191,12 @@ def measure_scallop(surface, toolpath, tool, samples: int = 129, trim=None,
     parameter range both passes cover, and in each column the worst point is located
     exactly (root finding for the point equidistant from the two neighbouring centre
     polylines, see :func:`gap_scallop`); the polylines of the two neighbouring passes
-    are the ones used for the minimum.
+    are the ones used for the minimum.  With ``trim``, only points inside count.
+
+    Trimmed faces leave slivers between the ends of consecutive passes and a slanted
+    trim boundary, covered by one pass only; a boundary-following pass (not built
+    here) would clean them.  ``boundary=True`` includes them, sampled on 17 rows
+    across the gap (:func:`uncovered_scallop`); by default they are excluded.
 
     Parameters
     ----------
@@ -185,6 +212,8 @@ def measure_scallop(surface, toolpath, tool, samples: int = 129, trim=None,
     tilt_rad : float
     per_gap : bool
         Also return the per-gap maxima ``(K-1,)``.
+    boundary : bool
+        Include the trim-boundary slivers (needs ``trim``).
 
     Returns
     -------
@@ -219,7 +248,12 @@ def measure_scallop(surface, toolpath, tool, samples: int = 129, trim=None,
         t_cols = np.linspace(allt.min(), allt.max(), int(samples))
         valid = _gap_columns_valid(t_cols, pa, pb)
         h = gap_scallop(surface, direction, wa, wb, sa, sb, R, t_cols, valid, region)
-        gaps.append(float(np.nanmax(h)) if np.any(np.isfinite(h)) else np.nan)
+        vals = [float(np.nanmax(h))] if np.any(np.isfinite(h)) else []
+        if boundary and region is not None and not valid.all():
+            hu = uncovered_scallop(surface, direction, wa, wb, sa, sb, R, t_cols[~valid], region)
+            if hu is not None:
+                vals.append(hu)
+        gaps.append(max(vals) if vals else np.nan)
     g = np.asarray(gaps, float)
     hmax = float(np.nanmax(g)) if np.any(np.isfinite(g)) else 0.0
     return (hmax, g) if per_gap else hmax
