@@ -345,3 +345,11 @@ def test_untilted_bull_nose_steps_over_its_flat_footprint():
     spacing = np.diff(tp.pass_params)[:-1] * 40.0
     expect = 2 * 3.0 + 2 * math.sqrt(2 * 1.0 * 0.02 - 0.02**2)  # flat part + corner scallops
     np.testing.assert_allclose(spacing, expect, rtol=1e-6)
+
+
+def test_cl_points_orient_the_normal_toward_the_tool_axis():
+    cc = np.zeros((1, 3))
+    up = np.array([[0.0, 0.0, 1.0]])
+    k = np.array([0.0, 0.0, 1.0])
+    np.testing.assert_allclose(cl_from_cc(cc, -up, k, BALL), cl_from_cc(cc, up, k, BALL))
+    np.testing.assert_allclose(cl_from_cc(cc, up, k, BALL), cc)

@@ -32,6 +32,8 @@ def cl_from_cc(cc: np.ndarray, normals: np.ndarray, axes: np.ndarray, cutter) ->
     height is ``q = c + a e`` and the tip (lowest axis point) is ``q - r k``.
     Ball end: ``tip = cc + R n - R k`` (DESIGN.md / issue 3).  Where ``n`` is
     parallel to ``k`` the flat bottom touches and ``e`` is dropped (``a e = 0``).
+    The cutter can only touch from the side its axis points to, so a normal with
+    ``n . k < 0`` is negated first (the surface normal oriented toward the tool).
 
     Parameters
     ----------
@@ -60,6 +62,7 @@ def cl_from_cc(cc: np.ndarray, normals: np.ndarray, axes: np.ndarray, cutter) ->
         raise ToolAxisError(f"tool_axes must be unit vectors; received |axis| = {kn[i]:.6g} at index {i}")
     r = c.corner_radius
     a = c.radius - r
+    n = np.where((np.einsum("ij,ij->i", n, k) < 0)[:, None], -n, n)
     tube = cc + r * n
     if a > 0:
         perp = n - np.einsum("ij,ij->i", n, k)[:, None] * k
