@@ -98,16 +98,18 @@ class ToolpathSpec(_Model):
 class OrientationSpec(_Model):
     lead_deg: float = Field(0.0, gt=-89, lt=89)
     tilt_deg: float = Field(0.0, gt=-89, lt=89)
-    max_deviation_deg: float = Field(8.0, gt=0, lt=90)
+    max_deviation_deg: float = Field(15.0, gt=0, lt=90)
     singular_cone_deg: float = Field(2.0, ge=0, lt=45)
 
 
 class WeightsSpec(_Model):
+    """Objective weights (see :mod:`orient_opt.optimize.problem`); defaults tuned on the suite."""
+
     deviation: float = Field(1.0, ge=0)
-    velocity: float = Field(0.0, ge=0)
+    velocity: float = Field(10.0, ge=0)
     acceleration: float = Field(0.0, ge=0)
-    jerk: float = Field(1.0, ge=0)
-    length_scale: float = Field(2.0, gt=0)
+    jerk: float = Field(10.0, ge=0)
+    length_scale: float = Field(4.0, gt=0)
 
 
 class SmoothingSpec(_Model):
