@@ -45,6 +45,7 @@ DEFAULT_OPTIONS = {
     "verify_tol": DEFAULT_TOL,
     "print_level": 0,
     "linear_solver": "mumps",
+    "interior_pull": 1e-2,      # start = warm start + pull * (nominal - warm start)
 }
 
 
@@ -241,6 +242,9 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
                        {"ipopt": ipopt, "print_time": False})
     build_time = (time.perf_counter() - t1)
     t2 = time.perf_counter()
+    # IPOPT stalls when started exactly on the boundary of active constraints (the QP
+    # optimum): pull the start 1 % toward the nominal (the centre of every cone)
+    x0 = x0 + opt["interior_pull"] * (pb.rotary_nominal - x0)
     x_start = np.clip(x0, pb.rotary_min, pb.rotary_max).reshape(-1)
     sol = solver(x0=x_start, lbx=lbx, ubx=ubx, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
     solve_time = time.perf_counter() - t2

@@ -88,9 +88,8 @@ class BandedQP:
         h = np.concatenate([u[iu], -l[il]])
         mg = h.size
 
-        band0 = np.zeros((ub + 1) * nv)
-        np.add.at(band0, self.p_band, Px)
-        band0 = band0.reshape(ub + 1, nv)
+        size = (ub + 1) * nv
+        band0 = np.bincount(self.p_band, Px, minlength=size).reshape(ub + 1, nv)
         Pu_rows, Pu_cols = self.p_rows, self.p_cols
         off = ~self.p_diag
 
@@ -106,15 +105,13 @@ class BandedQP:
             return np.bincount(C1, G1 * v, minlength=nv) + np.bincount(C2, G2 * v, minlength=nv)
 
         diag_idx = ub * nv + np.arange(nv)
-        cross_idx = (ub + C1 - C2) * nv + C2          # C1 <= C2, upper band
+        cross_t = ((ub + C1 - C2) * nv + C2)[two]     # C1 <= C2, upper band
         dscale = max(float(np.max(np.abs(band0[ub]))), 1.0)
 
         def factor(w):
-            ab = band0.copy().reshape(-1)
+            ab = band0.reshape(-1) + np.bincount(cross_t, (w * G1 * G2)[two], minlength=size)
             dg = np.bincount(C1, w * G1 * G1, minlength=nv) + np.bincount(C2, w * G2 * G2, minlength=nv)
             ab[diag_idx] += dg + 1e-13 * dscale
-            if np.any(two):
-                np.add.at(ab, cross_idx[two], (w * G1 * G2)[two])
             return cholesky_banded(ab.reshape(ub + 1, nv), lower=False, check_finite=False)
 
         x = np.zeros(nv) if x0 is None else np.array(x0, float)
@@ -166,8 +163,7 @@ class BandedQP:
         # primal-infeasibility symptom: dual variables diverge while primal residual stays
         if status != "solved" and rp > 1e-6 and np.max(z) > 1e8:
             status = "primal_infeasible"
-        zfull = np.zeros(self.m)
-        np.add.at(zfull, rows, z * sg)
+        zfull = np.bincount(rows, z * sg, minlength=self.m)
         return IPMResult(status, x, it, rp, rd, mu, zfull)
 
 

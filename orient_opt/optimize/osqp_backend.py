@@ -49,17 +49,18 @@ __all__ = ["solve", "DEFAULT_OPTIONS", "QPAssembly", "tangent_basis"]
 DEFAULT_OPTIONS = {
     "facets": 8,            # polygon facets of the linearised cone
     "max_sqp": 25,          # SQP re-linearisations (outer iterations)
-    "step_tol": 1e-8,       # rad: SQP converged when max |r_{k+1} - r_k| below this
+    "step_tol": None,       # rad: SQP converged when max |r_{k+1} - r_k| below this
+                            # (None: 1e-6 with OSQP, 1e-8 with the banded IPM)
     "margin": None,         # constraint tightening against the QP's primal tolerance
                             # (None: 2e-6 with OSQP, 1e-8 with the banded IPM)
     "shrink_rounds": 4,     # extra rounds tightening poses that fail exact verification
-    "trust_region": 0.5,    # rad: max change of a joint per SQP step (None = off)
+    "trust_region": None,   # rad: max change of a joint per SQP step (None = off)
     "verify_tol": DEFAULT_TOL,
     # OSQP settings
     "eps_abs": 1e-6,
     "eps_rel": 0.0,         # relative tolerances are meaningless with stiff jerk terms
     "max_iter": 20000,
-    "polish": False,
+    "polishing": False,
     "adaptive_rho": True,
     "time_limit": 1e10,     # s per OSQP solve
     "verbose": False,
@@ -70,7 +71,7 @@ DEFAULT_OPTIONS = {
     "cone_model": "tangent",  # "tangent" (exact at convergence) or "inner" (fixed inscribed polygon)
     "qp_solver": "osqp",      # "osqp" (ADMM) or "ipm" (banded interior point, ipm.py)
 }
-_OSQP_KEYS = ("eps_abs", "eps_rel", "max_iter", "polish", "adaptive_rho", "time_limit", "verbose",
+_OSQP_KEYS = ("eps_abs", "eps_rel", "max_iter", "polishing", "adaptive_rho", "time_limit", "verbose",
               "scaling", "rho")
 
 
@@ -209,6 +210,9 @@ class QPAssembly:
             self.box_l = (pb.rotary_min[None, :] - r0).reshape(-1) + self.margin
             self.box_u = (pb.rotary_max[None, :] - r0).reshape(-1) - self.margin
         self.box_l = np.minimum(self.box_l, self.box_u)   # a zero-width box stays feasible
+        # a limit more than 2 pi away from the nominal cannot bind (cone < 90 deg): drop it
+        self.box_l = np.where(self.box_l < -2 * np.pi, -np.inf, self.box_l)
+        self.box_u = np.where(self.box_u > 2 * np.pi, np.inf, self.box_u)
         if nr:
             d0 = r0[self.rate_step + 1, self.rate_ch] - r0[self.rate_step, self.rate_ch]
             rate = np.maximum(pb.rate_max[self.rate_step, self.rate_ch] - self.margin, 0.0)
@@ -344,8 +348,8 @@ def banded_solve(asm: "QPAssembly", r: np.ndarray, a: np.ndarray, J: np.ndarray)
     Px, q, _, _, _ = asm.values(r, a, J)
     u = asm.band
     nv = asm.nv
-    ab = np.zeros((u + 1, nv))
-    np.add.at(ab, (u + asm.p_rows - asm.p_cols, asm.p_cols), Px)
+    ab = np.bincount((u + asm.p_rows - asm.p_cols) * nv + asm.p_cols, Px,
+                     minlength=(u + 1) * nv).reshape(u + 1, nv)
     ab[u] += 1e-12 * max(np.max(ab[u]), 1.0)        # PSD -> PD (C exactly at the pole)
     x = solveh_banded(ab, -q, lower=False, check_finite=False)
     return asm.problem.rotary_nominal + x.reshape(asm.n, 2)
@@ -467,6 +471,8 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         opt.update(options)
     if opt["margin"] is None:
         opt["margin"] = 1e-8 if opt["qp_solver"] == "ipm" else 2e-6
+    if opt["step_tol"] is None:
+        opt["step_tol"] = 1e-8 if opt["qp_solver"] == "ipm" else 1e-6
     t0 = time.perf_counter()
     asm = QPAssembly(problem, facets=opt["facets"], margin=opt["margin"],
                      objective_scale=opt["objective_scale"], cone_model=opt["cone_model"])

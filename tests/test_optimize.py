@@ -1,0 +1,360 @@
+"""Tests of orient_opt.optimize (issue 5): the rotary smoothing optimizer.
+
+Oracles: casadi/IPOPT on the exact nonlinear model, the closed-form A/C axis map
+K = (sin C sin A, cos C sin A, cos A) of DESIGN.md §5 (recomputed here, not taken
+from the machine), hand computations and invariants.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from orient_opt import errors
+from orient_opt.kinematics import load_machine
+from orient_opt.optimize import (
+    AxisHalfSpace,
+    HalfSpaces,
+    SmoothingProblem,
+    SmoothingWeights,
+    available_backends,
+    lead_tilt_halfspaces,
+    rate_limits,
+    rotary_derivative,
+    smooth,
+)
+from orient_opt.optimize.baselines import moving_average, unconstrained_banded
+from orient_opt.optimize.terms import difference_operator
+
+MACHINE = load_machine("xyzac-trt")
+
+
+def axis_formula(r):
+    """Independent oracle of the A/C table-table axis map (DESIGN.md §5)."""
+    A, C = r[:, 0], r[:, 1]
+    return np.stack([np.sin(C) * np.sin(A), np.cos(C) * np.sin(A), np.cos(A)], axis=1)
+
+
+def angle_between(a, b):
+    return np.arccos(np.clip(np.sum(a * b, axis=1) / np.linalg.norm(a, axis=1)
+                             / np.linalg.norm(b, axis=1), -1, 1))
+
+
+def noisy_pass(n=150, seed=0, noise_deg=0.4, a_mean_deg=30.0):
+    """A pass with a smooth A/C trend plus per-pose noise; nominal axes consistent."""
+    rng = np.random.default_rng(seed)
+    s = np.cumsum(np.r_[0.0, rng.uniform(0.6, 1.4, n - 1)])
+    A = np.radians(a_mean_deg + 8 * np.sin(s / 25)) + np.radians(noise_deg) * rng.standard_normal(n)
+    C = np.radians(40 * np.cos(s / 30)) + np.radians(noise_deg) * rng.standard_normal(n)
+    r0 = np.stack([A, C], axis=1)
+    return r0, axis_formula(r0), s
+
+
+def problem(n=150, seed=0, **kw):
+    r0, a0, s = noisy_pass(n, seed)
+    kw.setdefault("max_deviation_deg", 1.0)
+    return SmoothingProblem(rotary_nominal=r0, axis_nominal=a0, s=s, machine=MACHINE, **kw)
+
+
+def max_jerk(rotary, s, breaks=None):
+    return float(np.max(np.abs(rotary_derivative(rotary, s, 3, breaks))))
+
+
+# ----------------------------------------------------------------------------------
+# agreement with the exact NLP
+# ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("backend", ["banded-ipm", "osqp"])
+def test_qp_and_casadi_agree_on_the_optimum_with_active_cone(backend):
+    # length_scale 1 keeps the QP mild enough for OSQP's ADMM to reach full accuracy
+    pb = problem(n=120, weights=SmoothingWeights(jerk=1.0, length_scale=1.0), max_deviation_deg=0.5)
+    qp = smooth(pb, backend=backend)
+    nlp = smooth(pb, backend="casadi", options={"warm_start": "nominal"})
+    assert qp.status == "optimal", qp.reason
+    assert nlp.status == "optimal", nlp.reason
+    assert np.count_nonzero(nlp.deviation_deg > 0.5 - 1e-4) >= 5        # the cone is active
+    rel = abs(qp.objective["total"] - nlp.objective["total"]) / nlp.objective["total"]
+    assert rel < 1e-3
+    assert np.degrees(np.max(np.abs(qp.joints - nlp.joints))) < 1e-3
+
+
+def test_casadi_warm_started_from_the_qp_reaches_the_same_optimum():
+    pb = problem(n=100, weights=SmoothingWeights(jerk=1.0, acceleration=0.1), max_deviation_deg=0.8)
+    nlp = smooth(pb, backend="casadi", options={"osqp_options": {"qp_solver": "ipm"}})
+    ref = smooth(pb, backend="banded-ipm")
+    assert nlp.status == "optimal", nlp.reason
+    assert nlp.solver_info["warm_start"] == "osqp"
+    assert np.degrees(np.max(np.abs(ref.joints - nlp.joints))) < 1e-3
+
+
+# ----------------------------------------------------------------------------------
+# exact feasibility of every returned solution
+# ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("backend", ["banded-ipm", "osqp", "casadi"])
+def test_every_returned_solution_satisfies_its_constraints_exactly(backend):
+    r0, a0, s = noisy_pass(120, seed=3)
+    w = SmoothingWeights(length_scale=1.0)
+    lo = np.array([np.radians(-100), -10.0])
+    hi = np.array([r0[:, 0].max() - np.radians(0.3), 10.0])        # binds near the max of A
+    hs = [AxisHalfSpace(pose=p, normal=np.array([1.0, 0.0, 0.0]), offset=float(a0[p, 0]) + 0.004)
+          for p in range(10, 20)]
+    free = SmoothingProblem(r0, a0, s, MACHINE, weights=w, rotary_min=lo, rotary_max=hi,
+                            max_deviation_deg=1.0, halfspaces=hs)
+    step_free = np.max(np.abs(np.diff(smooth(free, backend="banded-ipm").joints, axis=0)), axis=0)
+    rate = np.tile(0.9 * step_free, (119, 1))                        # binds somewhere
+    pb = free.replace(rate_max=rate)
+    res = smooth(pb, backend=backend)
+    assert res.status == "optimal", res.reason
+    r = res.joints
+    ax = axis_formula(r)
+    tol = 1e-6
+    assert np.max(angle_between(ax, a0)) <= np.radians(1.0) + tol
+    assert np.all(r >= lo - tol) and np.all(r <= hi + tol)
+    assert np.all(np.abs(np.diff(r, axis=0)) <= rate + tol)
+    for h in hs:
+        assert h.normal @ ax[h.pose] >= h.offset - tol
+    assert np.allclose(res.tool_axes, ax, atol=1e-12)
+    assert max(res.residuals.values()) <= tol
+    # the constraints are not vacuous: limits, rates and half-spaces bind somewhere
+    assert np.max(r[:, 0]) > hi[0] - 1e-5
+    assert np.max(np.abs(np.diff(r, axis=0)) - rate) > -1e-5
+    assert min(h.normal @ ax[h.pose] - h.offset for h in hs) < 1e-5
+
+
+def test_zero_smoothness_weights_return_the_nominal():
+    pb = problem(n=80, weights=SmoothingWeights(deviation=1.0, jerk=0.0))
+    res = smooth(pb, backend="banded-ipm")
+    assert res.status == "optimal"
+    assert np.max(np.abs(res.joints - pb.rotary_nominal)) < 1e-9
+    assert res.objective["total"] < 1e-18
+
+
+def test_raising_the_jerk_weight_lowers_max_jerk_monotonically():
+    r0, a0, s = noisy_pass(200, seed=5)
+    jerks = []
+    for w in (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0):
+        pb = SmoothingProblem(r0, a0, s, MACHINE, weights=SmoothingWeights(jerk=w),
+                              max_deviation_deg=5.0)
+        res = smooth(pb, backend="banded-ipm")
+        assert res.status == "optimal"
+        jerks.append(max_jerk(res.joints, s))
+    assert all(b < a for a, b in zip(jerks, jerks[1:])), jerks
+    assert jerks[-1] < 0.05 * max_jerk(r0, s)
+
+
+def test_limits_tighter_than_the_cone_give_infeasible_status_with_the_offending_poses():
+    r0, a0, s = noisy_pass(100, seed=1)
+    # A may not exceed its nominal minus 2 deg at poses 40..49 (the cone allows only 1 deg):
+    # with a per-pose limit emulated by a half-space on the axis z component
+    hs = [AxisHalfSpace(pose=p, normal=np.array([0.0, 0.0, 1.0]),
+                        offset=float(np.cos(r0[p, 0] - np.radians(2.0)))) for p in range(40, 50)]
+    pb = SmoothingProblem(r0, a0, s, MACHINE, max_deviation_deg=1.0, halfspaces=hs)
+    res = smooth(pb, backend="banded-ipm")
+    assert res.status == "infeasible"
+    off = set(res.offending_poses.tolist())
+    assert off & set(range(40, 50))
+    assert len(off - set(range(38, 52))) <= len(off) // 4        # mostly the culprits
+    assert "deviation_cone" in res.reason or "halfspace" in res.reason
+
+
+def test_joint_limit_below_the_cone_is_infeasible_at_those_poses():
+    r0, a0, s = noisy_pass(100, seed=2, a_mean_deg=30.0)
+    # A max 1.5 deg below the pass's largest A: the poses near that maximum cannot stay
+    # inside a 1 deg cone
+    hi = np.array([r0[:, 0].max() - np.radians(1.5), 100.0])
+    pb = SmoothingProblem(r0, a0, s, MACHINE, max_deviation_deg=1.0, rotary_max=hi,
+                          rotary_min=np.array([-2.0, -100.0]))
+    res = smooth(pb, backend="osqp")
+    assert res.status == "infeasible"
+    need = np.flatnonzero(r0[:, 0] - np.radians(1.0) > hi[0] + 1e-9)      # provably infeasible
+    assert need.size >= 1
+    assert set(res.offending_poses.tolist()) & set(need.tolist())
+    assert np.all(r0[res.offending_poses, 0] > hi[0] - np.radians(1.0))
+
+
+def test_pole_crossing_pass_has_bounded_c_velocity():
+    n = 301
+    s = np.linspace(0.0, 150.0, n)
+    t = np.linspace(-0.3, 0.3, n)
+    K = np.stack([t, np.full(n, 0.002), np.ones(n)], axis=1)            # passes 0.11 deg from the pole
+    K /= np.linalg.norm(K, axis=1, keepdims=True)
+    r0 = np.stack([np.arccos(K[:, 2]), np.unwrap(np.arctan2(K[:, 0], K[:, 1]))], axis=1)
+    nominal_cv = np.max(np.abs(rotary_derivative(r0, s, 1)[:, 1]))
+    pb = SmoothingProblem(r0, K, s, MACHINE, max_deviation_deg=2.0)
+    res = smooth(pb, backend="banded-ipm")
+    assert res.status == "optimal"
+    cv = np.max(np.abs(rotary_derivative(res.joints, s, 1)[:, 1]))
+    assert nominal_cv > np.radians(80)                  # the nominal C flips by ~180 deg in ~2 mm
+    assert cv < 0.15 * nominal_cv
+    assert cv < np.radians(10)                          # deg per mm of tip path
+    # C still turns by ~180 deg across the pass, A stays near the pole
+    assert abs(res.joints[-1, 1] - res.joints[0, 1]) > np.radians(150)
+    assert np.max(res.deviation_deg) <= 2.0 + 1e-6
+
+
+def test_breaks_smooth_segments_separately():
+    r0, a0, s = noisy_pass(120, seed=4)
+    breaks = np.zeros(120, bool)
+    breaks[60] = True
+    s2 = s.copy()
+    s2[60:] += 50.0                                       # the retract moves the tip
+    full = smooth(SmoothingProblem(r0, a0, s2, MACHINE, breaks=breaks), backend="banded-ipm")
+    first = smooth(SmoothingProblem(r0[:60], a0[:60], s[:60], MACHINE), backend="banded-ipm")
+    second = smooth(SmoothingProblem(r0[60:], a0[60:], s[60:], MACHINE), backend="banded-ipm")
+    assert np.max(np.abs(full.joints[:60] - first.joints)) < 1e-7
+    assert np.max(np.abs(full.joints[60:] - second.joints)) < 1e-7
+
+
+def test_warm_start_from_a_previous_result_reaches_the_same_optimum():
+    pb = problem(n=100)
+    a = smooth(pb, backend="banded-ipm")
+    b = smooth(pb, backend="banded-ipm", initial=a)
+    assert b.status == "optimal"
+    assert b.iterations <= 2
+    assert np.max(np.abs(a.joints - b.joints)) < 1e-7
+
+
+# ----------------------------------------------------------------------------------
+# building blocks
+# ----------------------------------------------------------------------------------
+def test_difference_operator_is_exact_for_polynomials_on_a_nonuniform_grid():
+    rng = np.random.default_rng(0)
+    s = np.cumsum(rng.uniform(0.2, 1.5, 30))
+    for k, coeffs in ((1, [3.0, -2.0]), (2, [0.5, 1.0, 2.0]), (3, [0.25, -1.0, 0.3, 4.0])):
+        f = np.polyval(coeffs, s)
+        D, _, _ = difference_operator(s, k)
+        expect = np.polyval(np.polyder(coeffs, k), s)    # constant for degree k
+        assert np.allclose(D @ f, expect[: len(s) - k], rtol=1e-8, atol=1e-8)
+
+
+def test_difference_operator_drops_stencils_across_breaks():
+    s = np.arange(10.0)
+    b = np.zeros(10, bool)
+    b[5] = True
+    D, first, _ = difference_operator(s, 3, b)
+    assert first.tolist() == [0, 1, 5, 6]
+    assert D.shape == (4, 10)
+
+
+def test_rate_limits_from_axis_velocity_and_feed_by_hand():
+    s = np.array([0.0, 1.0, 3.0, 3.0, 4.0])
+    b = np.array([False, False, False, True, False])
+    rate = rate_limits(np.radians([30.0, 60.0]), s, feed_mm_min=600.0, breaks=b)
+    # 600 mm/min = 10 mm/s: 1 mm takes 0.1 s -> 3 deg (A at 30 deg/s), 6 deg (C)
+    assert np.allclose(np.degrees(rate[0]), [3.0, 6.0])
+    assert np.allclose(np.degrees(rate[1]), [6.0, 12.0])
+    assert np.all(np.isinf(rate[2]))
+    assert np.allclose(np.degrees(rate[3]), [3.0, 6.0])
+
+
+def test_lead_tilt_box_halfspaces_match_the_angles():
+    rng = np.random.default_rng(1)
+    n = 200
+    nrm = np.tile([0.0, 0.0, 1.0], (n, 1))
+    f = np.tile([1.0, 0.0, 0.0], (n, 1))
+    lead = rng.uniform(-30, 30, n)
+    tilt = rng.uniform(-30, 30, n)
+    ax = np.stack([np.tan(np.radians(lead)), np.tan(np.radians(tilt)), np.ones(n)], axis=1)
+    ax /= np.linalg.norm(ax, axis=1, keepdims=True)       # atan2(a.f, a.n) = lead, b = n x f = +y
+    hs = lead_tilt_halfspaces(nrm, f, lead_range_deg=(-10, 20), tilt_range_deg=(-5, 5))
+    ok = np.ones(n, bool)
+    val = np.sum(hs.normal * ax[hs.pose], axis=1) >= hs.offset
+    np.logical_and.at(ok, hs.pose, val)
+    expect = (lead >= -10) & (lead <= 20) & (tilt >= -5) & (tilt <= 5)
+    assert np.array_equal(ok, expect)
+
+
+def test_moving_average_handles_edges_and_breaks_by_hand():
+    r = (np.arange(10.0) ** 2)[:, None]
+    b = np.zeros(10, bool)
+    b[5] = True
+    out = moving_average(r, 3, b).ravel()
+    assert out[0] == 0.0 and out[4] == 16.0 and out[5] == 25.0 and out[9] == 81.0
+    assert np.isclose(out[1], (0 + 1 + 4) / 3)
+    assert np.isclose(out[7], (36 + 49 + 64) / 3)
+    lin = np.stack([np.arange(20.0), 2 * np.arange(20.0)], axis=1)
+    assert np.allclose(moving_average(lin, 7), lin)          # linear trends pass unchanged
+
+
+def test_unconstrained_banded_solution_matches_the_qp_when_no_constraint_binds():
+    pb = problem(n=100, max_deviation_deg=30.0)
+    res = smooth(pb, backend="banded-ipm")
+    r_band, _ = unconstrained_banded(pb, rotary=res.joints)
+    assert np.max(np.abs(r_band - res.joints)) < 1e-7
+
+
+def test_halfspaces_accepts_arrays_and_lists_alike():
+    pb1 = problem(n=50, halfspaces=[AxisHalfSpace(3, [0, 0, 1.0], 0.5)])
+    pb2 = problem(n=50, halfspaces=HalfSpaces(np.array([3]), np.array([[0, 0, 1.0]]), np.array([0.5])))
+    assert np.array_equal(pb1.halfspaces.normal, pb2.halfspaces.normal)
+    assert len(pb1.halfspaces) == 1
+
+
+# ----------------------------------------------------------------------------------
+# bad input
+# ----------------------------------------------------------------------------------
+def test_negative_weight_is_rejected_naming_the_field():
+    with pytest.raises(errors.OptimizerError, match=r"weights\.jerk must be finite and >= 0; received -1"):
+        SmoothingWeights(jerk=-1.0)
+
+
+@pytest.mark.parametrize("cone", [0.0, -1.0, 90.0, 120.0])
+def test_deviation_cone_outside_0_90_is_rejected(cone):
+    with pytest.raises(errors.OptimizerError, match=r"max_deviation_deg must lie in \(0, 90\)"):
+        problem(n=20, max_deviation_deg=cone)
+
+
+def test_fewer_poses_than_the_difference_order_is_rejected():
+    r0, a0, s = noisy_pass(3)
+    with pytest.raises(errors.OptimizerError, match="at least 4 poses for difference order 3"):
+        SmoothingProblem(r0, a0, s, MACHINE)
+
+
+def test_mismatched_lengths_are_rejected_naming_the_fields():
+    r0, a0, s = noisy_pass(20)
+    with pytest.raises(errors.ShapeError, match="axis_nominal must have one row per pose"):
+        SmoothingProblem(r0, a0[:-1], s, MACHINE)
+    with pytest.raises(errors.ShapeError, match="s must have one value per pose"):
+        SmoothingProblem(r0, a0, s[:-2], MACHINE)
+    with pytest.raises(errors.ShapeError, match=r"rate_max must have shape \(19, 2\)"):
+        SmoothingProblem(r0, a0, s, MACHINE, rate_max=np.ones((20, 2)))
+    with pytest.raises(errors.ShapeError, match=r"breaks must have shape \(20,\)"):
+        SmoothingProblem(r0, a0, s, MACHINE, breaks=np.zeros(19, bool))
+
+
+def test_non_unit_axes_and_non_increasing_arc_length_are_rejected():
+    r0, a0, s = noisy_pass(20)
+    with pytest.raises(errors.ToolAxisError, match="axis_nominal must hold unit vectors"):
+        SmoothingProblem(r0, 2 * a0, s, MACHINE)
+    s_bad = s.copy()
+    s_bad[5] = s_bad[4]
+    with pytest.raises(errors.OptimizerError, match="s must increase strictly inside a segment"):
+        SmoothingProblem(r0, a0, s_bad, MACHINE)
+
+
+def test_unknown_backend_lists_the_available_ones():
+    pb = problem(n=20)
+    with pytest.raises(errors.UnknownBackendError, match=r"backend must be one of .*'casadi'.*'osqp'") as e:
+        smooth(pb, backend="gurobi")
+    assert "received 'gurobi'" in str(e.value)
+    assert {"osqp", "casadi", "banded-ipm"} <= set(available_backends())
+
+
+def test_missing_casadi_is_reported_with_an_install_hint(monkeypatch):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def fake_import(name, *args, **kwargs):
+        if name == "casadi" or name.startswith("casadi."):
+            raise ImportError("no casadi")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", fake_import)
+    with pytest.raises(errors.UnknownBackendError, match=r"needs the package 'casadi'.*pip install"):
+        smooth(problem(n=20), backend="casadi")
+
+
+def test_machine_without_the_axis_map_is_rejected():
+    r0, a0, s = noisy_pass(20)
+    with pytest.raises(errors.OptimizerError, match="machine must provide axis_from_rotary"):
+        SmoothingProblem(r0, a0, s, object())
