@@ -353,3 +353,23 @@ def test_cl_points_orient_the_normal_toward_the_tool_axis():
     k = np.array([0.0, 0.0, 1.0])
     np.testing.assert_allclose(cl_from_cc(cc, -up, k, BALL), cl_from_cc(cc, up, k, BALL))
     np.testing.assert_allclose(cl_from_cc(cc, up, k, BALL), cc)
+
+
+# ------------------------------------------------------------------ property
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=6, deadline=None, derandomize=True)
+@given(radius=st.floats(10.0, 200.0), tol=st.floats(0.001, 0.05))
+def test_property_cylinder_chord_within_tol_and_step_near_analytic(radius, tol):
+    surf = cylinder_patch(radius=radius, length=4.0, angle=1.0)
+    tp = isoparametric(surf, BALL, chord_tol=tol, scallop_height=0.5, max_step=50.0)
+    seg = tp.segment_mask()
+    assert np.max(measure_chord_error(surf, tp)[seg]) <= tol
+    L = np.linalg.norm(np.diff(tp.cc_points, axis=0), axis=1)[seg]
+    n = len(L) // tp.n_passes  # segments per pass
+    analytic = math.sqrt(8 * radius * tol)
+    # equidistribution rounds the segment count up: step >= analytic * n / (n + 1)
+    assert np.all(L <= analytic * 1.0 + 1e-9)
+    assert np.all(L >= analytic * n / (n + 1) * 0.999)
