@@ -50,9 +50,17 @@ def noisy_pass(n=150, seed=0, noise_deg=0.4, a_mean_deg=30.0):
     return r0, axis_formula(r0), s
 
 
+def W(**kw):
+    """Weights with explicit values (independent of the library defaults)."""
+    base = dict(deviation=1.0, velocity=0.0, acceleration=0.0, jerk=1.0, length_scale=2.0)
+    base.update(kw)
+    return SmoothingWeights(**base)
+
+
 def problem(n=150, seed=0, **kw):
     r0, a0, s = noisy_pass(n, seed)
     kw.setdefault("max_deviation_deg", 1.0)
+    kw.setdefault("weights", W())
     return SmoothingProblem(rotary_nominal=r0, axis_nominal=a0, s=s, machine=MACHINE, **kw)
 
 
@@ -66,7 +74,7 @@ def max_jerk(rotary, s, breaks=None):
 @pytest.mark.parametrize("backend", ["banded-ipm", "osqp"])
 def test_qp_and_casadi_agree_on_the_optimum_with_active_cone(backend):
     # length_scale 1 keeps the QP mild enough for OSQP's ADMM to reach full accuracy
-    pb = problem(n=120, weights=SmoothingWeights(jerk=1.0, length_scale=1.0), max_deviation_deg=0.5)
+    pb = problem(n=120, weights=W(length_scale=1.0), max_deviation_deg=0.5)
     qp = smooth(pb, backend=backend)
     nlp = smooth(pb, backend="casadi", options={"warm_start": "nominal"})
     assert qp.status == "optimal", qp.reason
@@ -78,7 +86,7 @@ def test_qp_and_casadi_agree_on_the_optimum_with_active_cone(backend):
 
 
 def test_casadi_warm_started_from_the_qp_reaches_the_same_optimum():
-    pb = problem(n=100, weights=SmoothingWeights(jerk=1.0, acceleration=0.1), max_deviation_deg=0.8)
+    pb = problem(n=100, weights=W(acceleration=0.1), max_deviation_deg=0.8)
     nlp = smooth(pb, backend="casadi", options={"osqp_options": {"qp_solver": "ipm"}})
     ref = smooth(pb, backend="banded-ipm")
     assert nlp.status == "optimal", nlp.reason
@@ -92,7 +100,7 @@ def test_casadi_warm_started_from_the_qp_reaches_the_same_optimum():
 @pytest.mark.parametrize("backend", ["banded-ipm", "osqp", "casadi"])
 def test_every_returned_solution_satisfies_its_constraints_exactly(backend):
     r0, a0, s = noisy_pass(120, seed=3)
-    w = SmoothingWeights(length_scale=1.0)
+    w = W(length_scale=1.0)
     lo = np.array([np.radians(-100), -10.0])
     hi = np.array([r0[:, 0].max() - np.radians(0.3), 10.0])        # binds near the max of A
     hs = [AxisHalfSpace(pose=p, normal=np.array([1.0, 0.0, 0.0]), offset=float(a0[p, 0]) + 0.004)
@@ -121,7 +129,7 @@ def test_every_returned_solution_satisfies_its_constraints_exactly(backend):
 
 
 def test_zero_smoothness_weights_return_the_nominal():
-    pb = problem(n=80, weights=SmoothingWeights(deviation=1.0, jerk=0.0))
+    pb = problem(n=80, weights=W(jerk=0.0))
     res = smooth(pb, backend="banded-ipm")
     assert res.status == "optimal"
     assert np.max(np.abs(res.joints - pb.rotary_nominal)) < 1e-9
@@ -132,7 +140,7 @@ def test_raising_the_jerk_weight_lowers_max_jerk_monotonically():
     r0, a0, s = noisy_pass(200, seed=5)
     jerks = []
     for w in (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0):
-        pb = SmoothingProblem(r0, a0, s, MACHINE, weights=SmoothingWeights(jerk=w),
+        pb = SmoothingProblem(r0, a0, s, MACHINE, weights=W(jerk=w),
                               max_deviation_deg=5.0)
         res = smooth(pb, backend="banded-ipm")
         assert res.status == "optimal"
@@ -147,7 +155,7 @@ def test_limits_tighter_than_the_cone_give_infeasible_status_with_the_offending_
     # with a per-pose limit emulated by a half-space on the axis z component
     hs = [AxisHalfSpace(pose=p, normal=np.array([0.0, 0.0, 1.0]),
                         offset=float(np.cos(r0[p, 0] - np.radians(2.0)))) for p in range(40, 50)]
-    pb = SmoothingProblem(r0, a0, s, MACHINE, max_deviation_deg=1.0, halfspaces=hs)
+    pb = SmoothingProblem(r0, a0, s, MACHINE, weights=W(), max_deviation_deg=1.0, halfspaces=hs)
     res = smooth(pb, backend="banded-ipm")
     assert res.status == "infeasible"
     off = set(res.offending_poses.tolist())
@@ -161,7 +169,7 @@ def test_joint_limit_below_the_cone_is_infeasible_at_those_poses():
     # A max 1.5 deg below the pass's largest A: the poses near that maximum cannot stay
     # inside a 1 deg cone
     hi = np.array([r0[:, 0].max() - np.radians(1.5), 100.0])
-    pb = SmoothingProblem(r0, a0, s, MACHINE, max_deviation_deg=1.0, rotary_max=hi,
+    pb = SmoothingProblem(r0, a0, s, MACHINE, weights=W(), max_deviation_deg=1.0, rotary_max=hi,
                           rotary_min=np.array([-2.0, -100.0]))
     res = smooth(pb, backend="osqp")
     assert res.status == "infeasible"
@@ -197,9 +205,10 @@ def test_breaks_smooth_segments_separately():
     breaks[60] = True
     s2 = s.copy()
     s2[60:] += 50.0                                       # the retract moves the tip
-    full = smooth(SmoothingProblem(r0, a0, s2, MACHINE, breaks=breaks), backend="banded-ipm")
-    first = smooth(SmoothingProblem(r0[:60], a0[:60], s[:60], MACHINE), backend="banded-ipm")
-    second = smooth(SmoothingProblem(r0[60:], a0[60:], s[60:], MACHINE), backend="banded-ipm")
+    kw = dict(machine=MACHINE, weights=W(), max_deviation_deg=1.0)
+    full = smooth(SmoothingProblem(r0, a0, s2, breaks=breaks, **kw), backend="banded-ipm")
+    first = smooth(SmoothingProblem(r0[:60], a0[:60], s[:60], **kw), backend="banded-ipm")
+    second = smooth(SmoothingProblem(r0[60:], a0[60:], s[60:], **kw), backend="banded-ipm")
     assert np.max(np.abs(full.joints[:60] - first.joints)) < 1e-7
     assert np.max(np.abs(full.joints[60:] - second.joints)) < 1e-7
 
@@ -358,3 +367,22 @@ def test_machine_without_the_axis_map_is_rejected():
     r0, a0, s = noisy_pass(20)
     with pytest.raises(errors.OptimizerError, match="machine must provide axis_from_rotary"):
         SmoothingProblem(r0, a0, s, object())
+
+
+def test_osqp_stalling_on_a_stiff_qp_falls_back_to_the_banded_ipm_and_says_so():
+    pb = problem(n=120, weights=W(jerk=10.0, length_scale=4.0))
+    res = smooth(pb, backend="osqp", options={"max_iter": 50})
+    ref = smooth(pb, backend="banded-ipm")
+    assert res.status == "optimal"
+    assert "banded interior-point" in res.reason
+    assert res.solver_info["ipm_fallback_at"] == 1
+    assert np.degrees(np.max(np.abs(res.joints - ref.joints))) < 1e-3
+
+
+def test_osqp_without_fallback_reports_max_iter_and_still_verifies():
+    pb = problem(n=120, weights=W(jerk=10.0, length_scale=4.0))
+    res = smooth(pb, backend="osqp", options={"max_iter": 50, "fallback_ipm": False})
+    assert res.status in ("max_iter", "optimal")
+    if res.status == "max_iter":
+        assert "max_iter" in res.reason
+    assert set(res.residuals) == {"deviation_cone", "rotary_min", "rotary_max", "rate", "halfspace"}

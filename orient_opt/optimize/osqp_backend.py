@@ -70,6 +70,7 @@ DEFAULT_OPTIONS = {
     "objective_scale": 1e-3,  # extra factor on the internal N / sin^2(theta) scaling
     "cone_model": "tangent",  # "tangent" (exact at convergence) or "inner" (fixed inscribed polygon)
     "qp_solver": "osqp",      # "osqp" (ADMM) or "ipm" (banded interior point, ipm.py)
+    "fallback_ipm": True,     # OSQP hits max_iter -> continue with the banded IPM (reported)
 }
 _OSQP_KEYS = ("eps_abs", "eps_rel", "max_iter", "polishing", "adaptive_rho", "time_limit", "verbose",
               "scaling", "rho")
@@ -506,15 +507,24 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     converged = False
     max_total = opt["max_sqp"] + opt["shrink_rounds"] * max(opt["max_sqp"] // 4, 2)
     step = np.inf
+    fallback_at = None
     while True:
         it += 1
         res = solver.solve(x_ws)
         st = res["status"]
+        if st in ("max_iter", "time_limit") and engine_name == "osqp" and opt["fallback_ipm"]:
+            # OSQP's ADMM stalls on stiff (jerk-dominated) QPs: finish with the banded IPM
+            fallback_at = it
+            inner_iters += int(res["iter"])
+            engine_name = "ipm"
+            solver = _IPMEngine(asm, settings, Px, q, Ax, l, u)
+            res = solver.solve(x_ws)
+            st = res["status"]
         inner_iters += int(res["iter"])
         history.append({"qp_status": st, "qp_iter": int(res["iter"]), "qp_time_s": float(res["time"])})
         if st == "primal_infeasible":
             cert = np.asarray(res["cert"], float)
-            big = np.flatnonzero(np.abs(cert) > 1e-6 * max(np.max(np.abs(cert)), 1e-300))
+            big = np.flatnonzero(np.abs(cert) > 1e-4 * max(np.max(np.abs(cert)), 1e-300))
             offending = asm.rows_to_poses(big)
             fams = asm.row_families(big)
             status = "infeasible"
@@ -574,7 +584,12 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         reason += "; " + ver.describe()
         offending = ver.offending_poses
     terms = objective_terms(pb, r, axes=ver.axes, Q=asm.Q, omega=asm.omega)
-    info = {"sqp_iterations": it, "qp_solver": engine_name, "qp_iterations": inner_iters, "history": history,
+    if fallback_at is not None:
+        note = (f"OSQP reached max_iter at SQP iteration {fallback_at}; the remaining QPs were "
+                "solved by the banded interior-point method")
+        reason = f"{reason}; {note}" if reason else note
+    info = {"sqp_iterations": it, "qp_solver": opt["qp_solver"], "qp_solver_final": engine_name,
+            "ipm_fallback_at": fallback_at, "qp_iterations": inner_iters, "history": history,
             "shrink_rounds": shrink_round, "facets": asm.m_facets, "n_variables": asm.nv,
             "n_constraints": asm.m_rows, "settings": settings, "margin": opt["margin"]}
     return SmoothingResult(status=status, reason=reason, joints=r, tool_axes=ver.axes,

@@ -54,7 +54,7 @@ __all__ = [
 ]
 
 #: Default half-angle of the deviation cone (matches the job file default).
-DEFAULT_MAX_DEVIATION_DEG = 8.0
+DEFAULT_MAX_DEVIATION_DEG = 15.0
 
 _UNIT_TOL = 1e-6
 
@@ -74,16 +74,17 @@ class SmoothingWeights:
         Weights of the arc-length mean of ``(l d^k r/ds^k)^2``, k = 1, 2, 3.
     length_scale : float
         ``l`` in mm: the reference length that makes the derivative terms
-        dimensionless (rad per ``l`` mm).  Default 2 mm.  The stiffness of the QP
+        dimensionless (rad per ``l`` mm).  Default 4 mm.  (Defaults match the job
+        file's ``[smoothing.weights]`` defaults.)  The stiffness of the QP
         grows like ``w_k (2 l / h)^(2k)`` (h the pose spacing); OSQP (first-order)
         needs many iterations once that exceeds ~1e6.
     """
 
     deviation: float = 1.0
-    velocity: float = 0.0
+    velocity: float = 10.0
     acceleration: float = 0.0
-    jerk: float = 1.0
-    length_scale: float = 2.0
+    jerk: float = 10.0
+    length_scale: float = 4.0
 
     def __post_init__(self):
         for name in ("deviation", "velocity", "acceleration", "jerk"):
