@@ -51,12 +51,20 @@ def make_surface(seed: int = 0) -> NurbsSurface:
     return NurbsSurface(p, q, k, k, cp, w)
 
 
-def best_time(fn, repeats: int) -> float:
+def best_time(fn, repeats: int, budget_s: float = 0.0) -> float:
+    """Best wall time of ``fn`` over at least ``repeats`` runs (more, up to 30, until
+    ``budget_s`` seconds were spent): the minimum filters out the other processes
+    sharing the machine."""
     best = np.inf
-    for _ in range(repeats):
+    spent = 0.0
+    k = 0
+    while k < repeats or (spent < budget_s and k < 30):
         t0 = time.perf_counter()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        dt = time.perf_counter() - t0
+        best = min(best, dt)
+        spent += dt
+        k += 1
     return best
 
 
@@ -100,9 +108,8 @@ def main(argv=None) -> dict:
     rows = []
     for n in counts:
         u, v = u_all[:n], v_all[:n]
-        reps = 7 if n <= 10**5 else 3
-        te = best_time(lambda: s.evaluate(u, v), reps)
-        td = best_time(lambda: s.derivatives(u, v, order=2), reps)
+        te = best_time(lambda: s.evaluate(u, v), 3, budget_s=3.0)
+        td = best_time(lambda: s.derivatives(u, v, order=2), 3, budget_s=5.0)
         rows.append({
             "points": n,
             "evaluate_s": te, "evaluate_points_per_s": n / te,
@@ -122,7 +129,8 @@ def main(argv=None) -> dict:
         "quick": args.quick,
         "machine": {"cpu": cpu_model(), "python": sys.version.split()[0],
                     "numpy": np.__version__, "platform": platform.platform(),
-                    "threads": os.environ.get("OMP_NUM_THREADS")},
+                    "threads": os.environ.get("OMP_NUM_THREADS"),
+                    "cpus": os.cpu_count(), "load_average_1min": os.getloadavg()[0]},
         "geomdl": {"evaluate_points": geomdl_eval_n, "derivatives_points": geomdl_der_n,
                    "evaluate_points_per_s": ge_rate, "derivatives2_points_per_s": gd_rate},
         "max_rel_error_vs_geomdl": err_eval,
@@ -141,6 +149,7 @@ def main(argv=None) -> dict:
               f"{r['geomdl_evaluate_points_per_s']:>9.3g} | {r['speedup_evaluate']:>6.0f} | "
               f"{r['derivatives2_points_per_s']:>11.3g} | "
               f"{r['geomdl_derivatives2_points_per_s']:>9.3g} | {r['speedup_derivatives2']:>6.0f}")
+    print(f"load average at the end: {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     print(f"grid {n_grid}x{n_grid}: {result['grid']['points_per_s']:.3g} points/s; "
           f"max rel. error vs geomdl {err_eval:.1e}")
     out = Path(args.out)
