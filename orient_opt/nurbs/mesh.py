@@ -69,11 +69,11 @@ def chord_errors(surface, us: np.ndarray, vs: np.ndarray, pts: np.ndarray | None
     e_v = np.linalg.norm(surface.grid(us, vm) - 0.5 * (pts[:, :-1] + pts[:, 1:]), axis=-1)
     e_d = np.linalg.norm(surface.grid(um, vm) - 0.5 * (pts[:-1, :-1] + pts[1:, 1:]), axis=-1)
     a, b, c, d = pts[:-1, :-1], pts[1:, :-1], pts[1:, 1:], pts[:-1, 1:]
-    u0, u1 = np.meshgrid(us[:-1], vs[:-1], indexing="ij")[0], np.meshgrid(us[1:], vs[:-1], indexing="ij")[0]
-    v0, v1 = np.meshgrid(us[:-1], vs[:-1], indexing="ij")[1], np.meshgrid(us[:-1], vs[1:], indexing="ij")[1]
+    u0, u1 = us[:-1, None], us[1:, None]  # cell corners, broadcast over (m-1, n-1)
+    v0, v1 = vs[None, :-1], vs[None, 1:]
     # triangle (a, b, c): uv centroid ((u0 + 2 u1)/3, (2 v0 + v1)/3); triangle (a, c, d)
-    c1 = surface.evaluate((u0 + 2 * u1) / 3, (2 * v0 + v1) / 3)
-    c2 = surface.evaluate((2 * u0 + u1) / 3, (v0 + 2 * v1) / 3)
+    c1 = surface.grid(((u0 + 2 * u1) / 3).ravel(), ((2 * v0 + v1) / 3).ravel())
+    c2 = surface.grid(((2 * u0 + u1) / 3).ravel(), ((v0 + 2 * v1) / 3).ravel())
     e_c1 = np.linalg.norm(c1 - (a + b + c) / 3, axis=-1)
     e_c2 = np.linalg.norm(c2 - (a + c + d) / 3, axis=-1)
     err = np.maximum.reduce([e_u[:, :-1], e_u[:, 1:], e_v[:-1], e_v[1:], e_d, e_c1, e_c2])
