@@ -203,11 +203,11 @@ def bump(size: float = 100.0, height: float = 15.0, n_ctrl: int = 9,
 
 
 def twisted_blade(span: float = 80.0, chord: float = 40.0, twist: float = math.pi / 4,
-                  camber: float = 6.0, n_chord: int = 7, hub_radius: float = 0.0) -> NurbsSurface:
+                  camber: float = 6.0, n_chord: int = 7, root_z: float = 0.0) -> NurbsSurface:
     """A cambered, twisted ruled surface (cubic in u = chord, linear in v = span).
 
-    The root section (at ``z = hub_radius``) and the tip section (at
-    ``z = hub_radius + span``) are the same cambered arc of length ``chord`` in the
+    The root section (at ``z = root_z``) and the tip section (at
+    ``z = root_z + span``) are the same cambered arc of length ``chord`` in the
     xy-plane, the tip rotated by ``twist`` radians about z; straight rulings join
     them (as in flank-milled impeller blades).
     """
@@ -221,7 +221,7 @@ def twisted_blade(span: float = 80.0, chord: float = 40.0, twist: float = math.p
     # Greville-point control heights of a parabola-like camber line
     y = 4.0 * camber * t * (1.0 - t)
     cp = np.zeros((n, 2, 3))
-    for j, (ang, z) in enumerate(((-twist / 2, hub_radius), (twist / 2, hub_radius + span))):
+    for j, (ang, z) in enumerate(((-twist / 2, root_z), (twist / 2, root_z + span))):
         ca, sa = math.cos(ang), math.sin(ang)
         cp[:, j, 0] = ca * x - sa * y
         cp[:, j, 1] = sa * x + ca * y
