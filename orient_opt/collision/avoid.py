@@ -247,7 +247,8 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
     nominal = nominal / np.linalg.norm(nominal, axis=1, keepdims=True)
     pivots = (tips + h * axes) if pivots is None else as_float_array("pivots", pivots, shape=(N, 3))
     if poses is None:
-        poses = checker.check(tips, axes, components=components).colliding_poses
+        poses = checker.check(tips, axes, components=components,
+                              contacts=False).colliding_poses
     poses = np.asarray(poses, dtype=np.int64).reshape(-1)
     M = len(poses)
     empty = AdmissibleResult(poses, np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0),
@@ -261,10 +262,26 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
     f, s = _frames(a0, fd)
     cand = _grid_axes(a0, f, s, lt)                                   # (M, C, 3)
     ctips = pivots[poses][:, None, :] - h * cand
-    rep = checker.check(ctips.reshape(-1, 3), cand.reshape(-1, 3), components=components)
-    col = rep.in_collision.reshape(M, C, -1)
-    bad = col.any(axis=2)
-    ok_any = ~bad.all(axis=1)
+    # evaluate the candidates in growing chunks (nearest first); a pose leaves the
+    # search as soon as a chunk holds a clean orientation, so only unreachable poses
+    # pay for the whole grid
+    K = len(checker.components)
+    col = np.zeros((M, C, K), dtype=bool)
+    evaluated = np.zeros((M, C), dtype=bool)
+    found = np.zeros(M, dtype=bool)
+    edges = np.unique(np.r_[0, np.ceil(C * np.linspace(0.0, 1.0, 9)[1:] ** 2).astype(int), C])
+    for a, b in zip(edges[:-1], edges[1:]):
+        rows = np.flatnonzero(~found)
+        if not len(rows):
+            break
+        rep = checker.check(ctips[rows, a:b].reshape(-1, 3), cand[rows, a:b].reshape(-1, 3),
+                            components=components, contacts=False)
+        chunk = rep.in_collision.reshape(len(rows), b - a, K)
+        col[rows, a:b] = chunk
+        evaluated[rows, a:b] = True
+        found[rows[~chunk.any(axis=2).all(axis=1)]] = True
+    bad = col.any(axis=2) | ~evaluated
+    ok_any = found
     first = np.argmax(~bad, axis=1)
     out_axes = np.full((M, 3), np.nan)
     out_tips = np.full((M, 3), np.nan)
@@ -284,12 +301,13 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
         pose = int(poses[m])
         if not ok_any[m]:
             frac = col[m].mean(axis=0)
-            names = tuple(c for c, fr in zip(rep.components, frac) if fr >= 1.0)
+            comps = checker.components
+            names = tuple(c for c, fr in zip(comps, frac) if fr >= 1.0)
             if not names:
-                names = tuple(c for c, fr in sorted(zip(rep.components, frac), key=lambda x: -x[1])
+                names = tuple(c for c, fr in sorted(zip(comps, frac), key=lambda x: -x[1])
                               if fr > 0)[:2]
             detail = ", ".join(f"{c} in {int(round(fr * C))}/{C}"
-                               for c, fr in zip(rep.components, frac) if fr > 0)
+                               for c, fr in zip(comps, frac) if fr > 0)
             unreachable.append(Unreachable(
                 pose, names,
                 f"pose {pose}: none of the {C} lead/tilt orientations within {cone_deg:g} deg "
@@ -321,7 +339,8 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
                     * (np.cos(ang)[None, :, None] * fa[:, None, :]
                        + np.sin(ang)[None, :, None] * sa[:, None, :]))
             rt = pivots[poses[r]][:, None, :] - h * ring
-            rr = checker.check(rt.reshape(-1, 3), ring.reshape(-1, 3), components=components)
+            rr = checker.check(rt.reshape(-1, 3), ring.reshape(-1, 3), components=components,
+                               contacts=False)
             clean = ~rr.pose_in_collision.reshape(len(r), 8).any(axis=1)
             done[todo[clean]] = True
             beta[todo[~clean]] *= 0.5
@@ -388,7 +407,7 @@ def avoid(plan_fn, checker, nominal_axes, *, tips=None, pivots=None, pivot_z=Non
             cur_tips = pivots - h * cur_axes
         cur_axes = as_float_array("plan_fn axes", cur_axes, shape=(N, 3))
         cur_axes = cur_axes / np.linalg.norm(cur_axes, axis=1, keepdims=True)
-        rep = checker.check(cur_tips, cur_axes, components=components)
+        rep = checker.check(cur_tips, cur_axes, components=components, contacts=False)
         bad = rep.colliding_poses
         history.append({"iteration": it, "colliding_poses": bad.tolist(), "counts": rep.counts()})
         if not len(bad):
