@@ -218,3 +218,40 @@ def test_report_opens_in_headless_chromium(written):
                          timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert re.search(r"id=\"js-status\">ok<", out.stdout), out.stdout[:500]
+
+
+_NODE_STUB = r"""
+const fs = require('fs');
+const html = fs.readFileSync(process.argv[2], 'utf8');
+function island(id) {
+  const m = html.match(new RegExp("<script type='application/json' id='" + id + "'>([\\s\\S]*?)</script>"));
+  return m ? m[1] : null;
+}
+const scripts = [...html.matchAll(/<script>([\s\S]*?)<\/script>/g)].map(m => m[1]);
+let fills = 0, strokes = 0;
+const ctx = new Proxy({}, {get: (t, k) => k === 'fill' ? () => { fills++; } :
+                                          k === 'stroke' ? () => { strokes++; } : () => {},
+                           set: () => true});
+const els = {
+  'js-status': {textContent: 'not run'},
+  'report-data': {textContent: island('report-data')},
+  'viewer-data': island('viewer-data') === null ? null : {textContent: island('viewer-data')},
+  'viewer': {width: 720, height: 520, getContext: () => ctx, addEventListener: () => {}},
+};
+global.document = {getElementById: id => els[id] === undefined ? null : els[id]};
+global.window = {addEventListener: () => {}};
+for (const s of scripts) { eval(s); }
+console.log(JSON.stringify({status: els['js-status'].textContent, fills, strokes}));
+"""
+
+
+@pytest.mark.skipif(shutil.which("node") is None, reason="node not on PATH")
+def test_inline_javascript_runs_without_errors(written, tmp_path):
+    stub = tmp_path / "stub.js"
+    stub.write_text(_NODE_STUB)
+    out = subprocess.run(["node", str(stub), str(written.html)], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0, out.stderr[-2000:]
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    assert res["status"] == "ok"
+    assert res["fills"] > 100 and res["strokes"] > 0   # part triangles and tool outlines drawn
