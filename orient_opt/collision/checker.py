@@ -436,11 +436,16 @@ class CollisionChecker:
         part = self._part
         qlist = quats.tolist()
         nn, pp = np.nonzero(need)
-        for n, p in zip(nn.tolist(), pp.tolist()):
+        rot = self._rotating.tolist()
+        res = fcl.CollisionResult()  # reused: collide() returns this call's contact count
+        for n, p, c in zip(nn.tolist(), pp.tolist(), centres[nn, pp]):
             obj = objs[p]
-            self._place(obj, p, qlist[n], centres[n, p])
-            if collide(obj, part, req, fcl.CollisionResult()):
+            if rot[p]:
+                obj.setQuatRotation(qlist[n])
+            obj.setTranslation(c)
+            if collide(obj, part, req, res):
                 hit[n, p] = True
+                res.contacts.clear()
         fcl_calls += len(nn)
 
         # --- aggregate per component, containment
