@@ -324,12 +324,14 @@ def _frame(axis):
 
 
 def _sample_faces(mesh, max_faces, centre=None, radius=None, seed=0):
+    """Up to ``max_faces`` triangles ``(m, 3, 3)``; with ``centre``: only those lying
+    wholly inside the box ``centre +- radius`` (a clean crop for the picture)."""
     f = np.asarray(mesh.faces)
     v = np.asarray(mesh.vertices)
     idx = np.arange(len(f))
     if centre is not None:
-        cen = v[f].mean(axis=1)
-        near = np.linalg.norm(cen - centre, axis=1) <= radius
+        tri = v[f]
+        near = np.all(np.abs(tri - centre).max(axis=2) <= radius, axis=1)
         if near.any():
             idx = idx[near]
     if len(idx) > max_faces:
@@ -360,7 +362,7 @@ def _fig_3d(part_mesh, tool, worst):
             tip, axis = np.asarray(wp["tip"]), np.asarray(wp["axis"])
             mid = tip + axis * tool_len * 0.5
             rad = tool_len * 0.9
-            tris = _sample_faces(part_mesh, 12000, centre=mid, radius=rad * 1.8)
+            tris = _sample_faces(part_mesh, 20000, centre=mid, radius=rad)
             lo, hi = mid - rad, mid + rad
             title = wp.get("label") or f"pose {wp.get('index', '?')}"
         nrm = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
