@@ -18,7 +18,10 @@ Side by side in one run:
 
 * ``checker``: ``CollisionChecker.check(tips, axes)`` (grid pruning + FCL + containment),
 * ``bare``: a Python loop of ``fcl.collide`` of one ``fcl.Cylinder`` (R3, z 0..30 along
-  the axis) against the same part BVH, one call per pose, request/objects reused.
+  the axis) against the same part BVH, one call per pose, request/objects reused;
+* ``naive``: the same loop over every piece of the assembly (no pruning, no
+  containment) — what the checker replaces; its surface hits must equal the
+  checker's non-contained collisions.
 
 "per primitive" compares the checker's time per (pose, piece) pair with the bare
 loop's time per call.  Run: ``.venv/bin/python benchmarks/bench_collision.py [--quick]``.
@@ -182,6 +185,26 @@ def run_case(mesh, tool, tips, axes) -> dict:
         cyl.setTranslation(centres[i])
         hits += fcl.collide(cyl, part, req, fcl.CollisionResult()) > 0
     t_bare = time.perf_counter() - t0
+    # naive loop: every piece of the assembly, every pose, no pruning, no containment
+    objs = checker._objs
+    rot = [pc.kind != "sphere" for pc in checker.pieces]
+    zc = [pc.z_center for pc in checker.pieces]
+    res = fcl.CollisionResult()
+    naive_hits = np.zeros((N, P), dtype=bool)
+    t0 = time.perf_counter()
+    for p, obj in enumerate(objs):
+        c = tips + zc[p] * axes
+        for i in range(N):
+            if rot[p]:
+                obj.setQuatRotation(q[i])
+            obj.setTranslation(c[i])
+            if fcl.collide(obj, part, req, res):
+                naive_hits[i, p] = True
+                res.contacts.clear()
+    t_naive = time.perf_counter() - t0
+    naive_comp = np.zeros((N, len(checker.components)), dtype=bool)
+    for p, pc in enumerate(checker.pieces):
+        naive_comp[:, checker.components.index(pc.component)] |= naive_hits[:, p]
     wrapper_per_pair = t_check / (N * P)
     bare_per_call = t_bare / N
     return {
@@ -199,7 +222,12 @@ def run_case(mesh, tool, tips, axes) -> dict:
         "wrapper_us_per_fcl_call": 1e6 * t_check / max(rep.fcl_calls, 1),
         "bare_us_per_call": 1e6 * bare_per_call,
         "per_primitive_ratio": wrapper_per_pair / bare_per_call,
+        "per_primitive_ratio_no_contacts": t_check_nc / (N * P) / bare_per_call,
         "per_fcl_call_ratio": (t_check / max(rep.fcl_calls, 1)) / bare_per_call,
+        "naive_all_pieces_s": t_naive, "naive_poses_per_s": N / t_naive,
+        "speedup_vs_naive": t_naive / t_check,
+        "surface_hits_agree_with_naive": bool(np.array_equal(
+            naive_comp, rep.in_collision & ~rep.contained)),
     }
 
 
@@ -216,9 +244,13 @@ def print_case(name: str, r: dict) -> None:
         ("bare fcl.collide cylinder", f"{r['bare_calls_per_s']:.0f} calls/s  ({r['bare_s']:.2f} s)"),
         ("per primitive: checker / bare",
          f"{r['wrapper_us_per_pose_piece']:.2f} us / {r['bare_us_per_call']:.2f} us "
-         f"= {r['per_primitive_ratio']:.2f}x (target <= 3x)"),
+         f"= {r['per_primitive_ratio']:.2f}x (contacts=False: "
+         f"{r['per_primitive_ratio_no_contacts']:.2f}x; target <= 3x)"),
         ("per narrow-phase call", f"{r['wrapper_us_per_fcl_call']:.2f} us = "
                                   f"{r['per_fcl_call_ratio']:.2f}x bare"),
+        ("naive loop, all pieces", f"{r['naive_poses_per_s']:.0f} poses/s  (checker "
+                                   f"{r['speedup_vs_naive']:.2f}x faster; same surface hits: "
+                                   f"{r['surface_hits_agree_with_naive']})"),
         ("target >= 20000 poses/s", "met" if r["checker_poses_per_s"] >= 20_000 else "NOT met"),
     ]
     w = max(len(k) for k, _ in rows)
@@ -240,7 +272,7 @@ def main(argv=None):
     from orient_opt.tools import BallEnd, HolderSegment, ToolAssembly
 
     rng = np.random.default_rng(20261213)
-    n_grid = 113 if args.quick else 224
+    n_grid = 113 if args.quick else 159   # 2 x 2 (n-1)^2 triangles: ~100k (quick ~50k)
     n_poses = 5_000 if args.quick else 40_000
     tool = ToolAssembly(cutter=BallEnd(radius=3, flute_length=12, overall_length=50),
                         shank_diameter=6,
