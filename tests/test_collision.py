@@ -239,3 +239,19 @@ def test_bisected_penetration_of_holder_into_clearance(plane_checker):
     # axis along +X at height 10.5: the inflated holder (radius 11) dips 0.5 into the plane
     rep = plane_checker.check([[0.0, 0.0, 10.5]], [[1.0, 0.0, 0.0]], penetration="bisect")
     np.testing.assert_allclose(rep.penetration[0, rep.column("holder")], 0.5, atol=5e-3)
+
+
+def test_collision_summary_marks_resolved_pairs(pocket_checker):
+    from orient_opt.collision import collision_summary
+
+    before = pocket_checker.check(*vertical([[9.5, 0, 0], [8.5, 0, 0], [0, 0, -1.0]]),
+                                  distances=True)
+    after = pocket_checker.check(*vertical([[8.5, 0, 0], [8.5, 0, 0], [0, 0, -1.0]]),
+                                 distances=True)
+    s = collision_summary(before, after, pass_index=[0, 0, 1])
+    assert s["before"]["holder"] == 1 and s["after"]["holder"] == 0
+    rows = {(p["index"], p["component"]): p for p in s["poses"]}
+    assert set(rows) == {(0, "holder"), (2, "cutter")}
+    assert rows[(0, "holder")]["resolved"] and not rows[(2, "cutter")]["resolved"]
+    np.testing.assert_allclose(rows[(0, "holder")]["clearance_mm"], 1.5, atol=1e-6)
+    assert rows[(2, "cutter")]["pass"] == 1 and rows[(2, "cutter")]["clearance_mm"] < 0
