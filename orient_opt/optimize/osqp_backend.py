@@ -49,6 +49,7 @@ __all__ = ["solve", "DEFAULT_OPTIONS", "QPAssembly", "tangent_basis"]
 DEFAULT_OPTIONS = {
     "facets": 8,            # polygon facets of the linearised cone
     "max_sqp": 25,          # SQP re-linearisations (outer iterations)
+    "objective_tol": 1e-9,   # or when the objective changes by less than this (relative)
     "step_tol": None,       # rad: SQP converged when max |r_{k+1} - r_k| below this
                             # (None: 1e-6 with OSQP, 1e-8 with the banded IPM)
     "margin": None,         # constraint tightening against the QP's primal tolerance
@@ -70,6 +71,7 @@ DEFAULT_OPTIONS = {
     "objective_scale": 1e-3,  # extra factor on the internal N / sin^2(theta) scaling
     "cone_model": "tangent",  # "tangent" (exact at convergence) or "inner" (fixed inscribed polygon)
     "qp_solver": "osqp",      # "osqp" (ADMM) or "ipm" (banded interior point, ipm.py)
+    "newton": True,           # exact (PSD-projected) Hessian of the deviation term, else Gauss-Newton
     "fallback_ipm": True,     # OSQP hits max_iter -> continue with the banded IPM (reported)
 }
 _OSQP_KEYS = ("eps_abs", "eps_rel", "max_iter", "polishing", "adaptive_rho", "time_limit", "verbose",
@@ -127,6 +129,7 @@ class QPAssembly:
         nv = self.nv = 2 * n
         self.n_facets = int(facets)
         self.cone_model = cone_model
+        self.newton = True
         if cone_model not in ("tangent", "inner"):
             raise ValueError("cone_model must be 'tangent' or 'inner'")
         # rows per pose: the polygon, plus the moving tangent cut for the "tangent" model
@@ -270,9 +273,30 @@ class QPAssembly:
             gt = np.einsum("ni,nik->nk", tdir, G)                         # (n, 2)
             coef = np.where(nd > 1e-9, lam / np.maximum(nd, 1e-300), 0.0)
             extra = coef[:, None, None] * np.einsum("ni,nj->nij", gt, gt)
+        if self.newton and pb.weights.deviation > 0:
+            # full Newton block of the deviation term: J^T J + sum_k e_k d2 a_k / dr2, the
+            # second derivatives by central differences of the exact Jacobian; projected
+            # onto PSD per pose.  Near the pole J^T J ~ sin^2 A vanishes in C and the
+            # residual curvature dominates, so Gauss-Newton alone converges slowly there.
+            hstep = 1e-6
+            e = a - pb.axis_nominal
+            M = np.empty((n, 2, 2))
+            for j in (0, 1):
+                dr = np.zeros(2)
+                dr[j] = hstep
+                dJ = (np.asarray(pb.machine.axis_jacobian(r + dr)) -
+                      np.asarray(pb.machine.axis_jacobian(r - dr))) / (2 * hstep)  # (n,3,2)
+                M[:, :, j] = np.einsum("nk,nki->ni", e, dJ)
+            M = 0.5 * (M + np.transpose(M, (0, 2, 1)))
+            JtJ = np.einsum("nki,nkj->nij", J, J)
+            wv, V = np.linalg.eigh(JtJ + M)
+            Hp = np.einsum("nij,nj,nkj->nik", V, np.maximum(wv, 0.0), V)
+            newton = (2.0 * pb.weights.deviation * self.scale) * self.omega[:, None, None] * (Hp - JtJ)
+            extra = newton if extra is None else extra + newton
+            qx = np.einsum("nij,nj->ni", extra, dk)
         Px = self.P_values(J, extra)
         if extra is not None:
-            # keep the model's gradient unchanged at the iterate (the curvature term is
+            # keep the model's gradient unchanged at the iterate (the curvature terms are
             # centred at the current point)
             qx = np.einsum("nij,nj->ni", extra, dk)
         else:
@@ -426,6 +450,13 @@ class _IPMEngine:
         self.vals = (Px, q, Ax, l, u)
 
 
+def _fast_objective(asm: "QPAssembly", r: np.ndarray, a: np.ndarray) -> float:
+    """The problem's objective at ``r`` (exact axis ``a``), cheaply (Q already built)."""
+    pb = asm.problem
+    dev = pb.weights.deviation * float(np.sum(asm.omega * np.sum((a - pb.axis_nominal) ** 2, axis=1)))
+    return dev + float(np.sum(r * (asm.Q @ r)))
+
+
 def _status_name(val) -> str:
     import osqp
 
@@ -477,6 +508,7 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     t0 = time.perf_counter()
     asm = QPAssembly(problem, facets=opt["facets"], margin=opt["margin"],
                      objective_scale=opt["objective_scale"], cone_model=opt["cone_model"])
+    asm.newton = bool(opt["newton"])
     pb = problem
     r = pb.rotary_nominal.copy() if initial is None else np.asarray(initial, float).reshape(pb.n, 2)
     r = np.clip(r, pb.rotary_min, pb.rotary_max)
@@ -508,6 +540,7 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     max_total = opt["max_sqp"] + opt["shrink_rounds"] * max(opt["max_sqp"] // 4, 2)
     step = np.inf
     fallback_at = None
+    f_prev = _fast_objective(asm, r, a)
     while True:
         it += 1
         res = solver.solve(x_ws)
@@ -549,7 +582,11 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         if st in ("max_iter", "time_limit"):
             status, reason = "max_iter", f"QP solver stopped ({st}) at SQP iteration {it}"
             break
-        if step < opt["step_tol"]:
+        f_new = _fast_objective(asm, r, a)
+        f_change = abs(f_new - f_prev) / max(abs(f_new), 1e-300)
+        f_prev = f_new
+        history[-1]["objective"] = f_new
+        if step < opt["step_tol"] or f_change < opt["objective_tol"]:
             ver = verify(pb, np.clip(r, pb.rotary_min, pb.rotary_max), tol=0.0)
             bad_cone = ver.offending["deviation_cone"]
             bad_hs = ver.residuals["halfspace"] > 0

@@ -1,0 +1,216 @@
+"""Benchmark of orient_opt.optimize (issue 5).
+
+Usage::
+
+    python benchmarks/bench_optimize.py            # 1e3, 1e4, 1e5 poses (casadi 1e3, 1e4)
+    python benchmarks/bench_optimize.py --quick    # 1e3, 1e4 (casadi 1e3)
+
+Job: zigzag passes (1 mm step along x, 1 mm step-over, engaged turnarounds) over the
+wavy surface ``z = 5 sin(2 pi x / 100) cos(2 pi y / 100)`` (mm), nominal tool axis =
+unit normal (tilt up to ~17 deg; every pass at y = k * 50 mm runs exactly through the
+pole A = 0 at the extrema), nominal A/C chosen by
+``orient_opt.kinematics.select_branch`` on the xyzac-trt machine (the ``normals``
+baseline: branch/wraps by dynamic programming, 2 deg singular-cone blending), the job-file default weights and
+deviation cone, and per-step rate limits from the machine's rotary velocity at the
+job-file default feed.  Passes of 100 poses, so the problem size grows by adding
+passes (same local structure at every size).
+
+Reported per size: build and solve time of the ``osqp`` backend (with its banded-IPM
+fallback; whether it was needed), of OSQP alone (no fallback; its status), of
+``banded-ipm`` and of ``casadi`` (IPOPT, wall-time capped); the time of one
+:func:`scipy.linalg.solveh_banded` solve of the unconstrained problem on the same
+data and the ratio of each QP solve to it; the max |A'''| and |C'''| per tip arc
+length and their reduction against the ``normals`` baseline (and the
+``moving-average`` baseline for comparison).  Writes
+``benchmarks/results/bench_optimize.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+
+from orient_opt.kinematics import load_machine  # noqa: E402
+from orient_opt.optimize import SmoothingProblem, SmoothingWeights, rate_limits, rotary_derivative, smooth  # noqa: E402
+from orient_opt.optimize.baselines import moving_average, unconstrained_banded  # noqa: E402
+
+
+def machine_info() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import osqp
+    import scipy
+    try:
+        import casadi
+        cas = casadi.__version__
+    except ImportError:
+        cas = None
+    import os
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "numpy": np.__version__, "scipy": scipy.__version__, "osqp": osqp.__version__,
+            "casadi": cas, "load_avg": os.getloadavg()}
+
+
+def job_defaults():
+    """Weights, cone and feed from the job-file schema defaults (what the planner uses)."""
+    from orient_opt.job import FeedSpec, OrientationSpec, WeightsSpec
+
+    w = WeightsSpec()
+    weights = SmoothingWeights(deviation=w.deviation, velocity=w.velocity,
+                               acceleration=w.acceleration, jerk=w.jerk,
+                               length_scale=getattr(w, "length_scale", 4.0))
+    return weights, float(OrientationSpec().max_deviation_deg), float(FeedSpec().feed_mm_min)
+
+
+def make_job(n: int, per_pass: int = 100):
+    rows = max(1, n // per_pass)
+    x = np.arange(per_pass, dtype=float)
+    xs, ys = [], []
+    for j in range(rows):
+        xs.append(x if j % 2 == 0 else x[::-1])
+        ys.append(np.full(per_pass, float(j)))
+    X, Y = np.concatenate(xs), np.concatenate(ys)
+    H, L = 5.0, 100.0
+    zx = H * 2 * np.pi / L * np.cos(2 * np.pi * X / L) * np.cos(2 * np.pi * Y / L)
+    zy = -H * 2 * np.pi / L * np.sin(2 * np.pi * X / L) * np.sin(2 * np.pi * Y / L)
+    Z = H * np.sin(2 * np.pi * X / L) * np.cos(2 * np.pi * Y / L)
+    K = np.stack([-zx, -zy, np.ones_like(zx)], axis=1)
+    K /= np.linalg.norm(K, axis=1, keepdims=True)
+    P = np.stack([X, Y, Z], axis=1)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+    # the ``normals`` baseline: branch and wraps chosen by the kinematics stage (as the
+    # planner does), singular-cone blending near the pole
+    from orient_opt.kinematics import select_branch
+
+    tip = P + 3.0 * K                                    # ball end, radius 3 mm
+    sel = select_branch(load_machine("xyzac-trt"), tip, K, singular_cone_deg=2.0)
+    return np.asarray(sel.joints)[:, 3:5].copy(), K, s
+
+
+def max_jerk(r, s):
+    return np.max(np.abs(rotary_derivative(r, s, 3)), axis=0)       # (2,) rad/mm^3
+
+
+def run_size(n, machine, weights, cone, feed, with_casadi, casadi_cap):
+    r0, K, s = make_job(n)
+    rate = rate_limits(machine.velocity[3:5], s, feed)
+    pb = SmoothingProblem(r0, K, s, machine, weights=weights, max_deviation_deg=cone, rate_max=rate)
+    out = {"poses": int(pb.n), "cone_deg": cone}
+    j_nom = max_jerk(r0, s)
+    ma = moving_average(r0, 9)
+    j_ma = max_jerk(ma, s)
+
+    # unconstrained banded solve on the same data (best of 3)
+    times = []
+    for _ in range(3):
+        _, t = unconstrained_banded(pb)
+        times.append(t["solve"])
+    t_band = min(times)
+    out["banded_unconstrained_solve_s"] = t_band
+
+    def record(name, res, wall):
+        j = max_jerk(res.joints, s)
+        out[name] = {
+            "status": res.status, "reason": res.reason[:200], "build_s": res.build_time_s,
+            "solve_s": res.solve_time_s, "wall_s": wall, "iterations": res.iterations,
+            "ratio_to_banded": res.solve_time_s / t_band,
+            "max_dev_deg": float(np.max(res.deviation_deg)),
+            "residual_max": float(max(res.residuals.values())),
+            "a_jerk_reduction": float(1 - j[0] / j_nom[0]), "c_jerk_reduction": float(1 - j[1] / j_nom[1]),
+            "objective": res.objective["total"],
+        }
+        info = res.solver_info
+        for k in ("qp_iterations", "ipm_fallback_at", "qp_solver_final", "ipopt_iterations", "return_status"):
+            if k in info:
+                out[name][k] = info[k]
+        return res
+
+    t = time.perf_counter()
+    r_osqp = smooth(pb, backend="osqp")
+    record("osqp", r_osqp, time.perf_counter() - t)
+    t = time.perf_counter()
+    r_pure = smooth(pb, backend="osqp", options={"fallback_ipm": False, "time_limit": 60.0})
+    record("osqp_only", r_pure, time.perf_counter() - t)
+    t = time.perf_counter()
+    r_ipm = smooth(pb, backend="banded-ipm")
+    record("banded-ipm", r_ipm, time.perf_counter() - t)
+    if with_casadi:
+        t = time.perf_counter()
+        r_cas = smooth(pb, backend="casadi", initial=r_ipm.joints,
+                       options={"max_wall_time": casadi_cap})
+        record("casadi", r_cas, time.perf_counter() - t)
+        out["casadi"]["warm_start"] = "banded-ipm solution"
+        out["casadi"]["joint_diff_to_ipm_deg"] = float(np.degrees(np.max(np.abs(r_cas.joints - r_ipm.joints))))
+    out["normals"] = {"a_jerk_max_deg_mm3": float(np.degrees(j_nom[0])),
+                      "c_jerk_max_deg_mm3": float(np.degrees(j_nom[1]))}
+    out["moving-average"] = {"a_jerk_reduction": float(1 - j_ma[0] / j_nom[0]),
+                             "c_jerk_reduction": float(1 - j_ma[1] / j_nom[1])}
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="reduced sizes")
+    ap.add_argument("--casadi-cap", type=float, default=120.0, help="IPOPT wall-time cap (s)")
+    args = ap.parse_args(argv)
+    sizes = [1000, 10000] if args.quick else [1000, 10000, 100000]
+    cas_sizes = {1000} if args.quick else {1000, 10000}
+    machine = load_machine("xyzac-trt")
+    weights, cone, feed = job_defaults()
+    results = {"machine": machine_info(), "job": {"weights": weights.__dict__, "cone_deg": cone,
+                                                   "feed_mm_min": feed, "machine": machine.name},
+               "sizes": []}
+    for n in sizes:
+        print(f"... {n} poses", flush=True)
+        results["sizes"].append(run_size(n, machine, weights, cone, feed, n in cas_sizes, args.casadi_cap))
+
+    rows = results["sizes"]
+    print()
+    print(f"cone {cone} deg, weights {weights}, feed {feed} mm/min, machine {machine.name}")
+    print(f"{'poses':>7} {'backend':>11} {'status':>10} {'build s':>8} {'solve s':>8} {'xbanded':>8} "
+          f"{'A jerk -%':>9} {'C jerk -%':>9} {'max dev':>8}")
+    for r in rows:
+        for b in ("osqp", "osqp_only", "banded-ipm", "casadi"):
+            if b not in r:
+                continue
+            d = r[b]
+            print(f"{r['poses']:>7} {b:>11} {d['status']:>10} {d['build_s']:8.3f} {d['solve_s']:8.3f} "
+                  f"{d['ratio_to_banded']:8.0f} {100 * d['a_jerk_reduction']:9.1f} "
+                  f"{100 * d['c_jerk_reduction']:9.1f} {d['max_dev_deg']:8.3f}")
+        m = r["moving-average"]
+        print(f"{r['poses']:>7} {'mov-avg(9)':>11} {'':>10} {'':>8} {'':>8} {'':>8} "
+              f"{100 * m['a_jerk_reduction']:9.1f} {100 * m['c_jerk_reduction']:9.1f}")
+        print(f"{r['poses']:>7} {'banded':>11} {'(uncons.)':>10} {'':>8} {r['banded_unconstrained_solve_s']:8.4f}")
+    by_n = {r["poses"]: r for r in rows}
+    summary = {}
+    if 10000 in by_n and 100000 in by_n:
+        for b in ("osqp", "banded-ipm"):
+            summary[f"{b}_ratio_1e5_1e4"] = by_n[100000][b]["solve_s"] / by_n[10000][b]["solve_s"]
+    if 10000 in by_n:
+        summary["osqp_1e4_solve_s"] = by_n[10000]["osqp"]["solve_s"]
+        summary["banded-ipm_1e4_solve_s"] = by_n[10000]["banded-ipm"]["solve_s"]
+    results["summary"] = summary
+    print("\nsummary:", json.dumps(summary, indent=1))
+    out = HERE / "results" / "bench_optimize.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=1, default=float))
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
