@@ -29,6 +29,14 @@ Algorithm of :meth:`CollisionChecker.check` for a batch of poses:
    ``distances="min"`` applies the same rule across shank, holder and spindle, so
    only the per-pose minimum clearance is exact (others NaN).
 
+Cost (``benchmarks/bench_collision.py``, 2-core Xeon shared with other jobs): a
+ball end costs ~2 narrow-phase calls per pose (the shrunk ball and the flute
+cylinder always sit at the surface; shank, holder, spindle are usually pruned),
+~28k poses/s on a 100k-triangle height field; on the 123k-triangle impeller,
+where 70 % of the blade poses collide and the fine tessellation puts hundreds of
+triangles near the ball, ~2-3k poses/s.  Pruning removes mostly cheap calls (far
+bodies are rejected at FCL's root box anyway); the grid's main job is containment.
+
 Semantics of the numbers (see :mod:`.bodies` for the offsets):
 
 ``in_collision[n, k]``
