@@ -255,3 +255,15 @@ def test_inline_javascript_runs_without_errors(written, tmp_path):
     res = json.loads(out.stdout.strip().splitlines()[-1])
     assert res["status"] == "ok"
     assert res["fills"] > 100 and res["strokes"] > 0   # part triangles and tool outlines drawn
+
+
+def test_decimated_clearance_series_is_plotted_at_its_poses(tmp_path):
+    d = plan_data()
+    n = len(d["series"]["s_mm"])
+    idx = list(range(0, n, 7))
+    d["series"]["clearance_mm"] = [float(i % 5) for i in idx]
+    d["series"]["clearance_index"] = idx
+    paths = write_report(d, tmp_path / "dec.html")
+    text = paths.html.read_text()
+    assert "alt='clearance'" in text
+    assert json.loads(paths.json.read_text())["derived"]["min_clearance_mm"] == 0.0

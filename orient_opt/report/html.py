@@ -19,7 +19,9 @@ the element ``#js-status`` then does not read ``ok``.
 Input ``plan_data`` follows the ``plan.json`` layout of the planner (keys ``job``,
 ``machine``, ``axis_names``, ``status``, ``reasons``, ``timings_s``, ``metrics``,
 ``baselines``, ``collision``, ``series``; see ARCHITECTURE.md / DESIGN.md §8).  Any
-section but ``job`` may be missing; the page then says so.
+section but ``job`` may be missing; the page then says so.  ``series.clearance_mm``
+is either one value per pose or, with ``series.clearance_index`` (pose indices),
+a decimated series.
 """
 
 from __future__ import annotations
@@ -260,9 +262,18 @@ def _fig_clearance(data):
 
     series = data.get("series") or {}
     s, c = series.get("s_mm"), series.get("clearance_mm")
-    if not s or not c or len(s) != len(c):
+    idx = series.get("clearance_index")
+    if not s or not c:
         return None
     sa = np.asarray(s, dtype=np.float64)
+    if idx is not None and len(idx) == len(c):
+        # decimated clearance series: sampled at poses clearance_index
+        ii = np.asarray(idx, dtype=np.int64)
+        if ii.size and (ii.min() < 0 or ii.max() >= len(sa)):
+            return None
+        sa = sa[ii]
+    elif len(s) != len(c):
+        return None
     ca = np.asarray([np.nan if v is None else v for v in c], dtype=np.float64)
     fig, ax = plt.subplots(figsize=(11, 3))
     ax.plot(sa, ca, lw=1.0, color="#1f77b4", label="min clearance (shank/holder/spindle)")
