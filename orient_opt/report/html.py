@@ -362,7 +362,7 @@ def _fig_3d(part_mesh, tool, worst):
     images = []
     light = np.array([0.3, -0.4, 0.85])
     light /= np.linalg.norm(light)
-    for wp in views:
+    for j, wp in enumerate(views):
         fig = plt.figure(figsize=(6, 5))
         ax = fig.add_subplot(111, projection="3d")
         if wp is None:
@@ -375,7 +375,8 @@ def _fig_3d(part_mesh, tool, worst):
             rad = tool_len * 0.9
             tris = _sample_faces(part_mesh, 20000, centre=mid, radius=rad)
             lo, hi = mid - rad, mid + rad
-            title = wp.get("label") or f"pose {wp.get('index', '?')}"
+            title = wp.get("label") or (f"pose {wp['index']}" if wp.get("index") is not None
+                                        else f"worst pose {j + 1}")
         nrm = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
         nn = np.linalg.norm(nrm, axis=1, keepdims=True)
         shade = 0.35 + 0.6 * np.abs((nrm / np.where(nn > 0, nn, 1)) @ light)
