@@ -198,8 +198,8 @@ def component_pieces(comps, *, clearance: float, gouge_tol: float,
         axial extensions).
     use_capsule : bool
         Ball end as capsule + slice instead of sphere + cylinder (one FCL call
-        fewer, but measured ~10 % slower per pose with python-fcl 0.7: the capsule-
-        triangle test costs more than sphere-triangle plus a clear cylinder).
+        fewer, but slower: measured ~50 us per capsule call against ~24 us for the
+        sphere plus ~6 us for the flute cylinder on a 50k-triangle part).
     """
     pieces: list[Piece] = []
     ordered = sorted(comps, key=lambda c: (float(c.z0), float(c.z1)))
