@@ -57,6 +57,7 @@ class SurfaceSpec(_Model):
     step: str | None = None
     face: int | None = Field(default=None, ge=0)
     trim: bool = True
+    normals: Literal["auto", "as-is", "flip"] = "auto"
 
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
 
@@ -93,6 +94,7 @@ class ToolpathSpec(_Model):
     scallop_height: float = Field(0.01, gt=0)
     max_step: float = Field(5.0, gt=0)
     margin: float = Field(0.0, ge=0)
+    bounds: tuple[tuple[float, float], tuple[float, float]] | None = None
 
 
 class OrientationSpec(_Model):
@@ -193,27 +195,40 @@ class Job:
 
     # --- builders (import the stages lazily) ---------------------------------------
     def build_surface(self):
-        """Build the part surface; returns ``(surface, trim_loops or None)``."""
+        """Build the part surface.
+
+        Returns
+        -------
+        surface : NurbsSurface
+        trim : list of (k, 2) float or None
+            The STEP face's trim loops (when ``surface.trim``).
+        flip : bool or None
+            Whether ``Su x Sv`` must be flipped to point away from the material:
+            known for a STEP face (its orientation in the solid), ``None`` ("decide
+            from the setup") for generators and JSON surfaces with ``normals = "auto"``.
+        """
         s = self.spec.surface
+        fixed = {"as-is": False, "flip": True}.get(s.normals)
         if s.generator is not None:
             from .nurbs import generators
             fn = getattr(generators, s.generator)
             try:
-                return fn(**s.params), None
+                return fn(**s.params), None, fixed
             except TypeError as exc:
                 raise JobError(f"{self._where()}surface.params: {exc}") from None
         if s.json_file is not None:
             from .nurbs import NurbsSurface
             p = self._existing("surface.json", s.json_file)
-            return NurbsSurface.from_json(p.read_text()), None
+            return NurbsSurface.from_json(p.read_text()), None, fixed
         from .io import read_step
         p = self._existing("surface.step", s.step)
-        faces = read_step(p)
-        if s.face >= len(faces):
-            raise JobError(f"{self._where()}surface.face: {p.name} has {len(faces)} B-spline faces "
-                           f"(0..{len(faces) - 1}); received {s.face}")
+        faces = {f.index: f for f in read_step(p)}
+        if s.face not in faces:
+            raise JobError(f"{self._where()}surface.face: {p.name} has no B-spline face {s.face}; "
+                           f"its B-spline faces are {sorted(faces)}")
         f = faces[s.face]
-        return f.surface, (f.trim_loops if s.trim else None)
+        flip = f.reversed if fixed is None else (f.reversed != fixed)
+        return f.surface, (f.trim_loops if s.trim else None), flip
 
     def build_tool(self):
         from .tools import from_dict

@@ -141,6 +141,16 @@ class _Stages:
 # ----------------------------------------------------------------------------------
 # the plan
 # ----------------------------------------------------------------------------------
+def _placed(mesh, R, t):
+    """A copy of ``mesh`` placed on the table (``x -> R x + t``)."""
+    m = mesh.copy()
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = t
+    m.apply_transform(T)
+    return m
+
+
 @dataclass(frozen=True)
 class Plan:
     """A planned five-axis toolpath and its verification.
@@ -156,11 +166,12 @@ class Plan:
     joints : (N, 5) float
         Machine joints X, Y, Z (mm), rotary1, rotary2 (rad), after densification.
     tip : (N, 3) float
-        Tool tip in workpiece (part) coordinates.
+        Tool tip in the machine's workpiece (rotary-table) frame, the part placed by
+        the job's setup; ``machine.forward(joints)`` gives ``(tip, tool_axes)`` exactly.
     tool_axes : (N, 3) float
-        Unit tool axes in workpiece coordinates.
+        Unit tool axes in the same frame.
     cc_points : (N, 3) float
-        Cutter-contact points (interpolated for densified poses).
+        Cutter-contact points in the same frame (interpolated for densified poses).
     pass_index : (N,) int
     retract_before : (N,) bool
         True where the tool retracts and rapids before pose i.
@@ -371,16 +382,25 @@ class _Pipeline:
         t = self.spec.toolpath
         kw = dict(direction=t.direction, chord_tol=t.chord_tol, scallop_height=t.scallop_height,
                   pattern=t.pattern, trim=trim, margin=t.margin, max_step=t.max_step,
-                  strategy=strategy or t.strategy)
+                  strategy=strategy or t.strategy, flip_normals=bool(self.flip), bounds=t.bounds)
         if n_points is not None:
             kw["n_points"] = n_points
         return isoparametric(surface, self.tool, **kw)
 
-    def _orient_normals(self, normals):
-        """Normals point away from the material: the side the spindle can reach (+Z of the table)."""
-        R, _ = self.R, self.t
-        kz = (normals @ R.T)[:, 2]
-        return -normals if np.mean(kz) < 0 else normals
+    def _auto_flip(self, surface) -> bool:
+        """``normals = "auto"`` for generators and JSON surfaces: the tool side is the
+        one the spindle reaches, +Z of the table on average over the surface."""
+        (u0, u1), (v0, v1) = surface.domain
+        g = np.linspace(0.02, 0.98, 15)
+        n = surface.normals(*np.meshgrid(u0 + g * (u1 - u0), v0 + g * (v1 - v0), indexing="ij"),
+                            on_degenerate="nan").reshape(-1, 3)
+        kz = (n @ self.R.T)[:, 2]
+        return bool(np.nanmean(kz) < 0)
+
+    @staticmethod
+    def _orient_normals(normals):
+        """The toolpath's normals already point away from the material (``flip_normals``)."""
+        return normals
 
     def _select(self, tips_tab, axes_tab, breaks):
         o = self.spec.orientation
@@ -435,8 +455,10 @@ class _Pipeline:
         with stage("surface"):
             self.tool = job.build_tool()          # cheap validations first
             self.machine = job.build_machine(self.tool)
-            surface, trim = job.build_surface()
             self.R, self.t = job.setup_transform()
+            surface, trim, self.flip = job.build_surface()
+            if self.flip is None:
+                self.flip = self._auto_flip(surface)
 
         with stage("toolpath"):
             tp = self._toolpath(surface, trim)
@@ -469,7 +491,7 @@ class _Pipeline:
                 fixtures = [self._load_mesh(job.resolve(f)) for f in c.fixtures]
                 # The tessellation lies up to mesh_tol off the true surface, so the cutter's
                 # gouge allowance against a tessellated surface includes it.
-                gouge = c.gouge_tol + (c.mesh_tol if c.part_mesh is None else 0.0)
+                gouge = c.gouge_tol + (c.mesh_tol if self._tessellated else 0.0)
                 self.checker = CollisionChecker(part_mesh, self.tool, fixtures=fixtures,
                                                 clearance=c.clearance, gouge_tol=gouge)
                 rep0 = self._check(tips_nom, axes_nom)
@@ -539,26 +561,30 @@ class _Pipeline:
         series["clearance_mm"] = coll.pop("_clearance", [])
         series["clearance_index"] = coll.pop("_clearance_index", [])
         return Plan(job_name=job.name, machine=self.machine, tool=self.tool, status=status,
-                    reasons=reasons, joints=joints_d, tip=tips_d, tool_axes=axes_d, cc_points=cc_d,
+                    reasons=reasons, joints=joints_d, tip=tip_tab_d, tool_axes=ax_tab_d,
+                    cc_points=self._to_table(pts=cc_d),
                     pass_index=pass_d, retract_before=retract_d, inserted=inserted,
                     block_times=np.asarray(sched.block_times, float), feed_mm_min=f.feed_mm_min,
                     metrics=metrics, baselines=baselines, timings=timings, collision=collision_info,
                     series=series, smoothing=smoothing_info, dialect=spec.output.dialect,
-                    tool_number=spec.output.tool_number, part_mesh=part_mesh)
+                    tool_number=spec.output.tool_number,
+                    part_mesh=None if part_mesh is None else _placed(part_mesh, self.R, self.t))
 
     # ---- stages in detail ------------------------------------------------------------
     def _part_mesh(self, surface):
         c = self.spec.collision
+        self._tessellated = True       # a tessellation lies up to mesh_tol off the true part
         if c.part_mesh is not None:
-            return self._load_mesh(self.job.resolve(c.part_mesh))
+            p = self.job.resolve(c.part_mesh)
+            self._tessellated = p.suffix.lower() in (".step", ".stp")
+            return self._load_mesh(p)
         return surface.to_mesh(c.mesh_tol)
 
-    @staticmethod
-    def _load_mesh(path: Path):
+    def _load_mesh(self, path: Path):
         from .errors import MeshError
         if path.suffix.lower() in (".step", ".stp"):
             from .io import read_step_mesh
-            return read_step_mesh(path, 0.05)
+            return read_step_mesh(path, self.spec.collision.mesh_tol)
         import trimesh
         try:
             m = trimesh.load(path, force="mesh")
@@ -593,7 +619,7 @@ class _Pipeline:
                                        max_deviation_deg=o.max_deviation_deg, halfspaces=halfspaces,
                                        breaks=breaks)
             result = smooth(problem, backend=sm.backend)
-            if result.status == "infeasible" and rate is not None:
+            if result.status != "optimal" and rate is not None:
                 # The per-step rate limits keep the programmed feed achievable; when they
                 # cannot hold (a pass sweeping round the pole), drop them: the feed
                 # schedule then slows the tool down instead, within every axis limit.
@@ -605,7 +631,7 @@ class _Pipeline:
                     "build_time_s": result.build_time_s, "solve_time_s": result.solve_time_s,
                     "avoidance_rounds": it, "halfspaces": len(halfspaces),
                     "rate_limits": info_rate or "kept", "residuals": result.residuals}
-            if result.status not in ("optimal", "max_iter"):
+            if result.status != "optimal":
                 reasons.append(f"smoothing: {result.status}: {result.reason}")
                 break
             if self.checker is None:
