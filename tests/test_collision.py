@@ -255,3 +255,54 @@ def test_collision_summary_marks_resolved_pairs(pocket_checker):
     assert rows[(0, "holder")]["resolved"] and not rows[(2, "cutter")]["resolved"]
     np.testing.assert_allclose(rows[(0, "holder")]["clearance_mm"], 1.5, atol=1e-6)
     assert rows[(2, "cutter")]["pass"] == 1 and rows[(2, "cutter")]["clearance_mm"] < 0
+
+
+def bullnose_tool():
+    from orient_opt.tools import BullNose
+
+    # bull nose R5 r1 z 0..12, shank R5 12..30, holder cone R10 -> R15 z 30..60
+    return ToolAssembly(cutter=BullNose(radius=5, corner_radius=1, flute_length=12,
+                                        overall_length=50),
+                        shank_diameter=10,
+                        holder=(HolderSegment(length=30, bottom_diameter=20, top_diameter=30),),
+                        gauge_length=60)
+
+
+@pytest.fixture(scope="module")
+def bull_checker():
+    return CollisionChecker(box((-150, -150, -20), (150, 150, 0)), bullnose_tool(),
+                            clearance=CLEAR, gouge_tol=GOUGE)
+
+
+def test_bullnose_flat_bottom_clears_plane_by_exactly_d(bull_checker):
+    rep = bull_checker.check(*vertical([[0.0, 0.0, 0.0], [0.0, 0.0, 0.75]]), distances=True)
+    assert not rep.in_collision.any()
+    np.testing.assert_allclose(rep.clearance[1, rep.column("cutter")], 0.75, atol=1e-6)
+
+
+def test_bullnose_gouge_beyond_tolerance_collides(bull_checker):
+    rep = bull_checker.check(*vertical([[0.0, 0.0, -(GOUGE + 0.02)], [0, 0, -(GOUGE - 0.02)]]),
+                             penetration="bisect")
+    c = rep.column("cutter")
+    assert rep.in_collision[:, c].tolist() == [True, False]
+    np.testing.assert_allclose(rep.penetration[0, c], 0.02, atol=3e-3)
+
+
+def test_tilted_bullnose_corner_is_the_lowest_point(bull_checker):
+    # axis tilted 30 deg toward +X: the lowest point of the corner torus (centre circle
+    # radius R - r = 4 at height r = 1, tube r) lies (R - r) sin 30 + r (1 - cos 30)
+    # = 2.134 mm below the tip; allowed gouge 0.05, polygon error <= 0.04
+    th = np.radians(30.0)
+    axis = np.array([[np.sin(th), 0.0, np.cos(th)]])
+    lowest = 4.0 * np.sin(th) + 1.0 * (1.0 - np.cos(th))
+    ok = bull_checker.check([[0.0, 0.0, lowest + 0.02]], axis)
+    bad = bull_checker.check([[0.0, 0.0, lowest - 0.08]], axis)
+    assert not ok.in_collision[0, 0] and bad.in_collision[0, 0]
+
+
+def test_cone_holder_clearance_is_conservative_and_tight(bull_checker):
+    # tool lying along +X at height z: the cone's lowest generator is at radius 10..15,
+    # nominal clearance of the holder = z - 15 (its wide end); 16-gon circumscribes
+    rep = bull_checker.check([[0.0, 0.0, 20.0]], [[1.0, 0.0, 0.0]], distances=True)
+    c = rep.clearance[0, rep.column("holder")]
+    assert 5.0 - 15.0 * (1 / np.cos(np.pi / 16) - 1) - 1e-6 <= c <= 5.0 + 1e-6

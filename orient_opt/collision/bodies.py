@@ -25,7 +25,10 @@ It contains the Minkowski sum of the segment with a ball of radius ``c`` (an
 intersection of a subset of the sum's support half-spaces), so the test is
 conservative: it may flag a body at distance slightly more than ``c`` near an edge,
 never miss one closer than ``c``.  Cones are polyhedra with ``n_sides`` sides
-*circumscribing* the circles (conservative again).  ``kind == "mesh"`` components
+*circumscribing* the circles (conservative again).  The bull-nose corner is the
+hull of 7 circumscribed rings on the lower quarter of the torus section; between
+rings the hull's chords lie up to ``(r - t)(1 - cos 7.5°)`` (< 0.01 mm for r = 1)
+inside the true torus — the one place where the body is slightly under-sized.  ``kind == "mesh"`` components
 use the convex hull of the mesh, Minkowski-summed with a circumscribed icosahedron
 of radius ``c``.
 
