@@ -306,3 +306,15 @@ def test_cone_holder_clearance_is_conservative_and_tight(bull_checker):
     rep = bull_checker.check([[0.0, 0.0, 20.0]], [[1.0, 0.0, 0.0]], distances=True)
     c = rep.clearance[0, rep.column("holder")]
     assert 5.0 - 15.0 * (1 / np.cos(np.pi / 16) - 1) - 1e-6 <= c <= 5.0 + 1e-6
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=25, deadline=None)
+@given(d=st.floats(0.01, 80.0), x=st.floats(-100.0, 100.0), y=st.floats(-100.0, 100.0))
+def test_plane_clearance_equals_height_for_any_pose(plane_checker, d, x, y):
+    rep = plane_checker.check(*vertical([[x, y, d]]), distances=True)
+    np.testing.assert_allclose(rep.clearance[0, 0], d, atol=1e-6)
+    assert not rep.in_collision.any()
