@@ -10,7 +10,8 @@ wavy surface ``z = 5 sin(2 pi x / 100) cos(2 pi y / 100)`` (mm), nominal tool ax
 unit normal (tilt up to ~17 deg; every pass at y = k * 50 mm runs exactly through the
 pole A = 0 at the extrema), nominal A/C chosen by
 ``orient_opt.kinematics.select_branch`` on the xyzac-trt machine (the ``normals``
-baseline: branch/wraps by dynamic programming, 2 deg singular-cone blending), the job-file default weights and
+baseline: branch/wraps by dynamic programming, 2 deg singular-cone blending) on the
+``xyzac-trt-production`` preset (same A/C axis map, faster rotaries), the job-file default weights and
 deviation cone, and per-step rate limits from the machine's rotary velocity at the
 job-file default feed.  Passes of 100 poses, so the problem size grows by adding
 passes (same local structure at every size).
@@ -42,6 +43,12 @@ sys.path.insert(0, str(HERE.parent))
 from orient_opt.kinematics import load_machine  # noqa: E402
 from orient_opt.optimize import SmoothingProblem, SmoothingWeights, rate_limits, rotary_derivative, smooth  # noqa: E402
 from orient_opt.optimize.baselines import moving_average, unconstrained_banded  # noqa: E402
+
+
+#: A/C table-table with production rotary speeds (180 / 360 deg/s): at the job's default
+#: feed the LinuxCNC-sim speeds (30 deg/s) make the near-pole C turns of this surface
+#: infeasible for the rate limits.
+MACHINE = "xyzac-trt-production"
 
 
 def machine_info() -> dict:
@@ -98,7 +105,7 @@ def make_job(n: int, per_pass: int = 100):
     from orient_opt.kinematics import select_branch
 
     tip = P + 3.0 * K                                    # ball end, radius 3 mm
-    sel = select_branch(load_machine("xyzac-trt"), tip, K, singular_cone_deg=2.0)
+    sel = select_branch(load_machine(MACHINE), tip, K, singular_cone_deg=2.0)
     return np.asarray(sel.joints)[:, 3:5].copy(), K, s
 
 
@@ -106,7 +113,7 @@ def max_jerk(r, s):
     return np.max(np.abs(rotary_derivative(r, s, 3)), axis=0)       # (2,) rad/mm^3
 
 
-def run_size(n, machine, weights, cone, feed, with_casadi, casadi_cap):
+def run_size(n, machine, weights, cone, feed, with_casadi, casadi_cap, full_max):
     r0, K, s = make_job(n)
     rate = rate_limits(machine.velocity[3:5], s, feed)
     pb = SmoothingProblem(r0, K, s, machine, weights=weights, max_deviation_deg=cone, rate_max=rate)
@@ -140,15 +147,24 @@ def run_size(n, machine, weights, cone, feed, with_casadi, casadi_cap):
                 out[name][k] = info[k]
         return res
 
-    t = time.perf_counter()
-    r_osqp = smooth(pb, backend="osqp")
-    record("osqp", r_osqp, time.perf_counter() - t)
-    t = time.perf_counter()
-    r_pure = smooth(pb, backend="osqp", options={"fallback_ipm": False, "time_limit": 60.0})
-    record("osqp_only", r_pure, time.perf_counter() - t)
-    t = time.perf_counter()
-    r_ipm = smooth(pb, backend="banded-ipm")
-    record("banded-ipm", r_ipm, time.perf_counter() - t)
+    full = n <= full_max
+    if full:
+        t = time.perf_counter()
+        r_osqp = smooth(pb, backend="osqp")
+        record("osqp", r_osqp, time.perf_counter() - t)
+        t = time.perf_counter()
+        r_pure = smooth(pb, backend="osqp", options={"fallback_ipm": False, "max_sqp": 4,
+                                                     "shrink_rounds": 0, "time_limit": 60.0})
+        record("osqp_only(4 SQP)", r_pure, time.perf_counter() - t)
+        t = time.perf_counter()
+        r_ipm = smooth(pb, backend="banded-ipm")
+        record("banded-ipm", r_ipm, time.perf_counter() - t)
+    # the same fixed amount of work at every size (4 SQP iterations): linear scaling
+    for b in ("osqp", "banded-ipm"):
+        t = time.perf_counter()
+        rc = smooth(pb, backend=b, options={"max_sqp": 4, "shrink_rounds": 0,
+                                            **({"time_limit": 20.0} if b == "osqp" else {})})
+        record(f"{b}(4 SQP)", rc, time.perf_counter() - t)
     if with_casadi:
         t = time.perf_counter()
         r_cas = smooth(pb, backend="casadi", initial=r_ipm.joints,
@@ -156,6 +172,12 @@ def run_size(n, machine, weights, cone, feed, with_casadi, casadi_cap):
         record("casadi", r_cas, time.perf_counter() - t)
         out["casadi"]["warm_start"] = "banded-ipm solution"
         out["casadi"]["joint_diff_to_ipm_deg"] = float(np.degrees(np.max(np.abs(r_cas.joints - r_ipm.joints))))
+        out["casadi"]["objective_rel_diff_to_ipm"] = float(r_cas.objective["total"] / r_ipm.objective["total"] - 1)
+        if n <= 1000:
+            t = time.perf_counter()
+            r_cas0 = smooth(pb, backend="casadi", options={"warm_start": "nominal",
+                                                             "max_wall_time": casadi_cap})
+            record("casadi(nominal start)", r_cas0, time.perf_counter() - t)
     out["normals"] = {"a_jerk_max_deg_mm3": float(np.degrees(j_nom[0])),
                       "c_jerk_max_deg_mm3": float(np.degrees(j_nom[1]))}
     out["moving-average"] = {"a_jerk_reduction": float(1 - j_ma[0] / j_nom[0]),
@@ -167,43 +189,48 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="reduced sizes")
     ap.add_argument("--casadi-cap", type=float, default=120.0, help="IPOPT wall-time cap (s)")
+    ap.add_argument("--full-max", type=int, default=10000,
+                    help="largest size solved to convergence (larger: the fixed 4-SQP runs only)")
     args = ap.parse_args(argv)
     sizes = [1000, 10000] if args.quick else [1000, 10000, 100000]
     cas_sizes = {1000} if args.quick else {1000, 10000}
-    machine = load_machine("xyzac-trt")
+    machine = load_machine(MACHINE)
     weights, cone, feed = job_defaults()
     results = {"machine": machine_info(), "job": {"weights": weights.__dict__, "cone_deg": cone,
                                                    "feed_mm_min": feed, "machine": machine.name},
                "sizes": []}
     for n in sizes:
         print(f"... {n} poses", flush=True)
-        results["sizes"].append(run_size(n, machine, weights, cone, feed, n in cas_sizes, args.casadi_cap))
+        results["sizes"].append(run_size(n, machine, weights, cone, feed, n in cas_sizes, args.casadi_cap,
+                                         args.full_max))
 
     rows = results["sizes"]
     print()
     print(f"cone {cone} deg, weights {weights}, feed {feed} mm/min, machine {machine.name}")
-    print(f"{'poses':>7} {'backend':>11} {'status':>10} {'build s':>8} {'solve s':>8} {'xbanded':>8} "
+    print(f"{'poses':>7} {'backend':>21} {'status':>10} {'build s':>8} {'solve s':>8} {'xbanded':>8} "
           f"{'A jerk -%':>9} {'C jerk -%':>9} {'max dev':>8}")
     for r in rows:
-        for b in ("osqp", "osqp_only", "banded-ipm", "casadi"):
+        for b in ("osqp", "osqp_only(4 SQP)", "banded-ipm", "osqp(4 SQP)", "banded-ipm(4 SQP)",
+                  "casadi", "casadi(nominal start)"):
             if b not in r:
                 continue
             d = r[b]
-            print(f"{r['poses']:>7} {b:>11} {d['status']:>10} {d['build_s']:8.3f} {d['solve_s']:8.3f} "
+            print(f"{r['poses']:>7} {b:>21} {d['status']:>10} {d['build_s']:8.3f} {d['solve_s']:8.3f} "
                   f"{d['ratio_to_banded']:8.0f} {100 * d['a_jerk_reduction']:9.1f} "
                   f"{100 * d['c_jerk_reduction']:9.1f} {d['max_dev_deg']:8.3f}")
         m = r["moving-average"]
-        print(f"{r['poses']:>7} {'mov-avg(9)':>11} {'':>10} {'':>8} {'':>8} {'':>8} "
+        print(f"{r['poses']:>7} {'mov-avg(9)':>21} {'':>10} {'':>8} {'':>8} {'':>8} "
               f"{100 * m['a_jerk_reduction']:9.1f} {100 * m['c_jerk_reduction']:9.1f}")
-        print(f"{r['poses']:>7} {'banded':>11} {'(uncons.)':>10} {'':>8} {r['banded_unconstrained_solve_s']:8.4f}")
+        print(f"{r['poses']:>7} {'banded':>21} {'(uncons.)':>10} {'':>8} {r['banded_unconstrained_solve_s']:8.4f}")
     by_n = {r["poses"]: r for r in rows}
     summary = {}
     if 10000 in by_n and 100000 in by_n:
-        for b in ("osqp", "banded-ipm"):
+        for b in ("osqp(4 SQP)", "banded-ipm(4 SQP)"):
             summary[f"{b}_ratio_1e5_1e4"] = by_n[100000][b]["solve_s"] / by_n[10000][b]["solve_s"]
     if 10000 in by_n:
-        summary["osqp_1e4_solve_s"] = by_n[10000]["osqp"]["solve_s"]
-        summary["banded-ipm_1e4_solve_s"] = by_n[10000]["banded-ipm"]["solve_s"]
+        for b in ("osqp", "banded-ipm", "osqp(4 SQP)", "banded-ipm(4 SQP)", "casadi"):
+            if b in by_n[10000]:
+                summary[f"{b}_1e4_solve_s"] = by_n[10000][b]["solve_s"]
     results["summary"] = summary
     print("\nsummary:", json.dumps(summary, indent=1))
     out = HERE / "results" / "bench_optimize.json"

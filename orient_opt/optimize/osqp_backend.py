@@ -4,20 +4,27 @@ Unknowns ``x = Delta = r - r0`` interleaved per pose, ``[A_0, C_0, A_1, C_1, ...
 the Hessian is banded (half-bandwidth ``2 k_max``).  At each SQP iterate ``r_k``:
 
 * deviation: the exact residual ``e_i(r) = a(r_i) - a0_i`` is linearised,
-  ``e_i ~ e_i(r_k) + J_i (r_i - r_k,i)`` with ``J = machine.axis_jacobian(r_k)``, giving
-  the Gauss-Newton block ``w omega_i J_i^T J_i`` (C is free near the pole because
-  ``|J_i[:, 1]| = sin A_i`` there);
+  ``e_i ~ e_i(r_k) + J_i (r_i - r_k,i)`` with ``J = machine.axis_jacobian(r_k)``: the
+  Gauss-Newton block ``w omega_i J_i^T J_i`` (C is free near the pole because
+  ``|J_i[:, 1]| = sin A_i`` there) plus, by default (``newton``), the residual
+  curvature ``sum_k e_k d2a_k/dr2`` from central differences of the Jacobian, the
+  2x2 block projected onto PSD -- near the pole that term dominates in C;
 * smoothness: exact quadratic ``sum_c r_c^T Q r_c`` (constant values);
 * box limits and per-step rate limits: exact linear rows;
 * deviation cone ``angle(a(r_i), a0_i) <= theta``, i.e. ``|T_i a(r_i)| <= sin theta``
   with ``T_i`` the tangent basis at ``a0_i`` (exact for unit ``a`` in the front
-  hemisphere): the linearised tangent deviation must lie in the regular m-gon
-  inscribed in the circle of radius ``sin theta``.  The polygon is rotated at each
-  iterate so that one vertex points along the current deviation direction: at a
-  fixed point of the SQP whose cone is active, the exact circle's outward normal
-  lies in the vertex's normal cone, so the QP's fixed point is the KKT point of the
-  exact-cone problem (no polygon error), while every intermediate QP stays an
-  inner approximation;
+  hemisphere).  The linearised tangent deviation ``D = T_i (a_k + J_i dr)`` must lie
+  in a fixed regular m-gon circumscribed about the circle of radius ``sin theta``
+  (it bounds every step) and below the *tangent cut* at the current deviation
+  direction, ``u_k . D <= sin theta``, which is the exact SQP linearisation of
+  ``|D| <= sin theta``.  The cut's multiplier times the circle's curvature enters the
+  next Hessian (the SQP Lagrangian term), which stops the iterates from sliding
+  along the cut.  At a fixed point the cone is met exactly (no polygon error), so
+  the QP and the exact NLP (casadi backend) have the same optimum.  (The polygonal
+  *inner* approximation suggested in DESIGN.md §6 is available as
+  ``cone_model="inner"``: always conservative, but its optimum differs from the
+  exact one by the polygon's radial error, which with an active cone moved the
+  joints by tenths of a degree in tests.)
 * half-spaces ``n . a(r_p) >= offset``: linearised rows.
 
 The sparsity patterns of P and A are fixed once; every iteration only updates
@@ -25,8 +32,19 @@ The sparsity patterns of P and A are fixed once; every iteration only updates
 dual solution.  After convergence the joints are verified with exact geometry; a
 pose whose exact cone (or half-space) is still violated (linearisation error) gets
 its bound tightened by the violation and the SQP continues.  Constraints carry a
-small ``margin`` (default 2e-6) so that OSQP's primal tolerance cannot produce a
-violation above the 1e-6 verification tolerance.
+small ``margin`` (2e-6 with OSQP, 1e-8 with the interior-point engine) so that the
+QP solver's primal tolerance cannot produce a violation above the 1e-6
+verification tolerance.  The SQP stops when the step is below ``step_tol`` or the
+objective changes by less than ``objective_tol`` (relative), and the exact
+verification passes.
+
+QP engine: OSQP (``qp_solver="osqp"``, the contract's solver).  OSQP's ADMM needs
+1e4-1e5 iterations once the jerk terms make the QP stiff (``w_k (2 l / h)^(2k)``
+above ~1e6); when it reaches ``max_iter`` the remaining QPs are solved by the banded
+interior-point method of :mod:`orient_opt.optimize.ipm` (``fallback_ipm``, reported in
+``reason`` and ``solver_info``).  The ``banded-ipm`` backend uses that engine from
+the start.  Infeasibility: OSQP's primal infeasibility certificate names the
+constraint rows, hence the poses, that cannot be satisfied together.
 
 Objective scaling: the problem's objective (means of squares, ~ theta^2) is
 multiplied by ``N / sin^2 theta`` inside the QP so that OSQP's absolute tolerances are
