@@ -61,7 +61,8 @@ def nominal_axes(normals: np.ndarray, feed_dirs: np.ndarray, lead_deg: float = 0
         Unit feed directions (tangent to the pass).
     lead_deg, tilt_deg : float
         Lead: rotation toward the feed direction, about the cross-feed axis
-        ``b = n × f`` (positive leans the spindle forward, so the tool tip trails).
+        ``b = n × f`` (positive: the axis leans toward the feed direction, the spindle
+        ahead of the tip).
         Tilt: rotation about the feed direction (positive tilts toward ``+b``).
 
     Returns
@@ -77,7 +78,7 @@ def nominal_axes(normals: np.ndarray, feed_dirs: np.ndarray, lead_deg: float = 0
     b = np.cross(n, f)
     a = n
     if lead_deg:
-        a = _rodrigues(a, b, -np.radians(lead_deg))        # about b: n -> toward f
+        a = _rodrigues(a, b, np.radians(lead_deg))         # about b = n x f: n -> toward f
     if tilt_deg:
         a = _rodrigues(a, f, np.radians(tilt_deg))
     return a / np.linalg.norm(a, axis=1, keepdims=True)
