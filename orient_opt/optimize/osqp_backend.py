@@ -66,8 +66,8 @@ __all__ = ["solve", "DEFAULT_OPTIONS", "QPAssembly", "tangent_basis"]
 
 DEFAULT_OPTIONS = {
     "facets": 8,            # polygon facets of the linearised cone
-    "max_sqp": 25,          # SQP re-linearisations (outer iterations)
-    "objective_tol": 1e-9,   # or when the objective changes by less than this (relative)
+    "max_sqp": 40,          # SQP re-linearisations (outer iterations)
+    "objective_tol": 1e-7,   # or when the objective changes by less than this (relative)
     "step_tol": None,       # rad: SQP converged when max |r_{k+1} - r_k| below this
                             # (None: 1e-6 with OSQP, 1e-8 with the banded IPM)
     "margin": None,         # constraint tightening against the QP's primal tolerance
