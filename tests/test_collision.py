@@ -318,3 +318,28 @@ def test_plane_clearance_equals_height_for_any_pose(plane_checker, d, x, y):
     rep = plane_checker.check(*vertical([[x, y, d]]), distances=True)
     np.testing.assert_allclose(rep.clearance[0, 0], d, atol=1e-6)
     assert not rep.in_collision.any()
+
+
+def test_blocked_check_equals_single_batch():
+    part = trimesh.creation.icosphere(subdivisions=2, radius=30.0)
+    rng = np.random.default_rng(2)
+    tips = rng.uniform(-40, 40, (60, 3))
+    axes = rng.normal(size=(60, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    one = CollisionChecker(part, flat_tool(), block=1000).check(tips, axes, distances="min")
+    many = CollisionChecker(part, flat_tool(), block=7).check(tips, axes, distances="min")
+    np.testing.assert_array_equal(one.in_collision, many.in_collision)
+    np.testing.assert_allclose(one.clearance, many.clearance, equal_nan=True)
+    assert one.fcl_calls == many.fcl_calls
+
+
+def test_first_hit_mode_flags_the_same_poses(pocket_checker):
+    rng = np.random.default_rng(5)
+    tips = np.c_[rng.uniform(0, 15, 80), rng.uniform(-20, 20, 80), rng.uniform(-2, 3, 80)]
+    axes = np.c_[rng.normal(0, 0.3, 80), rng.normal(0, 0.3, 80), np.ones(80)]
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    full = pocket_checker.check(tips, axes)
+    fast = pocket_checker.check(tips, axes, first_hit=True)
+    np.testing.assert_array_equal(full.pose_in_collision, fast.pose_in_collision)
+    assert fast.fcl_calls < full.fcl_calls
+    assert (fast.in_collision.sum(axis=1) <= 1).all()

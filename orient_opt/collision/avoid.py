@@ -75,8 +75,9 @@ class Unreachable:
     ----------
     pose : int
     components : tuple of str
-        Components in collision at every candidate orientation (or, if none is
-        common to all, the ones colliding most often).
+        The blocking components: those that are the first colliding component
+        (bottom to top) of at least a quarter of the candidate orientations
+        (at least the most frequent one).
     reason : str
         Human-readable explanation.
     """
@@ -247,8 +248,8 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
     nominal = nominal / np.linalg.norm(nominal, axis=1, keepdims=True)
     pivots = (tips + h * axes) if pivots is None else as_float_array("pivots", pivots, shape=(N, 3))
     if poses is None:
-        poses = checker.check(tips, axes, components=components,
-                              contacts=False).colliding_poses
+        poses = checker.check(tips, axes, components=components, contacts=False,
+                              first_hit=True).colliding_poses
     poses = np.asarray(poses, dtype=np.int64).reshape(-1)
     M = len(poses)
     empty = AdmissibleResult(poses, np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0),
@@ -275,7 +276,7 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
         if not len(rows):
             break
         rep = checker.check(ctips[rows, a:b].reshape(-1, 3), cand[rows, a:b].reshape(-1, 3),
-                            components=components, contacts=False)
+                            components=components, contacts=False, first_hit=True)
         chunk = rep.in_collision.reshape(len(rows), b - a, K)
         col[rows, a:b] = chunk
         evaluated[rows, a:b] = True
@@ -302,17 +303,17 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
         if not ok_any[m]:
             frac = col[m].mean(axis=0)
             comps = checker.components
-            names = tuple(c for c, fr in zip(comps, frac) if fr >= 1.0)
-            if not names:
-                names = tuple(c for c, fr in sorted(zip(comps, frac), key=lambda x: -x[1])
-                              if fr > 0)[:2]
-            detail = ", ".join(f"{c} in {int(round(fr * C))}/{C}"
+            # frac: share of the candidates whose first colliding component (bottom
+            # to top) is c; the blocking components are the ones above 1/4
+            names = tuple(c for c, fr in sorted(zip(comps, frac), key=lambda x: -x[1])
+                          if fr >= 0.25) or (comps[int(np.argmax(frac))],)
+            detail = ", ".join(f"{c} {int(round(fr * C))}/{C}"
                                for c, fr in zip(comps, frac) if fr > 0)
             unreachable.append(Unreachable(
                 pose, names,
                 f"pose {pose}: none of the {C} lead/tilt orientations within {cone_deg:g} deg "
                 f"of the nominal axis (grid step {np.degrees(step):.3g} deg) is collision-free; "
-                f"colliding: {detail}"))
+                f"first colliding component per orientation: {detail}"))
             continue
         pm = mode if modes is None else modes[m]
         a_star = out_axes[m]
@@ -340,7 +341,7 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
                        + np.sin(ang)[None, :, None] * sa[:, None, :]))
             rt = pivots[poses[r]][:, None, :] - h * ring
             rr = checker.check(rt.reshape(-1, 3), ring.reshape(-1, 3), components=components,
-                               contacts=False)
+                               contacts=False, first_hit=True)
             clean = ~rr.pose_in_collision.reshape(len(r), 8).any(axis=1)
             done[todo[clean]] = True
             beta[todo[~clean]] *= 0.5

@@ -239,6 +239,9 @@ class CollisionChecker:
         FCL, containment by ray parity).
     solid : bool, optional
         Force containment tests on / off (default: all meshes watertight).
+    block : int
+        Poses per internal batch of :meth:`check` (bounds the broad-phase memory to
+        about ``block * spheres * 100`` bytes).
 
     Notes
     -----
@@ -248,7 +251,7 @@ class CollisionChecker:
 
     def __init__(self, part_mesh, tool, fixtures=(), *, clearance: float = 1.0,
                  gouge_tol: float = 0.01, n_sides: int = 16, field_nodes: int = 300_000,
-                 solid: bool | None = None):
+                 solid: bool | None = None, block: int = 8192):
         import fcl
         import trimesh
 
@@ -262,6 +265,9 @@ class CollisionChecker:
 
         self.tool_components = tool_components(tool)
         self._n_sides = int(n_sides)
+        self.block = int(block)
+        if self.block < 1:
+            raise CollisionSetupError(f"block must be >= 1; received {block}")
         self.pieces: list[Piece] = component_pieces(self.tool_components, clearance=self.clearance,
                                                     gouge_tol=self.gouge_tol, n_sides=n_sides)
         names: list[str] = []
@@ -367,7 +373,8 @@ class CollisionChecker:
 
     # ------------------------------------------------------------------ check
     def check(self, tips, axes, distances: bool | str = False, *, contacts: bool = True,
-              components=None, penetration: str = "contact") -> CollisionReport:
+              components=None, penetration: str = "contact",
+              first_hit: bool = False) -> CollisionReport:
         """Check poses ``tips (N, 3)``, ``axes (N, 3)`` (unit, tip -> spindle).
 
         Parameters
@@ -391,6 +398,11 @@ class CollisionChecker:
             of the checked body that clears it, by bisection (12 FCL calls per
             colliding pair; exact to ~size/4000 — e.g. the gouge depth of a flat end
             below a plane).
+        first_hit : bool
+            Stop testing a pose at its first colliding piece (pieces bottom to
+            top): ``pose_in_collision`` is exact, but ``in_collision`` then marks
+            only the first colliding component of each pose (containment of the
+            others is not resolved).  Meant for candidate searches.
 
         Returns
         -------
@@ -403,6 +415,21 @@ class CollisionChecker:
                                       f"{penetration!r}")
 
         tips, axes = self._validate_poses(tips, axes)
+        if len(tips) > self.block:
+            # bounded memory: the broad phase holds (block, spheres, 3) arrays
+            parts = [self.check(tips[i:i + self.block], axes[i:i + self.block], distances,
+                                contacts=contacts, components=components,
+                                penetration=penetration, first_hit=first_hit)
+                     for i in range(0, len(tips), self.block)]
+            return CollisionReport(
+                components=self.components,
+                in_collision=np.concatenate([r.in_collision for r in parts]),
+                contained=np.concatenate([r.contained for r in parts]),
+                penetration=np.concatenate([r.penetration for r in parts]),
+                contact_points=np.concatenate([r.contact_points for r in parts]),
+                clearance=np.concatenate([r.clearance for r in parts]),
+                checked=parts[0].checked, fcl_calls=sum(r.fcl_calls for r in parts),
+                pruned=sum(r.pruned for r in parts))
         N, P, K = len(tips), len(self.pieces), len(self.components)
         if components is None:
             checked = np.ones(K, dtype=bool)
@@ -446,24 +473,46 @@ class CollisionChecker:
         nn, pp = np.nonzero(need)
         rot = self._rotating.tolist()
         res = fcl.CollisionResult()  # reused: collide() returns this call's contact count
-        for n, p, c in zip(nn.tolist(), pp.tolist(), centres[nn, pp]):
-            obj = objs[p]
-            if rot[p]:
-                obj.setQuatRotation(qlist[n])
-            obj.setTranslation(c)
-            if collide(obj, part, req, res):
-                hit[n, p] = True
-                res.contacts.clear()
-        fcl_calls += len(nn)
+        if first_hit:
+            # a pose is rejected at its first colliding piece (pose-major order);
+            # poses already rejected by the grid (a piece inside the part) skip FCL
+            done = inside.any(axis=1).tolist()
+            calls = 0
+            for n, p, c in zip(nn.tolist(), pp.tolist(), centres[nn, pp]):
+                if done[n]:
+                    continue
+                obj = objs[p]
+                if rot[p]:
+                    obj.setQuatRotation(qlist[n])
+                obj.setTranslation(c)
+                calls += 1
+                if collide(obj, part, req, res):
+                    hit[n, p] = True
+                    done[n] = True
+                    res.contacts.clear()
+            fcl_calls += calls
+        else:
+            for n, p, c in zip(nn.tolist(), pp.tolist(), centres[nn, pp]):
+                obj = objs[p]
+                if rot[p]:
+                    obj.setQuatRotation(qlist[n])
+                obj.setTranslation(c)
+                if collide(obj, part, req, res):
+                    hit[n, p] = True
+                    res.contacts.clear()
+            fcl_calls += len(nn)
 
         # --- aggregate per component, containment
         pen = np.zeros((N, K))
         cpts = np.full((N, K, 3), np.nan)
         touch = np.zeros((N, K), dtype=bool)     # touches the surface, or unchecked (barrier)
         side = np.zeros((N, K), dtype=np.int8)   # +1 outside, -1 inside, 0 unknown
+        rejected = hit.any(axis=1) if first_hit else np.zeros(N, dtype=bool)
         for k in range(K):
             cols = np.flatnonzero(self._piece_comp == k)
-            touch[:, k] = hit[:, cols].any(axis=1) | (not checked[k])
+            # first_hit: the other components of a rejected pose were not tested;
+            # treat them as barriers (no containment probe)
+            touch[:, k] = hit[:, cols].any(axis=1) | (not checked[k]) | rejected
             side[:, k] = np.where(inside[:, cols].any(axis=1), -1,
                                   np.where(side_known_out[:, cols].any(axis=1), 1, 0))
         side[touch] = 0
