@@ -21,7 +21,62 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import cho_solve_banded, cholesky_banded, LinAlgError
 
-__all__ = ["BandedQP", "IPMResult"]
+__all__ = ["BandedQP", "IPMResult", "single_thread_blas"]
+
+
+_BLAS = None
+
+
+def _blas_controls():
+    """``[(get, set)]`` thread controls of the OpenBLAS builds loaded by numpy/scipy.
+
+    Why by hand: the banded factorisations here are small LAPACK calls; with a
+    multi-threaded OpenBLAS on a busy machine they were 5x slower than single-threaded
+    (thread oversubscription), and threadpoolctl is not a dependency.
+    """
+    global _BLAS
+    if _BLAS is not None:
+        return _BLAS
+    import ctypes
+
+    out = []
+    try:
+        with open("/proc/self/maps") as fh:
+            libs = {line.split()[-1] for line in fh if "openblas" in line.lower() and ".so" in line}
+    except OSError:
+        libs = set()
+    for path in libs:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for get_name, set_name in (("scipy_openblas_get_num_threads", "scipy_openblas_set_num_threads"),
+                                   ("scipy_openblas_get_num_threads64_", "scipy_openblas_set_num_threads64_"),
+                                   ("openblas_get_num_threads", "openblas_set_num_threads")):
+            if hasattr(lib, get_name) and hasattr(lib, set_name):
+                out.append((getattr(lib, get_name), getattr(lib, set_name)))
+                break
+    _BLAS = out
+    return out
+
+
+class single_thread_blas:
+    """Context manager: OpenBLAS limited to one thread inside, restored after."""
+
+    def __enter__(self):
+        self.saved = []
+        for get, set_ in _blas_controls():
+            try:
+                self.saved.append((set_, int(get())))
+                set_(1)
+            except Exception:  # pragma: no cover - exotic builds
+                pass
+        return self
+
+    def __exit__(self, *exc):
+        for set_, n in self.saved:
+            set_(n)
+        return False
 
 
 class IPMResult:
@@ -71,9 +126,13 @@ class BandedQP:
             raise ValueError("a row of A spans more than the bandwidth")
 
     # ------------------------------------------------------------------------
-    def solve(self, Px, q, Ax, l, u, x0=None, *, tol_p=1e-9, tol_d=1e-7, tol_mu=1e-11,
-              max_iter=80) -> IPMResult:
+    def solve(self, Px, q, Ax, l, u, x0=None, **kw) -> IPMResult:
         """Solve the QP with values ``Px`` (raw P order), ``Ax`` (raw A order)."""
+        with single_thread_blas():
+            return self._solve(Px, q, Ax, l, u, x0, **kw)
+
+    def _solve(self, Px, q, Ax, l, u, x0=None, *, tol_p=1e-9, tol_d=1e-7, tol_mu=1e-11,
+               max_iter=80) -> IPMResult:
         nv, ub = self.nv, self.u
         g1 = Ax[self.e1]
         g2 = np.where(self.two, Ax[np.maximum(self.e2, 0)], 0.0)

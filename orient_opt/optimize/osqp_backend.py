@@ -65,7 +65,7 @@ from .verify import DEFAULT_TOL, verify
 __all__ = ["solve", "DEFAULT_OPTIONS", "QPAssembly", "tangent_basis"]
 
 DEFAULT_OPTIONS = {
-    "facets": 8,            # polygon facets of the linearised cone
+    "facets": 4,            # facets of the fixed circumscribed polygon (step bound)
     "max_sqp": 40,          # SQP re-linearisations (outer iterations)
     "objective_tol": 1e-7,   # or when the objective changes by less than this (relative)
     "step_tol": None,       # rad: SQP converged when max |r_{k+1} - r_k| below this
@@ -140,7 +140,7 @@ class QPAssembly:
     Built once (vectorised); :meth:`values` evaluates P, q, A, l, u at an iterate.
     """
 
-    def __init__(self, problem: SmoothingProblem, facets: int = 8, margin: float = 2e-6,
+    def __init__(self, problem: SmoothingProblem, facets: int = 4, margin: float = 2e-6,
                  objective_scale: float = 1e-3, cone_model: str = "tangent"):
         self.problem = pb = problem
         n = self.n = pb.n
@@ -495,6 +495,16 @@ def _status_name(val) -> str:
 
 def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
           options: dict | None = None, backend_name: str = "osqp") -> SmoothingResult:
+    """Smooth ``problem`` with the sequential QP (see :func:`_solve`); numpy/scipy BLAS
+    run single-threaded inside (small banded calls; see :func:`ipm.single_thread_blas`)."""
+    from .ipm import single_thread_blas
+
+    with single_thread_blas():
+        return _solve(problem, initial=initial, options=options, backend_name=backend_name)
+
+
+def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
+           options: dict | None = None, backend_name: str = "osqp") -> SmoothingResult:
     """Smooth ``problem`` with the OSQP sequential QP.
 
     Parameters
