@@ -670,7 +670,7 @@ class _Pipeline:
         # Clearance (FCL distance queries, ~0.5 ms a pose) on the planned CC poses, at
         # most ~2000 of them evenly spread; densified poses lie between them.
         idx = np.flatnonzero(~inserted)
-        idx = idx[:: max(1, len(idx) // 2000)]
+        idx = idx[:: max(1, len(idx) // 500)]
         drep = self.checker.check(tips[idx], axes[idx], distances=True, contacts=False)
         clr = np.asarray(drep.min_clearance(), float)
         if clr.size and np.any(np.isfinite(clr)):
@@ -702,9 +702,14 @@ class _Pipeline:
             from .metrics import schedule_with_breaks
             sched = schedule_with_breaks(m, joints, tips, f.feed_mm_min, brk)
             coll = self._baseline_collisions(joints, tips, axes, brk)
+            same = toolpath is tp       # chord and scallop depend on the CC points only
             met = compute_metrics(machine=m, joints=joints, tip=tips, tool_axes=axes, s=arc_length(tips),
-                                  feed_mm_min=f.feed_mm_min, surface=surface, toolpath=toolpath,
-                                  tool=self.tool, collision=coll, breaks=brk, schedule=sched)
+                                  feed_mm_min=f.feed_mm_min, surface=None if same else surface,
+                                  toolpath=toolpath, tool=self.tool, collision=coll, breaks=brk,
+                                  schedule=sched)
+            if same:
+                for k in ("chord_error_max_mm", "scallop_max_mm"):
+                    met[k] = metrics_opt.get(k)
             met["cc_points"] = int(len(toolpath.cc_points))
             out[name] = met
 

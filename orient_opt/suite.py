@@ -79,6 +79,9 @@ def run_case(case: dict, *, quick: bool = False, overrides: dict | None = None) 
     wall = time.perf_counter() - t
     return {"case": Path(case["job"]).stem, "stresses": case.get("stresses", ""), "status": p.status,
             "reasons": p.reasons, "wall_s": wall, "timings_s": p.timings,
+            "tolerances": {"chord_tol": job.spec.toolpath.chord_tol,
+                           "scallop_height": job.spec.toolpath.scallop_height,
+                           "nonlinear_tol": job.spec.feed.nonlinear_tol},
             "methods": {"optimized": p.metrics, **p.baselines}, "plan": p}
 
 

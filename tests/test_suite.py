@@ -1,0 +1,46 @@
+"""The problem suite at reduced size: every case the test run covers plans, and the
+optimizer beats the seed paper's `normals` baseline on it."""
+
+from pathlib import Path
+
+import pytest
+
+from orient_opt.suite import load_suite, markdown_table, run_case
+
+CASES = [c for c in load_suite() if not c.get("full_only") and c.get("in_tests", True)]
+
+
+@pytest.fixture(scope="module", params=CASES, ids=lambda c: Path(c["job"]).stem)
+def record(request):
+    return run_case(request.param, quick=True)
+
+
+def test_case_plans_clean(record):
+    assert record["status"] == "ok", record["reasons"]
+    m = record["methods"]["optimized"]
+    assert m["collisions"] == 0 and m["collision_moves"] == 0 and m["limit_violations"] == 0
+
+
+def test_case_errors_within_the_job_tolerances(record):
+    tol = record["tolerances"]
+    m = record["methods"]["optimized"]
+    assert m["nonlinear_error_max_mm"] <= tol["nonlinear_tol"] + 1e-9
+    assert m["chord_error_max_mm"] <= tol["chord_tol"] + 1e-9
+    assert m["scallop_max_mm"] <= tol["scallop_height"] + 1e-9
+
+
+def test_case_rotary_jerk_at_least_80_percent_below_normals(record):
+    m, b = record["methods"]["optimized"], record["methods"]["normals"]
+    letters = [a.lower() for a in record["plan"].machine.axis_names[3:5]]
+    for r in letters:
+        assert m[f"{r}_jerk_max"] <= 0.2 * b[f"{r}_jerk_max"], r
+
+
+def test_case_cycle_time_below_normals(record):
+    m, b = record["methods"]["optimized"], record["methods"]["normals"]
+    assert m["cycle_time_s"] < b["cycle_time_s"]
+
+
+def test_markdown_table_has_a_row_per_method(record):
+    table = markdown_table([record])
+    assert table.count("\n") + 1 == 2 + len(record["methods"])
