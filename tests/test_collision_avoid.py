@@ -172,3 +172,18 @@ def test_avoid_with_the_real_optimizer_keeps_the_clearing_tilt():
     assert np.all(res.axes[before.colliding_poses, 1] < a0[before.colliding_poses, 1])
     dev = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", res.axes, a0), -1, 1)))
     assert dev.max() <= 12.0 + 1e-6 and np.abs(np.diff(dev)).max() < 1.5
+
+
+def test_avoid_clears_reachable_poses_and_reports_the_unreachable_one(slot_checker):
+    # pose 0 in the slot (no tilt clears the holder), pose 1 beside the right wall
+    # (outer face x = 30; holder edge at 40 - 11 = 29): a small tilt away clears it
+    tips = np.array([[0.0, 0.0, 0.0], [40.0, 0.0, 0.0]])
+    before = slot_checker.check(tips, up(2))
+    assert before.pose_in_collision.tolist() == [True, True]
+    res = avoid(project_plan(up(2)), slot_checker, up(2), tips=tips, cone_deg=10.0, steps=4)
+    assert res.status == "infeasible"
+    assert [u.pose for u in res.unreachable] == [0]
+    assert [hs.pose for hs in res.halfspaces] == [1]
+    final = slot_checker.check(res.tips, res.axes)
+    assert final.pose_in_collision.tolist() == [True, False]
+    assert res.axes[1, 0] > 0                               # leans away from the wall

@@ -17,9 +17,11 @@ the optimizer (:class:`orient_opt.optimize.AxisHalfSpace`: ``normal . axis >= of
 
 :func:`avoid` iterates: call ``plan_fn(halfspaces) -> axes`` (any optimizer), check,
 add an escape constraint for each newly colliding pose and tighten a pose that
-collides again to a cap (then to a smaller cap), until the plan is clean, a pose
-is proven unreachable (no grid orientation in the cone clears it; the report names
-the pose, the components that block it and how often), or ``max_iter`` is reached.
+collides again to a cap (then to a smaller cap), until every pose is clean or
+proven unreachable (no grid orientation in the cone clears it; the result names the
+pose, the components that block it and how often), or ``max_iter`` is reached.
+Unreachable poses do not stop the loop: the other poses are still constrained, so
+the final plan is clean everywhere except at the reported poses.
 
 Lead and tilt: with feed direction ``f`` (projected normal to ``a0``) and side
 ``s = a0 x f``, the grid axis for lead ``l`` and tilt ``t`` is
@@ -394,10 +396,19 @@ def avoid(plan_fn, checker, nominal_axes, *, tips=None, pivots=None, pivot_z=Non
 
     constraints: dict[int, object] = {}
     level: dict[int, int] = {}
+    lost: dict[int, Unreachable] = {}   # proven unreachable: not searched again
     history = []
     rep = None
     cur_tips = cur_axes = None
     it = 0
+
+    def finish(hs, iters):
+        if lost:
+            us = [lost[k] for k in sorted(lost)]
+            return AvoidResult("infeasible", [u.reason for u in us], cur_axes, cur_tips, hs,
+                               iters, us, history, rep)
+        return AvoidResult("ok", [], cur_axes, cur_tips, hs, iters, [], history, rep)
+
     for it in range(max_iter + 1):
         hs = [constraints[k] for k in sorted(constraints)]
         out = plan_fn(hs)
@@ -409,20 +420,21 @@ def avoid(plan_fn, checker, nominal_axes, *, tips=None, pivots=None, pivot_z=Non
         cur_axes = as_float_array("plan_fn axes", cur_axes, shape=(N, 3))
         cur_axes = cur_axes / np.linalg.norm(cur_axes, axis=1, keepdims=True)
         rep = checker.check(cur_tips, cur_axes, components=components, contacts=False)
-        bad = rep.colliding_poses
-        history.append({"iteration": it, "colliding_poses": bad.tolist(), "counts": rep.counts()})
+        bad = np.array([p for p in rep.colliding_poses if int(p) not in lost], dtype=np.int64)
+        history.append({"iteration": it, "colliding_poses": rep.colliding_poses.tolist(),
+                        "counts": rep.counts()})
         if not len(bad):
-            return AvoidResult("ok", [], cur_axes, cur_tips, hs, it + 1, [], history, rep)
+            return finish(hs, it + 1)
         if it == max_iter:
             break
         modes = ["cap" if level.get(int(p), 0) >= 1 else "escape" for p in bad]
         adm = find_admissible(checker, cur_tips, cur_axes, poses=bad, nominal=nominal_axes,
                               pivots=pivots, pivot_z=h, feed_dirs=feed_dirs, cone_deg=cone_deg,
                               steps=steps, components=components, modes=modes)
-        if adm.unreachable:
-            reasons = [u.reason for u in adm.unreachable]
-            return AvoidResult("infeasible", reasons, cur_axes, cur_tips, hs, it + 1,
-                               adm.unreachable, history, rep)
+        for u in adm.unreachable:
+            lost[int(u.pose)] = u
+        if not adm.halfspaces:  # nothing left to tighten
+            return finish(hs, it + 1)
         for hsp in adm.halfspaces:
             p = int(hsp.pose)
             lv = level.get(p, 0)
@@ -432,7 +444,9 @@ def avoid(plan_fn, checker, nominal_axes, *, tips=None, pivots=None, pivot_z=Non
                 hsp = type(hsp)(pose=p, normal=hsp.normal, offset=float(np.cos(beta)))
             constraints[p] = hsp
             level[p] = lv + 1
-    reasons = [f"still {len(rep.colliding_poses)} colliding poses after {max_iter} tightening "
-               f"rounds: {rep.colliding_poses[:10].tolist()}"]
+    still = [int(p) for p in rep.colliding_poses if int(p) not in lost]
+    reasons = [f"still {len(still)} colliding poses after {max_iter} tightening rounds: "
+               f"{still[:10]}"] + [lost[k].reason for k in sorted(lost)]
     return AvoidResult("infeasible", reasons, cur_axes, cur_tips,
-                       [constraints[k] for k in sorted(constraints)], it + 1, [], history, rep)
+                       [constraints[k] for k in sorted(constraints)], it + 1,
+                       [lost[k] for k in sorted(lost)], history, rep)
