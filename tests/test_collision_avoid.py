@@ -187,3 +187,13 @@ def test_avoid_clears_reachable_poses_and_reports_the_unreachable_one(slot_check
     final = slot_checker.check(res.tips, res.axes)
     assert final.pose_in_collision.tolist() == [True, False]
     assert res.axes[1, 0] > 0                               # leans away from the wall
+
+
+def test_ball_inside_material_is_unreachable_without_grid_search(wall_checker):
+    tips = np.array([[25.0, 0.0, 5.0], [9.5, 0.0, 0.0]])   # ball centre inside the wall; beside it
+    blocked = wall_checker.ball_blocked(tips + [0, 0, R])
+    assert blocked.tolist() == [True, False]
+    adm = find_admissible(wall_checker, tips, up(2), cone_deg=10.0, steps=8)
+    (u,) = adm.unreachable
+    assert u.pose == 0 and u.components == ("cutter",) and "ball" in u.reason
+    assert np.isfinite(adm.axes[1]).all()

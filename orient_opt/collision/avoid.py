@@ -260,6 +260,11 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
         return empty
     lt = lead_tilt_grid(cone_deg, steps)
     C = len(lt)
+    # exact shortcut: a ball end turning about its centre cannot clear a ball that
+    # already touches (or lies inside) the part
+    ball_blocked = np.zeros(M, dtype=bool)
+    if h > 0 and abs(h - checker.ball_radius) < 1e-12 and hasattr(checker, "ball_blocked"):
+        ball_blocked = checker.ball_blocked(pivots[poses])
     a0 = nominal[poses]
     fd = None if feed_dirs is None else as_float_array("feed_dirs", feed_dirs, shape=(N, 3))[poses]
     f, s = _frames(a0, fd)
@@ -272,9 +277,11 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
     col = np.zeros((M, C, K), dtype=bool)
     evaluated = np.zeros((M, C), dtype=bool)
     found = np.zeros(M, dtype=bool)
+    col[ball_blocked, :, checker.components.index("cutter") if ball_blocked.any() else 0] = True
+    evaluated[ball_blocked] = True
     edges = np.unique(np.r_[0, np.ceil(C * np.linspace(0.0, 1.0, 9)[1:] ** 2).astype(int), C])
     for a, b in zip(edges[:-1], edges[1:]):
-        rows = np.flatnonzero(~found)
+        rows = np.flatnonzero(~found & ~ball_blocked)
         if not len(rows):
             break
         rep = checker.check(ctips[rows, a:b].reshape(-1, 3), cand[rows, a:b].reshape(-1, 3),
@@ -302,6 +309,14 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
     cap_rows = []
     for m in range(M):
         pose = int(poses[m])
+        if not ok_any[m] and ball_blocked[m]:
+            unreachable.append(Unreachable(
+                pose, ("cutter",),
+                f"pose {pose}: the ball (radius {checker.ball_radius - checker.gouge_tol:g} mm "
+                f"after the gouge tolerance, centre fixed by the contact point) touches the "
+                f"part or lies inside it, so no orientation can clear it (gouge or contact "
+                f"point inside the material)"))
+            continue
         if not ok_any[m]:
             frac = col[m].mean(axis=0)
             comps = checker.components

@@ -690,6 +690,43 @@ class CollisionChecker:
                 hi = mid
         return 0.5 * (lo + hi)
 
+    def ball_blocked(self, centres) -> np.ndarray:
+        """Where the shrunk ball of a ball-end cutter, centred at ``centres (M, 3)``,
+        touches the part or lies inside it; ``(M,)`` bool (all False without a ball).
+
+        The ball is invariant under reorientation about its centre, so a blocked
+        ball means no tool orientation can clear the pose (used by the avoidance
+        search as an exact shortcut).
+        """
+        import fcl
+
+        centres = as_float_array("centres", centres, shape=(None, 3))
+        idx = [i for i, p in enumerate(self.pieces) if p.component == "cutter" and p.kind == "sphere"]
+        out = np.zeros(len(centres), dtype=bool)
+        if not idx or not len(centres):
+            return out
+        p = self.pieces[idx[0]]
+        obj = self._objs[idx[0]]
+        if self.field is not None:
+            clear = self.field.lower_bound(centres) > p.radius
+        else:
+            clear = np.zeros(len(centres), dtype=bool)
+        res = fcl.CollisionResult()
+        for i in np.flatnonzero(~clear).tolist():
+            obj.setTranslation(centres[i])
+            if fcl.collide(obj, self._part, self._req, res):
+                out[i] = True
+                res.contacts.clear()
+        if self.solid:
+            free = np.flatnonzero(~out)
+            sd = (self.field.side(centres[free]) if self.field is not None
+                  else np.zeros(len(free), dtype=np.int8))
+            unk = sd == 0
+            if unk.any():
+                sd[unk] = np.where(self._contains(centres[free][unk]), -1, 1)
+            out[free[sd == -1]] = True
+        return out
+
     # ------------------------------------------------------------------ motion
     def check_motion(self, machine, joints, samples: int = 8, *, components=None) -> MotionReport:
         """Check the linear joint interpolation between consecutive poses.
