@@ -214,10 +214,12 @@ def _chromium():
                     "--no-sandbox --disable-gpu --dump-dom report.html")
 def test_report_opens_in_headless_chromium(written):
     out = subprocess.run([_chromium(), "--headless", "--no-sandbox", "--disable-gpu",
-                          "--dump-dom", str(written.html)], capture_output=True, text=True,
+                          "--enable-logging=stderr", "--v=0", "--dump-dom", str(written.html)],
+                         capture_output=True, text=True,
                          timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert re.search(r"id=\"js-status\">ok<", out.stdout), out.stdout[:500]
+    assert "Uncaught" not in out.stderr, out.stderr[-2000:]
 
 
 _NODE_STUB = r"""

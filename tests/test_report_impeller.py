@@ -130,5 +130,7 @@ def test_impeller_report_counts_equal_checker_counts(blade_report):
 def test_impeller_report_opens_in_headless_chromium(blade_report):
     paths = blade_report[0]
     out = subprocess.run([_chromium(), "--headless", "--no-sandbox", "--disable-gpu",
-                          "--dump-dom", str(paths.html)], capture_output=True, text=True, timeout=120)
+                          "--enable-logging=stderr", "--v=0", "--dump-dom", str(paths.html)],
+                         capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and 'id="js-status">ok<' in out.stdout
+    assert "Uncaught" not in out.stderr

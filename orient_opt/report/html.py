@@ -13,8 +13,9 @@ Viewing headless (e.g. in CI)::
 
     chromium --headless --no-sandbox --disable-gpu --dump-dom report.html
 
-prints the DOM after the inline script ran; a JavaScript error shows on stderr and
-the element ``#js-status`` then does not read ``ok``.
+prints the DOM after the inline script ran; the element ``#js-status`` reads ``ok``
+only if the script finished.  Add ``--enable-logging=stderr --v=0`` to see console
+errors (``Uncaught ...``) on stderr; the tests do both.
 
 Input ``plan_data`` follows the ``plan.json`` layout of the planner (keys ``job``,
 ``machine``, ``axis_names``, ``status``, ``reasons``, ``timings_s``, ``metrics``,
