@@ -68,6 +68,7 @@ DEFAULT_OPTIONS = {
     "facets": 4,            # facets of the fixed circumscribed polygon (step bound)
     "max_sqp": 40,          # SQP re-linearisations (outer iterations)
     "objective_tol": 1e-7,   # or when the objective changes by less than this (relative)
+    "objective_step": 1e-3,  # ... with steps below this (rad), 3 iterations in a row
     "step_tol": None,       # rad: SQP converged when max |r_{k+1} - r_k| below this
                             # (None: 1e-6 with OSQP, 1e-8 with the banded IPM)
     "margin": None,         # constraint tightening against the QP's primal tolerance
@@ -569,6 +570,7 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     step = np.inf
     fallback_at = None
     f_prev = _fast_objective(asm, r, a)
+    flat = 0
     while True:
         it += 1
         res = solver.solve(x_ws)
@@ -614,7 +616,11 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         f_change = abs(f_new - f_prev) / max(abs(f_new), 1e-300)
         f_prev = f_new
         history[-1]["objective"] = f_new
-        if step < opt["step_tol"] or f_change < opt["objective_tol"]:
+        # converged: tiny step, or a small step that no longer changes the objective (an
+        # objective test alone would stop while C still slides along a flat valley near
+        # the pole)
+        flat = flat + 1 if (f_change < opt["objective_tol"] and step < opt["objective_step"]) else 0
+        if step < opt["step_tol"] or flat >= 3:
             ver = verify(pb, np.clip(r, pb.rotary_min, pb.rotary_max), tol=0.0)
             bad_cone = ver.offending["deviation_cone"]
             bad_hs = ver.residuals["halfspace"] > 0
