@@ -343,3 +343,10 @@ def test_first_hit_mode_flags_the_same_poses(pocket_checker):
     np.testing.assert_array_equal(full.pose_in_collision, fast.pose_in_collision)
     assert fast.fcl_calls < full.fcl_calls
     assert (fast.in_collision.sum(axis=1) <= 1).all()
+
+
+def test_worst_poses_rank_penetration_then_clearance(plane_checker):
+    z = [5.0, -0.3, 0.5, -1.0, 2.0]
+    rep = plane_checker.check(*vertical(np.c_[np.zeros(5), np.zeros(5), z]), distances="min",
+                              penetration="bisect")
+    assert rep.worst(4).tolist() == [3, 1, 2, 4]

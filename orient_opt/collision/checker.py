@@ -166,6 +166,16 @@ class CollisionReport:
         out[ok] = np.nanmin(sub[ok], axis=1)
         return out
 
+    def worst(self, k: int = 3) -> np.ndarray:
+        """Indices of the ``k`` worst poses: colliding ones first by deepest
+        penetration, then the rest by smallest non-cutter clearance (NaN last)."""
+        pen = np.nan_to_num(self.penetration, nan=np.inf).max(axis=1, initial=0.0)
+        col = self.pose_in_collision
+        clr = self.min_clearance()
+        clr = np.where(np.isnan(clr), np.inf, clr)
+        order = np.lexsort((clr, -np.where(col, pen, 0.0), ~col))
+        return order[:k]
+
     def column(self, name: str) -> int:
         """Index of component ``name``."""
         try:
@@ -701,7 +711,8 @@ class CollisionChecker:
         import fcl
 
         centres = as_float_array("centres", centres, shape=(None, 3))
-        idx = [i for i, p in enumerate(self.pieces) if p.component == "cutter" and p.kind == "sphere"]
+        idx = [i for i, p in enumerate(self.pieces)
+               if p.component == "cutter" and p.kind == "sphere"]
         out = np.zeros(len(centres), dtype=bool)
         if not idx or not len(centres):
             return out
