@@ -596,68 +596,86 @@ class _Pipeline:
         return m
 
     def _smooth(self, tp, joints_nom, axes_tab, s, breaks, reasons):
-        """Smooth the rotary sequence; iterate with collision avoidance. Returns
-        ``(rotary (N,2), axes_tab (N,3), info, halfspaces)``."""
+        """Smooth the rotary sequence, iterated with collision avoidance.
+
+        :func:`orient_opt.collision.avoid` drives the loop optimise -> check ->
+        tighten: each round the colliding poses get admissible-orientation
+        half-spaces (escape, then cap cones) and the smoothing is solved again; poses
+        that no orientation within the cone clears are reported unreachable and the
+        rest of the plan is still cleaned.
+
+        Returns ``(rotary (N,2), axes_tab (N,3), info, halfspaces)``.
+        """
         sm, o = self.spec.smoothing, self.spec.orientation
         rotary_nom = joints_nom[:, 3:5]
         if not sm.enabled:
             return rotary_nom, axes_tab, {"status": "disabled"}, []
-        from .optimize import SmoothingProblem, SmoothingWeights, rate_limits, smooth
+        from .optimize import AxisHalfSpace, SmoothingProblem, SmoothingWeights, rate_limits, smooth
         w = sm.weights
         weights = SmoothingWeights(deviation=w.deviation, velocity=w.velocity,
                                    acceleration=w.acceleration, jerk=w.jerk,
                                    length_scale=w.length_scale)
         m = self.machine
-        rate = rate_limits(m.velocity[3:5], s, self.spec.feed.feed_mm_min, breaks)
-        halfspaces: list = []
-        info: dict = {}
-        info_rate = ""
-        result = None
-        for it in range(sm.iterations):
+        state = {"rate": rate_limits(m.velocity[3:5], s, self.spec.feed.feed_mm_min, breaks),
+                 "rate_note": "kept", "result": None, "halfspaces": [], "calls": 0, "failed": None}
+
+        def solve(halfspaces_part):
+            hs = [AxisHalfSpace(pose=int(h.pose), normal=self.R @ np.asarray(h.normal, float),
+                                offset=float(h.offset)) for h in halfspaces_part]
             problem = SmoothingProblem(rotary_nominal=rotary_nom, axis_nominal=axes_tab, s=s, machine=m,
                                        weights=weights, rotary_min=m.position_min[3:5],
-                                       rotary_max=m.position_max[3:5], rate_max=rate,
-                                       max_deviation_deg=o.max_deviation_deg, halfspaces=halfspaces,
+                                       rotary_max=m.position_max[3:5], rate_max=state["rate"],
+                                       max_deviation_deg=o.max_deviation_deg, halfspaces=hs,
                                        breaks=breaks)
             result = smooth(problem, backend=sm.backend)
-            if result.status != "optimal" and rate is not None:
+            if result.status != "optimal" and state["rate"] is not None:
                 # The per-step rate limits keep the programmed feed achievable; when they
                 # cannot hold (a pass sweeping round the pole), drop them: the feed
                 # schedule then slows the tool down instead, within every axis limit.
-                rate = None
-                info_rate = f"rate limits dropped: {result.reason}"
-                problem = problem.replace(rate_max=None)
-                result = smooth(problem, backend=sm.backend)
-            info = {"status": result.status, "reason": result.reason, "iterations": result.iterations,
-                    "build_time_s": result.build_time_s, "solve_time_s": result.solve_time_s,
-                    "avoidance_rounds": it, "halfspaces": len(halfspaces),
-                    "rate_limits": info_rate or "kept", "residuals": result.residuals}
+                state["rate"] = None
+                state["rate_note"] = f"rate limits dropped: {result.reason}"
+                result = smooth(problem.replace(rate_max=None), backend=sm.backend)
+            state["calls"] += 1
             if result.status != "optimal":
-                reasons.append(f"smoothing: {result.status}: {result.reason}")
-                break
-            if self.checker is None:
-                break
-            axes_part = self._to_part(vecs=result.tool_axes)
-            tips_part = tp.cl_points(self.tool, axes_part)
-            rep = self._check(tips_part, axes_part)
-            colliding = np.flatnonzero(rep.pose_in_collision)
-            if colliding.size == 0:
-                break
-            from .collision import find_admissible
-            from .optimize import AxisHalfSpace
-            adm = find_admissible(self.checker, tips_part, axes_part, poses=colliding,
-                                  nominal=self._to_part(vecs=axes_tab), feed_dirs=tp.feed_dirs,
-                                  cone_deg=o.max_deviation_deg)
-            new_hs = [AxisHalfSpace(pose=int(h.pose), normal=self.R @ np.asarray(h.normal, float),
-                                    offset=float(h.offset)) for h in adm.halfspaces]
-            if adm.unreachable:
-                reasons.extend(f"pose {u.pose} unreachable ({', '.join(u.components)}): {u.reason}"
-                               for u in adm.unreachable[:5])
-                break
-            if not new_hs:
-                break
-            halfspaces = halfspaces + new_hs
-        return result.joints, result.tool_axes, info, halfspaces
+                if state["result"] is not None:    # keep the last verified solution
+                    state["failed"] = result
+                    prev = state["result"]
+                    return self._part_pose(tp, prev.tool_axes)
+                state["failed"] = result
+            else:
+                state["failed"] = None
+            state["result"], state["halfspaces"] = result, hs
+            return self._part_pose(tp, result.tool_axes)
+
+        if self.checker is None:
+            solve([])
+            avoid_note = "no collision check"
+        else:
+            from .collision import avoid
+            nominal_part = self._to_part(vecs=axes_tab)
+            tips_part = tp.cl_points(self.tool, nominal_part)
+            res = avoid(solve, self.checker, nominal_part, tips=tips_part, feed_dirs=tp.feed_dirs,
+                        cone_deg=o.max_deviation_deg, max_iter=max(sm.iterations - 1, 0))
+            avoid_note = res.status
+            if res.unreachable:
+                u = res.unreachable
+                reasons.append(f"{len(u)} poses cannot be cleared within the {o.max_deviation_deg:g} deg "
+                               f"cone (first: pose {u[0].pose}: {u[0].reason})")
+        result = state["result"]
+        if state["failed"] is not None:
+            f = state["failed"]
+            reasons.append(f"smoothing: {f.status}: {f.reason}")
+        info = {"status": result.status, "reason": result.reason, "iterations": result.iterations,
+                "build_time_s": result.build_time_s, "solve_time_s": result.solve_time_s,
+                "solves": state["calls"], "avoidance": avoid_note,
+                "halfspaces": len(state["halfspaces"]), "rate_limits": state["rate_note"],
+                "residuals": result.residuals}
+        return result.joints, result.tool_axes, info, state["halfspaces"]
+
+    def _part_pose(self, tp, axes_tab):
+        """(tips, axes) in the part frame for table-frame axes on toolpath ``tp``."""
+        axes_part = self._to_part(vecs=axes_tab)
+        return tp.cl_points(self.tool, axes_part), axes_part
 
     def _final_collisions(self, tips, axes, joints, retract, inserted, info):
         out = {"collisions": 0, "collision_moves": 0, "min_clearance_mm": None}
