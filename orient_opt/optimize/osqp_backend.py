@@ -1,4 +1,4 @@
-"""OSQP backend: a sequential QP (Gauss-Newton SQP) on a sparse banded QP.
+"""OSQP backend: a sequential QP (SQP, Newton on the deviation term) on a sparse banded QP.
 
 Unknowns ``x = Delta = r - r0`` interleaved per pose, ``[A_0, C_0, A_1, C_1, ...]``, so
 the Hessian is banded (half-bandwidth ``2 k_max``).  At each SQP iterate ``r_k``:
