@@ -116,7 +116,7 @@ class WeightsSpec(_Model):
 
 class SmoothingSpec(_Model):
     enabled: bool = True
-    backend: str = "osqp"
+    backend: str = "banded-ipm"
     weights: WeightsSpec = WeightsSpec()
     iterations: int = Field(4, ge=1, le=50)
     moving_average_window: int = Field(9, ge=1)
