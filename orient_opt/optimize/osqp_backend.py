@@ -272,6 +272,77 @@ class QPAssembly:
             vals += [qd, qd]
         return self.scale * np.concatenate(vals)
 
+    def axis_hessian(self, r: np.ndarray) -> np.ndarray:
+        """``(N, 3, 2, 2)`` second derivatives ``d2 a / dr_i dr_j`` of the axis map at
+        ``r (N,2)``, by central differences (step 1e-6 rad) of the exact Jacobian."""
+        pb = self.problem
+        hstep = 1e-6
+        H = np.empty((len(r), 3, 2, 2))
+        for j in (0, 1):
+            dr = np.zeros(2)
+            dr[j] = hstep
+            H[..., j] = (np.asarray(pb.machine.axis_jacobian(r + dr)) -
+                         np.asarray(pb.machine.axis_jacobian(r - dr))) / (2 * hstep)
+        return 0.5 * (H + np.swapaxes(H, 2, 3))
+
+    def curvature(self, r, a, J, D, G, nd, y):
+        """Per-pose ``(N, 2, 2)`` second-order terms added (already scaled) to the
+        Gauss-Newton blocks of P, or None: the SQP Lagrangian Hessian.
+
+        * tangent cut of the cone: multiplier times the curvature of ``|D|``
+          (tangential, ``1/|D|``), ``lam/|D| G^T (I - u u^T) G``;
+        * deviation (``newton``): ``2 w omega_i sum_k e_k d2a_k/dr2``;
+        * half-spaces: ``-lam_h sum_k n_k d2a_k/dr2`` with ``lam_h >= 0`` the QP
+          multiplier of the row.  ``n . a(r)`` is strongly curved in the joints when the
+          half-space is a small cap around ``n`` (offset near 1: the collision stage's
+          escape/cap constraints): its gradient is then ``~ sin(cap radius)`` while its
+          curvature is ``~ 1``, so without this term every linearised step slides along
+          the tangent plane of the cap and the next one slides back (a 2-cycle of
+          0.19 rad steps on the bowl job).
+
+        The total block (Gauss-Newton + all the above) is projected onto PSD per pose.
+        """
+        pb = self.problem
+        n, m = self.n, self.m_facets
+        hs = pb.halfspaces
+        lam_h = None
+        if y is not None and len(hs):
+            lam_h = np.maximum(-np.asarray(y[self.hs_row0:self.hs_row0 + len(hs)], float), 0.0)
+            if not np.any(lam_h > 0):
+                lam_h = None
+        newton = self.newton and pb.weights.deviation > 0
+        cone = y is not None and self.cone_model == "tangent"
+        if not (newton or cone or lam_h is not None):
+            return None
+        extra = np.zeros((n, 2, 2))
+        if cone:
+            lam = np.maximum(np.asarray(y[self.cone_row0:self.cone_row0 + n * m]).reshape(n, m)[:, -1], 0.0)
+            uu = D / np.maximum(nd, 1e-300)[:, None]
+            tdir = np.stack([-uu[:, 1], uu[:, 0]], axis=1)               # tangential unit
+            gt = np.einsum("ni,nik->nk", tdir, G)                         # (n, 2)
+            coef = np.where(nd > 1e-9, lam / np.maximum(nd, 1e-300), 0.0)
+            extra += coef[:, None, None] * np.einsum("ni,nj->nij", gt, gt)
+        if newton or lam_h is not None:
+            H2 = self.axis_hessian(r)                                    # (n, 3, 2, 2)
+        if newton:
+            # full Newton block of the deviation term: near the pole J^T J ~ sin^2 A
+            # vanishes in C and the residual curvature dominates, so Gauss-Newton alone
+            # converges slowly there
+            e = a - pb.axis_nominal
+            M = np.einsum("nk,nkij->nij", e, H2)
+            extra += (2.0 * pb.weights.deviation * self.scale) * self.omega[:, None, None] * M
+        if lam_h is not None:
+            act = np.flatnonzero(lam_h > 0)
+            p = hs.pose[act]
+            Hn = np.einsum("hk,hkij->hij", hs.normal[act], H2[p])        # d2 (n . a) / dr2
+            np.add.at(extra, p, -lam_h[act, None, None] * Hn)
+        # project the whole per-pose block onto PSD (the QP must stay convex)
+        JtJ = np.einsum("nki,nkj->nij", J, J)
+        base = (2.0 * pb.weights.deviation * self.scale) * self.omega[:, None, None] * JtJ
+        wv, V = np.linalg.eigh(base + extra)
+        Hp = np.einsum("nij,nj,nkj->nik", V, np.maximum(wv, 0.0), V)
+        return Hp - base
+
     def values(self, r: np.ndarray, a: np.ndarray, J: np.ndarray, trust: float | None = None,
                y: np.ndarray | None = None):
         """``(Px, q, Ax, l, u)`` of the QP linearised at ``r`` (A/C interleaved); ``Px`` and
@@ -282,37 +353,7 @@ class QPAssembly:
         D = np.einsum("nij,nj->ni", self.T, a)                          # (n, 2) tangent deviation
         G = np.einsum("nij,njk->nik", self.T, J)                        # (n, 2, 2)
         nd = np.hypot(D[:, 0], D[:, 1])
-        extra = None
-        if y is not None and self.cone_model == "tangent":
-            # SQP Lagrangian Hessian: multiplier of the tangent cut times the curvature of
-            # |D| (tangential, 1/|D|), mapped to the joints: lam/|D| G^T (I - u u^T) G
-            lam = np.maximum(np.asarray(y[self.cone_row0:self.cone_row0 + n * m]).reshape(n, m)[:, -1], 0.0)
-            uu = D / np.maximum(nd, 1e-300)[:, None]
-            tdir = np.stack([-uu[:, 1], uu[:, 0]], axis=1)               # tangential unit
-            gt = np.einsum("ni,nik->nk", tdir, G)                         # (n, 2)
-            coef = np.where(nd > 1e-9, lam / np.maximum(nd, 1e-300), 0.0)
-            extra = coef[:, None, None] * np.einsum("ni,nj->nij", gt, gt)
-        if self.newton and pb.weights.deviation > 0:
-            # full Newton block of the deviation term: J^T J + sum_k e_k d2 a_k / dr2, the
-            # second derivatives by central differences of the exact Jacobian; projected
-            # onto PSD per pose.  Near the pole J^T J ~ sin^2 A vanishes in C and the
-            # residual curvature dominates, so Gauss-Newton alone converges slowly there.
-            hstep = 1e-6
-            e = a - pb.axis_nominal
-            M = np.empty((n, 2, 2))
-            for j in (0, 1):
-                dr = np.zeros(2)
-                dr[j] = hstep
-                dJ = (np.asarray(pb.machine.axis_jacobian(r + dr)) -
-                      np.asarray(pb.machine.axis_jacobian(r - dr))) / (2 * hstep)  # (n,3,2)
-                M[:, :, j] = np.einsum("nk,nki->ni", e, dJ)
-            M = 0.5 * (M + np.transpose(M, (0, 2, 1)))
-            JtJ = np.einsum("nki,nkj->nij", J, J)
-            wv, V = np.linalg.eigh(JtJ + M)
-            Hp = np.einsum("nij,nj,nkj->nik", V, np.maximum(wv, 0.0), V)
-            newton = (2.0 * pb.weights.deviation * self.scale) * self.omega[:, None, None] * (Hp - JtJ)
-            extra = newton if extra is None else extra + newton
-            qx = np.einsum("nij,nj->ni", extra, dk)
+        extra = self.curvature(r, a, J, D, G, nd, y)
         Px = self.P_values(J, extra)
         if extra is not None:
             # keep the model's gradient unchanged at the iterate (the curvature terms are
