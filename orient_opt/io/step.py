@@ -329,8 +329,32 @@ def _read_step_uncached(path, faces: str) -> list[StepFace]:
     return out
 
 
-def read_step_mesh(path, tol: float = 0.05, angular_tol: float = 0.3):
-    """Tessellate every face of a STEP file into one mesh (``BRepMesh_IncrementalMesh``).
+_MESH_CACHE: dict = {}
+_MESH_CACHE_SIZE = 8
+#: solids with a volume below this fraction of the largest solid's are dropped before
+#: the fuse (STEP export slivers such as the impeller's 0.2 mm, 1.7e-4 mm^3 solid)
+_SLIVER_FRACTION = 1e-6
+#: fuzzy value (mm) of the boolean union: coincident faces of separately modelled
+#: bodies (blade roots on the hub) are merged within this distance.  On the impeller,
+#: 1e-5 leaves 0.007 mm edges where each blade's trailing edge meets the hub's bottom
+#: face, and BRepMesh then leaves small holes there (at tol 0.05, angular 0.3); 0.01
+#: merges them and the mesh is watertight at every tested tolerance (0.01-0.1 mm).
+_FUSE_FUZZY = 1e-2
+
+
+def read_step_mesh(path, tol: float = 0.05, angular_tol: float = 0.3, fuse: bool = True):
+    """Tessellate a STEP part into one mesh (``BRepMesh_IncrementalMesh``).
+
+    With ``fuse=True`` (the default) every solid of the file is first united into one
+    with OpenCascade's boolean union (``BRepAlgoAPI_Fuse``, all solids as arguments
+    and tools of one General-Fuse operation, fuzzy value 0.01 mm; ``SimplifyResult``
+    is deliberately not called: its merged faces mesh with holes), so a part modelled as
+    several overlapping bodies (hub + blades) becomes one non-self-overlapping
+    solid whose mesh answers inside/outside queries correctly.  Sliver solids (volume
+    below 1e-6 of the largest solid) are dropped with a :class:`RuntimeWarning`.
+
+    Results are cached per (resolved path, size, mtime, tol, angular_tol, fuse); a
+    copy of the cached mesh is returned on every call.
 
     Parameters
     ----------
@@ -339,16 +363,112 @@ def read_step_mesh(path, tol: float = 0.05, angular_tol: float = 0.3):
         Linear deflection (mm), the chord tolerance of the tessellation.
     angular_tol : float
         Angular deflection (rad).
+    fuse : bool
+        Unite the solids before meshing.  ``False`` meshes every face of the file as
+        stored: overlapping bodies then give a self-overlapping mesh on which
+        ray-parity containment tests are wrong.
 
     Returns
     -------
     trimesh.Trimesh
         Vertices merged, faces oriented outward (REVERSED faces flipped).
+
+    Raises
+    ------
+    StepFileError
+        The file cannot be read, produces no triangles, or (``fuse=True``) the
+        boolean union of its solids fails; the message suggests ``fuse=False``.
     """
     from .._validate import positive
     tol = positive("tol", tol)
     angular_tol = positive("angular_tol", angular_tol)
+    if not isinstance(fuse, (bool, np.bool_)):
+        raise InputError(f"fuse must be True or False; received {fuse!r}")
+    p = Path(path)
+    key = None
+    if p.is_file():
+        st = p.stat()
+        key = (str(p.resolve()), st.st_size, st.st_mtime_ns, tol, angular_tol, bool(fuse))
+        if key in _MESH_CACHE:
+            _require_ocp()
+            return _MESH_CACHE[key].copy()
+    mesh = _read_step_mesh_uncached(path, tol, angular_tol, bool(fuse))
+    if key is not None:
+        if len(_MESH_CACHE) >= _MESH_CACHE_SIZE:
+            _MESH_CACHE.pop(next(iter(_MESH_CACHE)))
+        _MESH_CACHE[key] = mesh.copy()
+    return mesh
+
+
+def _volume(shape) -> float:
+    from OCP.BRepGProp import BRepGProp
+    from OCP.GProp import GProp_GProps
+    g = GProp_GProps()
+    BRepGProp.VolumeProperties_s(shape, g)
+    return float(g.Mass())
+
+
+def _solids(shape) -> list:
+    from OCP.TopAbs import TopAbs_SOLID
+    from OCP.TopExp import TopExp_Explorer
+    out = []
+    ex = TopExp_Explorer(shape, TopAbs_SOLID)
+    while ex.More():
+        out.append(ex.Current())
+        ex.Next()
+    return out
+
+
+def _fuse_solids(shape, path):
+    """Boolean union of every solid of ``shape`` (``BRepAlgoAPI_Fuse``).
+
+    Shapes with fewer than two solids (or only surfaces) are returned unchanged.
+    """
+    import warnings
+
+    solids = _solids(shape)
+    if len(solids) < 2:
+        return shape
+    vols = np.array([abs(_volume(s)) for s in solids])
+    keep = vols >= _SLIVER_FRACTION * vols.max()
+    if not keep.all():
+        warnings.warn(f"{str(path)!r}: dropped {int((~keep).sum())} sliver solid(s) of "
+                      f"volume {np.round(vols[~keep], 9).tolist()} mm^3 before the fuse",
+                      RuntimeWarning, stacklevel=3)
+    solids = [s for s, k in zip(solids, keep) if k]
+    if len(solids) == 1:
+        return solids[0]
+    from OCP.BRepAlgoAPI import BRepAlgoAPI_Fuse
+    from OCP.collections import List_TopoDS_Shape
+
+    args, tools = List_TopoDS_Shape(), List_TopoDS_Shape()
+    args.Append(solids[0])
+    for s in solids[1:]:
+        tools.Append(s)
+    op = BRepAlgoAPI_Fuse()
+    op.SetArguments(args)
+    op.SetTools(tools)
+    op.SetRunParallel(False)
+    op.SetFuzzyValue(_FUSE_FUZZY)
+    op.Build()
+    if not op.IsDone():
+        raise StepFileError(f"the boolean union (BRepAlgoAPI_Fuse) of the {len(solids)} solids "
+                            f"of {str(path)!r} failed; pass fuse=False to mesh them unfused "
+                            f"(containment tests are then wrong where the solids overlap)")
+    out = op.Shape()
+    v_out = abs(_volume(out))
+    if out.IsNull() or not (0.999 * vols[keep].max() <= v_out <= 1.001 * vols[keep].sum()):
+        raise StepFileError(f"the boolean union of the {len(solids)} solids of {str(path)!r} "
+                            f"gave volume {v_out:.6g} mm^3, outside [largest solid "
+                            f"{vols[keep].max():.6g}, sum {vols[keep].sum():.6g}]; pass "
+                            f"fuse=False to mesh them unfused")
+    return out
+
+
+def _read_step_mesh_uncached(path, tol: float, angular_tol: float, fuse: bool):
     _, shape = _load_shape(path)
+    if fuse:
+        shape = _fuse_solids(shape, path)
     import trimesh
     from OCP.BRep import BRep_Tool
     from OCP.BRepMesh import BRepMesh_IncrementalMesh
@@ -384,4 +504,11 @@ def read_step_mesh(path, tol: float = 0.05, angular_tol: float = 0.3):
     if not verts:
         raise StepFileError(f"{str(path)!r} produced no triangles")
     mesh = trimesh.Trimesh(vertices=np.vstack(verts), faces=np.vstack(tris), process=True)
+    if fuse and not mesh.is_watertight:
+        import warnings
+        _, counts = np.unique(mesh.edges_sorted, axis=0, return_counts=True)
+        warnings.warn(f"the mesh of the fused {str(path)!r} (tol {tol}, angular_tol "
+                      f"{angular_tol}) is not watertight ({int((counts != 2).sum())} edges "
+                      f"not shared by exactly two triangles); containment tests may be "
+                      f"wrong near them; try another tol", RuntimeWarning, stacklevel=3)
     return mesh
