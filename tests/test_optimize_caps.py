@@ -1,0 +1,105 @@
+"""Tests of the SQP on strongly curved half-spaces (the collision stage's small caps).
+
+A half-space ``n . a >= cos(rho)`` with a small ``rho`` confines the tool axis to a cap of
+radius ``rho`` around ``n``.  Its gradient in the joints is only ``~ sin(rho)`` while its
+curvature is ``~ 1``; before the SQP carried the half-spaces' curvature in its
+Lagrangian Hessian, the linearised row let every step slide along the cap's tangent
+plane and the next one slide back (a 2-cycle: ``max_iter`` after 80 iterations with the
+half-spaces violated by ~6e-3 on the problem below; the bowl job of the suite did the
+same with 0.19 rad steps).
+
+Oracles: casadi/IPOPT on the exact NLP, and the closed-form A/C axis map
+``K = (sin C sin A, cos C sin A, cos A)`` of DESIGN.md §5 recomputed here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from orient_opt.kinematics import load_machine
+from orient_opt.optimize import HalfSpaces, SmoothingProblem, SmoothingWeights, smooth
+from orient_opt.optimize.osqp_backend import QPAssembly
+
+MACHINE = load_machine("xyzac-trt")
+RHO_DEG = 0.47          # cap radius (the bowl job's caps: offset 0.99996653)
+
+
+def axis_formula(r):
+    """Independent oracle of the A/C table-table axis map (DESIGN.md §5)."""
+    A, C = r[:, 0], r[:, 1]
+    return np.stack([np.sin(C) * np.sin(A), np.cos(C) * np.sin(A), np.cos(A)], axis=1)
+
+
+def cap_problem(n=60, seed=0, push_deg=0.2):
+    """A pass at A ~ -75 deg (the bowl's steep wall) with caps at the middle third.
+
+    Cap centres are the nominal axes tilted toward world +x by ``RHO_DEG + push_deg *
+    bump``, so the nominal axis lies up to ``push_deg`` outside its cap; bowl-job
+    weights (velocity and jerk 10, length scale 4 mm) and a 15 deg cone.
+    """
+    rng = np.random.default_rng(seed)
+    s = np.cumsum(np.r_[0.0, rng.uniform(0.3, 0.7, n - 1)])
+    A = np.radians(-75 + 6 * np.sin(s / 15)) + np.radians(0.05) * rng.standard_normal(n)
+    C = np.radians(60 * np.cos(s / 20)) + np.radians(0.05) * rng.standard_normal(n)
+    r0 = np.stack([A, C], axis=1)
+    a0 = axis_formula(r0)
+    p = np.arange(n // 3, 2 * n // 3)
+    t = np.array([1.0, 0.0, 0.0]) - a0[p, 0:1] * a0[p]
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    bump = np.sin(np.pi * (p - p[0]) / (len(p) - 1))
+    ang = np.radians(RHO_DEG + push_deg * bump)
+    normal = np.cos(ang)[:, None] * a0[p] + np.sin(ang)[:, None] * t
+    hs = HalfSpaces(p, normal, np.full(p.size, np.cos(np.radians(RHO_DEG))))
+    w = SmoothingWeights(deviation=1.0, velocity=10.0, acceleration=0.0, jerk=10.0, length_scale=4.0)
+    return SmoothingProblem(rotary_nominal=r0, axis_nominal=a0, s=s, machine=MACHINE, weights=w,
+                            max_deviation_deg=15.0, halfspaces=hs)
+
+
+def cap_slack(pb, joints):
+    """``n . a(r_p) - offset`` per half-space, with the oracle axis map."""
+    hs = pb.halfspaces
+    return np.sum(hs.normal * axis_formula(joints)[hs.pose], axis=1) - hs.offset
+
+
+def test_nominal_violates_the_caps():
+    pb = cap_problem()
+    assert np.min(cap_slack(pb, pb.rotary_nominal)) < -1e-5      # the problem is not trivial
+
+
+@pytest.mark.parametrize("backend", ["banded-ipm", "osqp"])
+def test_sqp_with_small_cap_halfspaces_converges_and_meets_every_cap_exactly(backend):
+    pb = cap_problem()
+    res = smooth(pb, backend=backend)
+    assert res.status == "optimal", res.reason
+    assert res.iterations <= 30                  # the 2-cycle ran into max_iter (80)
+    slack = cap_slack(pb, res.joints)
+    assert np.min(slack) >= -1e-6
+    assert np.min(slack) < 1e-5                  # at least one cap is active
+
+
+def test_sqp_with_small_cap_halfspaces_agrees_with_casadi():
+    pb = cap_problem()
+    qp = smooth(pb, backend="banded-ipm")
+    nlp = smooth(pb, backend="casadi", options={"warm_start": "nominal"})
+    assert qp.status == "optimal", qp.reason
+    assert nlp.status == "optimal", nlp.reason
+    assert np.min(cap_slack(pb, nlp.joints)) < 1e-5                   # active in the NLP too
+    rel = abs(qp.objective["total"] - nlp.objective["total"]) / nlp.objective["total"]
+    assert rel < 1e-5
+    assert np.degrees(np.max(np.abs(qp.joints - nlp.joints))) < 1e-3
+
+
+def test_axis_hessian_matches_the_closed_form_second_derivatives():
+    rng = np.random.default_rng(7)
+    pb = cap_problem(n=30)
+    r = np.stack([rng.uniform(-1.5, 1.5, 30), rng.uniform(-3, 3, 30)], axis=1)
+    H = QPAssembly(pb).axis_hessian(r)                                 # (n, 3, 2, 2)
+    A, C = r[:, 0], r[:, 1]
+    sA, cA, sC, cC = np.sin(A), np.cos(A), np.sin(C), np.cos(C)
+    z = np.zeros_like(A)
+    HAA = np.stack([-sC * sA, -cC * sA, -cA], axis=1)
+    HAC = np.stack([cC * cA, -sC * cA, z], axis=1)
+    HCC = np.stack([-sC * sA, -cC * sA, z], axis=1)
+    ref = np.stack([np.stack([HAA, HAC], axis=-1), np.stack([HAC, HCC], axis=-1)], axis=-2)
+    assert np.max(np.abs(H - ref)) < 1e-7
