@@ -31,8 +31,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
-import sys
 import time
 from pathlib import Path
 
@@ -140,16 +138,6 @@ def _tilted(pts, nrm, R, rng):
     ax = (np.cos(tilt)[:, None] * nrm
           + np.sin(tilt)[:, None] * (np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2))
     return pts + R * nrm - R * ax, ax
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
 
 
 def run_case(mesh, tool, tips, axes) -> dict:
@@ -267,8 +255,7 @@ def main(argv=None):
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_collision.json"))
     args = ap.parse_args(argv)
 
-    import fcl
-
+    from orient_opt.suite import machine_info
     from orient_opt.tools import BallEnd, HolderSegment, ToolAssembly
 
     rng = np.random.default_rng(20261213)
@@ -286,8 +273,7 @@ def main(argv=None):
             cases.append(("impeller", imp, lambda mesh, n, R, rng: blade_poses(n, R, rng)))
     if args.part == "impeller":
         cases = cases[1:]
-    results = {"machine": {"cpu": cpu_model(), "python": sys.version.split()[0],
-                           "numpy": np.__version__, "fcl": getattr(fcl, "__version__", "?")},
+    results = {"machine": machine_info(),
                "quick": bool(args.quick), "target_poses_per_s": 20_000, "target_ratio": 3.0,
                "parts": {}}
     for name, mesh, make_poses in cases:

@@ -13,34 +13,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 from orient_opt.feed import schedule
-
-
-def machine_info() -> dict:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    import scipy
-    info = {"cpu": cpu, "python": sys.version.split()[0], "numpy": np.__version__,
-            "scipy": scipy.__version__, "platform": platform.platform()}
-    try:
-        from importlib.metadata import version
-        info["toppra"] = version("toppra")
-    except Exception:  # noqa: BLE001 - informational only
-        pass
-    return info
+from orient_opt.suite import machine_info
 
 
 def spiral_path(n: int, turns: float = 10.0):

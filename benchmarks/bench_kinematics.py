@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 import time
 from pathlib import Path
@@ -23,20 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from orient_opt.kinematics import densify, load_machine, nonlinear_error, select_branch
-
-
-def machine_info() -> dict:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    import os
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": sys.version.split()[0],
-            "numpy": np.__version__, "platform": platform.platform()}
+from orient_opt.suite import machine_info
 
 
 def pass_poses(n: int, turns: float = 40.0):

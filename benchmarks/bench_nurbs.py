@@ -19,24 +19,13 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import platform  # noqa: E402
-import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 from orient_opt.nurbs import NurbsSurface  # noqa: E402
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+from orient_opt.suite import machine_info  # noqa: E402
 
 
 def make_surface(seed: int = 0) -> NurbsSurface:
@@ -127,10 +116,7 @@ def main(argv=None) -> dict:
         "benchmark": "bench_nurbs",
         "surface": "bicubic 10x10 rational, clamped uniform knots",
         "quick": args.quick,
-        "machine": {"cpu": cpu_model(), "python": sys.version.split()[0],
-                    "numpy": np.__version__, "platform": platform.platform(),
-                    "threads": os.environ.get("OMP_NUM_THREADS"),
-                    "cpus": os.cpu_count(), "load_average_1min": os.getloadavg()[0]},
+        "machine": {**machine_info(), "threads": os.environ.get("OMP_NUM_THREADS")},
         "geomdl": {"evaluate_points": geomdl_eval_n, "derivatives_points": geomdl_der_n,
                    "evaluate_points_per_s": ge_rate, "derivatives2_points_per_s": gd_rate},
         "max_rel_error_vs_geomdl": err_eval,

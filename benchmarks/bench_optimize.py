@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 import time
 from pathlib import Path
@@ -43,34 +42,13 @@ sys.path.insert(0, str(HERE.parent))
 from orient_opt.kinematics import load_machine  # noqa: E402
 from orient_opt.optimize import SmoothingProblem, SmoothingWeights, rate_limits, rotary_derivative, smooth  # noqa: E402
 from orient_opt.optimize.baselines import moving_average, unconstrained_banded  # noqa: E402
+from orient_opt.suite import machine_info  # noqa: E402
 
 
 #: A/C table-table with production rotary speeds (180 / 360 deg/s): at the job's default
 #: feed the LinuxCNC-sim speeds (30 deg/s) make the near-pole C turns of this surface
 #: infeasible for the rate limits.
 MACHINE = "xyzac-trt-production"
-
-
-def machine_info() -> dict:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    import osqp
-    import scipy
-    try:
-        import casadi
-        cas = casadi.__version__
-    except ImportError:
-        cas = None
-    import os
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
-            "numpy": np.__version__, "scipy": scipy.__version__, "osqp": osqp.__version__,
-            "casadi": cas, "load_avg": os.getloadavg()}
 
 
 def job_defaults():

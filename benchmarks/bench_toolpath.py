@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 import time
 from pathlib import Path
@@ -32,21 +31,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def machine_info() -> dict:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    import os
-
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": sys.version.split()[0],
-            "numpy": np.__version__, "platform": platform.platform()}
 
 
 def cases(quick: bool):
@@ -112,6 +96,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smaller surfaces, looser tolerances")
     args = ap.parse_args(argv)
+    from orient_opt.suite import machine_info
+
     results = []
     hdr = (f"{'case':28s} {'strategy':14s} {'points':>7s} {'passes':>6s} {'time s':>7s} "
            f"{'pts/s':>8s} {'chord mm':>9s} {'scallop mm':>10s} {'ok':>3s} {'/uniform':>8s}")

@@ -97,10 +97,23 @@ def run_suite(path=None, *, quick: bool = False, only: list[str] | None = None) 
 
 
 def machine_info() -> dict:
-    """CPU, Python and library versions, to go with benchmark results."""
-    import importlib.metadata as md
+    """CPU, Python and library versions, to go with benchmark results.
 
-    cpu = platform.processor() or ""
+    Shared by ``benchmarks/run_suite.py`` and every ``benchmarks/bench_*.py``.
+
+    Returns
+    -------
+    dict
+        ``cpu`` (model name from ``/proc/cpuinfo``, else ``platform.processor()``),
+        ``cores`` (``os.cpu_count()``), ``python``, ``numpy``, ``platform``,
+        ``load_avg`` (1/5/15-min load when the call is made, ``None`` where the OS
+        has none; the machine is shared, so timings need it) and ``libraries``
+        (distribution name -> version, ``None`` if not installed).
+    """
+    import importlib.metadata as md
+    import os
+
+    cpu = platform.processor() or "unknown"
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
@@ -109,14 +122,19 @@ def machine_info() -> dict:
     except OSError:
         pass
     libs = {}
-    for name in ("numpy", "scipy", "osqp", "casadi", "python-fcl", "trimesh", "toppra"):
+    for name in ("numpy", "scipy", "osqp", "casadi", "python-fcl", "trimesh", "toppra",
+                 "geomdl", "cadquery-ocp"):
         try:
             libs[name] = md.version(name)
         except md.PackageNotFoundError:
             libs[name] = None
-    import os
+    try:
+        load = list(os.getloadavg())
+    except OSError:
+        load = None
     return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
-            "platform": platform.platform(), "libraries": libs}
+            "numpy": libs["numpy"], "platform": platform.platform(), "load_avg": load,
+            "libraries": libs}
 
 
 _COLS = [("cc_points", "CC pts", "{:d}"), ("chord_error_max_mm", "chord mm", "{:.4f}"),
