@@ -31,10 +31,10 @@ def axis_formula(r):
     return np.stack([np.sin(C) * np.sin(A), np.cos(C) * np.sin(A), np.cos(A)], axis=1)
 
 
-def cap_problem(n=60, seed=0, push_deg=0.2):
+def cap_problem(n=60, seed=0, push_deg=0.2, rho_deg=RHO_DEG):
     """A pass at A ~ -75 deg (the bowl's steep wall) with caps at the middle third.
 
-    Cap centres are the nominal axes tilted toward world +x by ``RHO_DEG + push_deg *
+    Cap centres are the nominal axes tilted toward world +x by ``rho_deg + push_deg *
     bump``, so the nominal axis lies up to ``push_deg`` outside its cap; bowl-job
     weights (velocity and jerk 10, length scale 4 mm) and a 15 deg cone.
     """
@@ -48,9 +48,9 @@ def cap_problem(n=60, seed=0, push_deg=0.2):
     t = np.array([1.0, 0.0, 0.0]) - a0[p, 0:1] * a0[p]
     t /= np.linalg.norm(t, axis=1, keepdims=True)
     bump = np.sin(np.pi * (p - p[0]) / (len(p) - 1))
-    ang = np.radians(RHO_DEG + push_deg * bump)
+    ang = np.radians(rho_deg + push_deg * bump)
     normal = np.cos(ang)[:, None] * a0[p] + np.sin(ang)[:, None] * t
-    hs = HalfSpaces(p, normal, np.full(p.size, np.cos(np.radians(RHO_DEG))))
+    hs = HalfSpaces(p, normal, np.full(p.size, np.cos(np.radians(rho_deg))))
     w = SmoothingWeights(deviation=1.0, velocity=10.0, acceleration=0.0, jerk=10.0, length_scale=4.0)
     return SmoothingProblem(rotary_nominal=r0, axis_nominal=a0, s=s, machine=MACHINE, weights=w,
                             max_deviation_deg=15.0, halfspaces=hs)
@@ -103,3 +103,24 @@ def test_axis_hessian_matches_the_closed_form_second_derivatives():
     HCC = np.stack([-sC * sA, -cC * sA, z], axis=1)
     ref = np.stack([np.stack([HAA, HAC], axis=-1), np.stack([HAC, HCC], axis=-1)], axis=-2)
     assert np.max(np.abs(H - ref)) < 1e-7
+
+
+def test_tiny_cap_is_not_tightened_past_its_centre_by_the_osqp_margin():
+    # radius 0.03 deg: 1 - offset = 1.4e-7, below OSQP's 2e-6 margin; the margin must
+    # shrink to fit (it used to push the offset past |n| = 1: a spurious "infeasible")
+    pb = cap_problem(rho_deg=0.03)
+    assert 1.0 - pb.halfspaces.offset[0] < 2e-6
+    res = smooth(pb, backend="osqp")
+    assert res.status == "optimal", res.reason
+    assert np.min(cap_slack(pb, res.joints)) >= -1e-6
+
+
+def test_half_space_beyond_the_unit_sphere_is_infeasible_at_its_pose():
+    pb = cap_problem()
+    hs = pb.halfspaces
+    offset = hs.offset.copy()
+    offset[5] = 1.0 + 1e-3                                 # n . a <= |n| = 1 for a unit axis
+    res = smooth(pb.replace(halfspaces=HalfSpaces(hs.pose, hs.normal, offset)), backend="banded-ipm")
+    assert res.status == "infeasible"
+    assert res.offending_poses.tolist() == [int(hs.pose[5])]
+    assert "halfspace" in res.reason

@@ -25,7 +25,14 @@ the Hessian is banded (half-bandwidth ``2 k_max``).  At each SQP iterate ``r_k``
   ``cone_model="inner"``: always conservative, but its optimum differs from the
   exact one by the polygon's radial error, which with an active cone moved the
   joints by tenths of a degree in tests.)
-* half-spaces ``n . a(r_p) >= offset``: linearised rows.
+* half-spaces ``n . a(r_p) >= offset``: linearised rows, and their curvature in the
+  SQP Lagrangian Hessian, ``-lam_h sum_k n_k d2a_k/dr2`` with the row's QP multiplier
+  ``lam_h``.  The collision stage's caps (offset near 1: the axis within a fraction
+  of a degree of ``n``) have a gradient ``~ sin(cap radius)`` but a curvature ``~ 1``;
+  the rows alone let each step slide along the cap's tangent plane and the next one
+  slide back (a 2-cycle that ran into ``max_iter``).  The per-pose 2x2 block
+  (Gauss-Newton + deviation curvature + cone cut + half-spaces) is projected onto
+  PSD so the QP stays convex.
 
 The sparsity patterns of P and A are fixed once; every iteration only updates
 ``Px``, ``Ax``, ``q``, ``l``, ``u`` and OSQP warm-starts from the previous primal and
@@ -245,7 +252,12 @@ class QPAssembly:
         # per-pose cone radius (sin of the angle) and half-space offsets; tightened
         # by the shrink rounds
         self.cone_angle = np.full(n, pb.max_deviation - self.margin)
-        self.hs_offset = hs.offset + self.margin
+        # A half-space's margin is at most half its room below the largest value of
+        # n . a over unit axes, |n|: a small cap (offset ~ |n| - 1e-7, radius 0.03 deg
+        # on the bowl job) would otherwise be tightened past |n| and become infeasible.
+        self.hs_reach = np.linalg.norm(hs.normal, axis=1)                 # max of n . a
+        self.hs_margin = np.clip(0.5 * (self.hs_reach - hs.offset), 0.0, self.margin)
+        self.hs_offset = hs.offset + self.hs_margin
 
     # ---------------------------------------------------------------------------
     def linearise(self, r: np.ndarray):
@@ -612,7 +624,20 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     fallback_at = None
     f_prev = _fast_objective(asm, r, a)
     flat = 0
-    while True:
+    # a half-space whose offset exceeds |n| (the largest n . a of a unit axis) by more
+    # than the verification tolerance cannot be met by any joints: infeasible up front
+    # (the SQP would otherwise chase the linearised row until max_iter)
+    hs = pb.halfspaces
+    unreach = np.flatnonzero(hs.offset > asm.hs_reach + opt["verify_tol"])
+    if unreach.size:
+        offending = np.unique(hs.pose[unreach])
+        status = "infeasible"
+        reason = (f"no joints satisfy the constraints (halfspace): {unreach.size} half-space(s) "
+                  f"ask n . a >= offset > |n| (by up to "
+                  f"{float(np.max(hs.offset[unreach] - asm.hs_reach[unreach])):.3g}) at "
+                  f"{offending.size} pose(s) {offending[:20].tolist()}"
+                  + (" ..." if offending.size > 20 else ""))
+    while not unreach.size:
         it += 1
         res = solver.solve(x_ws)
         st = res["status"]
@@ -675,7 +700,10 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
             if bad_hs:
                 hs = pb.halfspaces
                 v = hs.offset - np.sum(hs.normal * ver.axes[hs.pose], axis=1)
-                asm.hs_offset = asm.hs_offset + np.where(v > 0, v + opt["margin"], 0.0)
+                asm.hs_offset = asm.hs_offset + np.where(v > 0, v + asm.hs_margin, 0.0)
+                # never past the middle of the room left below |n| (see QPAssembly)
+                asm.hs_offset = np.minimum(asm.hs_offset, np.maximum(
+                    hs.offset + 0.5 * (asm.hs_reach - hs.offset), hs.offset))
         if it >= max_total:
             status, reason = "max_iter", (f"SQP did not converge in {it} iterations "
                                           f"(last step {step:.3g} rad > step_tol {opt['step_tol']:g})")
