@@ -131,7 +131,16 @@ def main(argv=None) -> int:
                 f"(×{s['points_ratio']:.1f}) took ×{s['time_ratio']:.2f} the time "
                 f"({s['wall_small_s']:.1f} s → {s['wall_large_s']:.1f} s).\n"
                 for n, s in scaling.items() if s)
-            readme.write_text(head + README_BEGIN + note + table + "\n" + sc_lines + README_END + tail)
+            stages = ["surface", "toolpath", "axes", "kinematics", "collision", "smoothing", "densify",
+                      "feed", "verify", "metrics", "total"]
+            tim = ["", "Stage timings of the optimized plans (seconds; `total` is the whole `plan()`, "
+                   "baselines included):", "", "| job | " + " | ".join(stages) + " |",
+                   "|" + "---|" * (len(stages) + 1)]
+            for r in records:
+                t = r["timings_s"]
+                tim.append(f"| {r['case']} | " + " | ".join(f"{t.get(k, 0):.2f}" for k in stages) + " |")
+            readme.write_text(head + README_BEGIN + note + table + "\n" + sc_lines + "\n".join(tim) + "\n"
+                              + README_END + tail)
     return 0
 
 
