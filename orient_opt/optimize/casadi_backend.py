@@ -217,7 +217,10 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         hdot = (a[0][idx] * ca.DM(hs.normal[:, 0]) + a[1][idx] * ca.DM(hs.normal[:, 1])
                 + a[2][idx] * ca.DM(hs.normal[:, 2]))
         g.append(hdot)
-        lbg.append(hs.offset + opt["margin"])
+        # margin at most half the room below |n| (the largest n . a of a unit axis), as
+        # in the sequential QP: a tiny cap must not be tightened past its centre
+        room = np.linalg.norm(hs.normal, axis=1) - hs.offset
+        lbg.append(hs.offset + np.clip(0.5 * room, 0.0, opt["margin"]))
         ubg.append(np.full(len(hs), np.inf))
     if pb.rate_max is not None:
         lk = np.flatnonzero(pb.linked)
