@@ -34,7 +34,7 @@ def test_demo_job_loads_with_defaults():
 
 def test_minimal_job_fills_defaults(tmp_path):
     job = load_job(_write(tmp_path, MINIMAL))
-    assert job.spec.smoothing.backend == "osqp"
+    assert job.spec.smoothing.backend == "banded-ipm"
     assert job.spec.output.dialect == "linuxcnc-joint"
 
 
