@@ -10,6 +10,21 @@ bounds and its trim loops sampled from the edges' p-curves.
 into one ``trimesh.Trimesh`` for the collision stage.
 
 OCP is imported inside the functions so that ``import orient_opt`` stays fast.
+
+Notes on multi-body parts (``read_step_mesh(..., fuse=True)``)
+--------------------------------------------------------------
+Many STEP exports hold a part as several overlapping solids (the impeller: a hub,
+10 blades whose roots run into it, and a 1.7e-4 mm^3 sliver).  Meshing the faces as
+stored gives a self-overlapping mesh on which ray-parity containment is wrong (a
+point inside two bodies counts as outside; 37 % vs 14 % "inside" for the ball centres
+of impeller face 0).  ``read_step_mesh`` therefore unites the solids first with one
+General-Fuse ``BRepAlgoAPI_Fuse`` (serial, fuzzy 0.01 mm, no ``SimplifyResult``;
+both choices were needed for a hole-free BRepMesh, see ``_FUSE_FUZZY``), after
+dropping slivers (< 1e-6 of the largest solid's volume, with a warning).  A failed
+fuse raises :class:`StepFileError` (rather than silently falling back to the unsafe
+unfused mesh); ``fuse=False`` keeps the old behaviour.  On the impeller the fuse
+takes ~5-8 s (2 cores, shared), cached per file version and tolerances; the mesh is
+watertight, one body, volume within 0.1 % of OCP's GProp volume of the fused shape.
 """
 
 from __future__ import annotations
