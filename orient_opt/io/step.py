@@ -449,7 +449,7 @@ def _fuse_solids(shape, path):
     if not keep.all():
         warnings.warn(f"{str(path)!r}: dropped {int((~keep).sum())} sliver solid(s) of "
                       f"volume {np.round(vols[~keep], 9).tolist()} mm^3 before the fuse",
-                      RuntimeWarning, stacklevel=3)
+                      RuntimeWarning, stacklevel=4)
     solids = [s for s, k in zip(solids, keep) if k]
     if len(solids) == 1:
         return solids[0]
