@@ -1,0 +1,51 @@
+"""The impeller blade job (problems/impeller_blade.toml) plans clean against the fused
+part mesh; its ball centres are checked independently with trimesh's signed distance."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("OCP")
+pytest.importorskip("fcl")
+trimesh = pytest.importorskip("trimesh")
+
+ROOT = Path(__file__).resolve().parents[1]
+JOB = ROOT / "problems" / "impeller_blade.toml"
+pytestmark = pytest.mark.skipif(not (ROOT / "meshes" / "impeller.step").is_file(),
+                                reason="meshes/impeller.step missing")
+
+
+@pytest.fixture(scope="module")
+def impeller_plan():
+    import orient_opt
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # the sliver solid of the STEP
+        return orient_opt.plan(orient_opt.load_job(JOB))
+
+
+def test_impeller_job_plans_clean(impeller_plan):
+    p = impeller_plan
+    assert p.status == "ok", p.reasons
+    assert p.metrics["collisions"] == 0
+    assert p.metrics["collision_moves"] == 0
+    assert p.metrics["limit_violations"] == 0
+    assert p.metrics["scallop_max_mm"] <= 0.02
+
+
+def test_impeller_ball_centres_stay_off_the_fused_part(impeller_plan):
+    from orient_opt.io import read_step_mesh
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mesh = read_step_mesh(ROOT / "meshes" / "impeller.step", 0.05)
+    import orient_opt
+    p = impeller_plan
+    R, t = orient_opt.load_job(JOB).setup_transform()     # Q_table = R Q_part + t
+    centres_tab = (p.tip + 0.5 * p.tool_axes)[~p.inserted][::8]
+    centres = (centres_tab - t) @ R                        # back to the part frame
+    dist = -trimesh.proximity.signed_distance(mesh, centres)     # > 0 outside
+    # ball radius 0.5 minus the job's gouge allowance (gouge_tol 0.02 + mesh_tol 0.05)
+    assert np.all(dist > 0.5 - 0.07 - 1e-6), dist.min()
