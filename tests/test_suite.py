@@ -10,18 +10,30 @@ from orient_opt.suite import load_suite, markdown_table, run_case
 CASES = [c for c in load_suite() if not c.get("full_only") and c.get("in_tests", True)]
 
 
+DEFAULT_EXPECT = ("clean", "tolerances", "jerk", "cycle_time")
+
+
 @pytest.fixture(scope="module", params=CASES, ids=lambda c: Path(c["job"]).stem)
 def record(request):
-    return run_case(request.param, quick=True)
+    rec = run_case(request.param, quick=True)
+    rec["expect"] = tuple(request.param.get("expect", DEFAULT_EXPECT))
+    return rec
+
+
+def _claimed(record, target):
+    if target not in record["expect"]:
+        pytest.skip(f"{record['case']} does not claim the {target} target (see problems/suite.toml)")
 
 
 def test_case_plans_clean(record):
+    _claimed(record, "clean")
     assert record["status"] == "ok", record["reasons"]
     m = record["methods"]["optimized"]
     assert m["collisions"] == 0 and m["collision_moves"] == 0 and m["limit_violations"] == 0
 
 
 def test_case_errors_within_the_job_tolerances(record):
+    _claimed(record, "tolerances")
     tol = record["tolerances"]
     m = record["methods"]["optimized"]
     assert m["nonlinear_error_max_mm"] <= tol["nonlinear_tol"] + 1e-9
@@ -30,6 +42,7 @@ def test_case_errors_within_the_job_tolerances(record):
 
 
 def test_case_rotary_jerk_at_least_80_percent_below_normals(record):
+    _claimed(record, "jerk")
     m, b = record["methods"]["optimized"], record["methods"]["normals"]
     letters = [a.lower() for a in record["plan"].machine.axis_names[3:5]]
     for r in letters:
@@ -37,6 +50,7 @@ def test_case_rotary_jerk_at_least_80_percent_below_normals(record):
 
 
 def test_case_cycle_time_below_normals(record):
+    _claimed(record, "cycle_time")
     m, b = record["methods"]["optimized"], record["methods"]["normals"]
     assert m["cycle_time_s"] < b["cycle_time_s"]
 

@@ -334,9 +334,12 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
             continue
         pm = mode if modes is None else modes[m]
         a_star = out_axes[m]
-        if pm == "escape" and dev[m] > 1e-9:
-            n = a_star - np.dot(a_star, a0[m]) * a0[m]
-            n /= np.linalg.norm(n)
+        n = a_star - np.dot(a_star, a0[m]) * a0[m]
+        n_len = np.linalg.norm(n)
+        # escape needs a direction away from the nominal; a clean axis equal to the
+        # nominal (up to rounding: arccos(1 - 1e-16) is ~1e-6 deg) gets a cap instead
+        if pm == "escape" and n_len > 1e-9:
+            n /= n_len
             halfspaces.append(HS(pose=pose, normal=n, offset=float(np.dot(n, a_star))))
         else:
             cap_rows.append(m)
