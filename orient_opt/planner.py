@@ -321,6 +321,30 @@ class Plan:
         return [(self.tip[idx[k]], self.tool_axes[idx[k]]) for k in order]
 
 
+def _resample_toolpath(tp, idx):
+    """The toolpath at fractional pose indices ``idx (M,)`` (CC points and feed
+    directions interpolated linearly, normals normalised; a retract stays before the
+    first pose of its pass)."""
+    import dataclasses
+
+    idx = np.asarray(idx, float)
+    n = len(tp.cc_points)
+    lo = np.clip(np.floor(idx).astype(int), 0, n - 1)
+    hi = np.clip(lo + 1, 0, n - 1)
+    w = (idx - lo)[:, None]
+
+    def lerp(a, unit=False):
+        v = np.asarray(a, float)[lo] * (1 - w) + np.asarray(a, float)[hi] * w
+        return v / np.linalg.norm(v, axis=1, keepdims=True) if unit else v
+
+    exact = np.abs(idx - np.round(idx)) < 1e-12
+    brk = np.zeros(len(idx), bool)
+    brk[exact] = np.asarray(tp.engaged_break, bool)[np.round(idx[exact]).astype(int)]
+    return dataclasses.replace(tp, cc_points=lerp(tp.cc_points), uv=lerp(tp.uv),
+                               normals=lerp(tp.normals, True), feed_dirs=lerp(tp.feed_dirs, True),
+                               pass_index=np.asarray(tp.pass_index)[lo], engaged_break=brk)
+
+
 def _tool_description(tool) -> str:
     c = getattr(tool, "cutter", None)
     if c is None:
@@ -501,26 +525,58 @@ class _Pipeline:
 
         s = arc_length(tips_tab)
         smoothing_info: dict = {}
-        with stage("smoothing"):
-            rotary, axes_opt_tab, smoothing_info, halfspaces = self._smooth(
-                tp, joints_nom, axes_tab, s, breaks, reasons)
-            axes_opt = self._to_part(vecs=axes_opt_tab)
-            tips_opt, joints_opt = self._joints_for(tp, axes_opt, rotary)
+        f = spec.feed
+        tp_work, breaks_work, idx_base = tp, breaks, np.arange(n_cc, dtype=float)
+        joints_work, axes_work, s_work = joints_nom, axes_tab, s
+        for refine_round in range(3):
+            with stage("smoothing"):
+                round_reasons: list[str] = []
+                rotary, axes_opt_tab, smoothing_info, halfspaces = self._smooth(
+                    tp_work, joints_work, axes_work, s_work, breaks_work, round_reasons)
+                axes_opt = self._to_part(vecs=axes_opt_tab)
+                tips_opt, joints_opt = self._joints_for(tp_work, axes_opt, rotary)
+
+            with stage("densify"):
+                tip_tab_opt = self._to_table(pts=tips_opt)
+                if f.densify:
+                    from .densify_smooth import densify_smooth
+                    # tip on the CL chord (pivot_offset 0): the dense tip path is the planned
+                    # polyline itself, so the rotary spline in s is smooth in the final arc length
+                    dens = densify_smooth(self.machine, tip_tab_opt, joints_opt[:, 3:5],
+                                          arc_length(tip_tab_opt), f.nonlinear_tol, breaks=breaks_work,
+                                          pivot_offset=0.0)
+                    tip_tab_d, ax_tab_d, joints_d = dens.tip, dens.axis, dens.joints
+                    local_map = np.asarray(dens.source_index, float)
+                else:
+                    joints_d = joints_opt
+                    tip_tab_d, ax_tab_d = self.machine.forward(joints_d)
+                    local_map = np.arange(len(joints_d), dtype=float)
+            # Poses inserted between two clean poses can fall back into collision (the
+            # rotary spline leaves an avoidance cap between its knots). Then plan again on
+            # the densified poses, so that avoidance sees every pose of the program.
+            clean = True
+            if self.checker is not None and f.densify and refine_round < 2:
+                tp_d, ax_d = self._to_part(pts=tip_tab_d, vecs=ax_tab_d)
+                clean = not self._check(tp_d, ax_d).pose_in_collision.any()
+            if clean or len(local_map) == len(idx_base):
+                reasons.extend(round_reasons)
+                idx_map = np.interp(local_map, np.arange(len(idx_base)), idx_base)
+                break
+            idx_base = np.interp(local_map, np.arange(len(idx_base)), idx_base)
+            tp_work = _resample_toolpath(tp, idx_base)
+            breaks_work = np.asarray(tp_work.engaged_break, bool)
+            o = spec.orientation
+            ax_nom_work = nominal_axes(tp_work.normals, tp_work.feed_dirs, o.lead_deg, o.tilt_deg)
+            tips_tab_w, axes_work = self._to_table(pts=tp_work.cl_points(self.tool, ax_nom_work),
+                                                   vecs=ax_nom_work)
+            joints_work = self._select(tips_tab_w, axes_work, breaks_work).joints
+            s_work = arc_length(tips_tab_w)
+        smoothing_info["poses_smoothed"] = len(idx_base)
+        smoothing_info["refinement_rounds"] = refine_round
+        cc_rows = np.flatnonzero(np.abs(idx_base - np.round(idx_base)) < 1e-12)
+        rotary_cc = rotary[cc_rows]            # the smoothed rotaries at the CC poses
 
         with stage("densify"):
-            tip_tab_opt = self._to_table(pts=tips_opt)
-            f = spec.feed
-            idx_map = np.arange(len(joints_opt))
-            if f.densify:
-                from .densify_smooth import densify_smooth
-                # tip on the CL chord (pivot_offset 0): the dense tip path is the planned
-                # polyline itself, so the rotary spline in s is smooth in the final arc length
-                dens = densify_smooth(self.machine, tip_tab_opt, joints_opt[:, 3:5], arc_length(tip_tab_opt),
-                                      f.nonlinear_tol, breaks=breaks, pivot_offset=0.0)
-                tip_tab_d, ax_tab_d, joints_d, idx_map = dens.tip, dens.axis, dens.joints, dens.source_index
-            else:
-                joints_d = joints_opt
-                tip_tab_d, ax_tab_d = self.machine.forward(joints_d)
             tips_d, axes_d = self._to_part(pts=tip_tab_d, vecs=ax_tab_d)
             idx_map = np.asarray(idx_map, float)
             inserted = np.abs(idx_map - np.round(idx_map)) > 1e-12
@@ -554,7 +610,7 @@ class _Pipeline:
             if metrics.get("limit_violations"):
                 reasons.append(f"{metrics['limit_violations']} poses violate a joint limit")
             baselines, series = self._baselines(surface, trim, tp, joints_nom, tips_tab, axes_tab,
-                                                breaks, s, rotary, metrics)
+                                                breaks, s, rotary_cc, metrics)
 
         status = "ok" if not reasons else "infeasible"
         timings = dict(stage.timings)
