@@ -114,26 +114,37 @@ def atomic_write(path: Path, data: str | bytes) -> None:
 
 
 class _Stages:
-    """Stage timer with an optional progress line on stderr."""
+    """Stage timer with an optional progress bar (tqdm, on stderr)."""
+
+    NAMES = ("surface", "toolpath", "axes", "kinematics", "collision", "smoothing", "densify",
+             "feed", "verify", "metrics")
 
     def __init__(self, progress: bool):
         self.timings: dict[str, float] = {}
-        self.progress = progress
         self._t0 = time.perf_counter()
+        self._bar = None
+        if progress:
+            from tqdm import tqdm
+            self._bar = tqdm(total=len(self.NAMES), desc="plan", unit="stage", leave=True,
+                             bar_format="{desc:<22} {bar:20} {n_fmt}/{total_fmt} [{elapsed}]")
 
     @contextmanager
     def __call__(self, name: str):
-        import sys
-        if self.progress:
-            print(f"  {name:<11s} ...", end="", file=sys.stderr, flush=True)
+        if self._bar is not None:
+            self._bar.set_description_str(f"plan: {name}")
         t = time.perf_counter()
         try:
             yield
         finally:
-            dt = time.perf_counter() - t
-            self.timings[name] = self.timings.get(name, 0.0) + dt
-            if self.progress:
-                print(f"\r  {name:<11s} {dt:7.3f} s", file=sys.stderr, flush=True)
+            first = name not in self.timings
+            self.timings[name] = self.timings.get(name, 0.0) + time.perf_counter() - t
+            if self._bar is not None and first:
+                self._bar.update(1)
+
+    def close(self):
+        if self._bar is not None:
+            self._bar.set_description_str("plan: done")
+            self._bar.close()
 
     def total(self) -> float:
         return time.perf_counter() - self._t0
@@ -613,6 +624,7 @@ class _Pipeline:
                                                 breaks, s, rotary_cc, metrics)
 
         status = "ok" if not reasons else "infeasible"
+        stage.close()
         timings = dict(stage.timings)
         timings["total"] = stage.total()
         series["clearance_mm"] = coll.pop("_clearance", [])
