@@ -25,7 +25,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from orient_opt.planner import _jsonable  # noqa: E402
+from orient_opt._validate import jsonable as _jsonable  # noqa: E402
 from orient_opt.suite import load_case_job, load_suite, machine_info, markdown_table, run_case  # noqa: E402
 
 README_BEGIN = "<!-- suite-table:begin -->"

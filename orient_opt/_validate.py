@@ -49,13 +49,37 @@ def as_float_array(name: str, value, *, ndim: int | None = None, shape: tuple | 
     return a
 
 
-def positive(name: str, value: float, *, allow_zero: bool = False) -> float:
-    """Return ``value`` as float, requiring it to be finite and > 0 (>= 0 with ``allow_zero``)."""
+def positive(name: str, value: float, *, allow_zero: bool = False, unit: str = "",
+             error: type = InputError) -> float:
+    """Return ``value`` as float, requiring it to be finite and > 0 (>= 0 with ``allow_zero``).
+
+    ``unit`` (e.g. ``"mm"``) is named in the message; ``error`` is the exception class
+    raised (an :class:`~orient_opt.errors.InputError` subclass).
+    """
+    u = f" {unit}" if unit else ""
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number; received {value!r}") from None
+        raise error(f"{name} must be a number{' in' + u if unit else ''}; received {value!r}") from None
     if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
         want = ">= 0" if allow_zero else "> 0"
-        raise InputError(f"{name} must be finite and {want}; received {v}")
+        raise error(f"{name} must be finite and {want}{u}; received {v}")
     return v
+
+
+def jsonable(x):
+    """A JSON-safe copy of ``x``: numpy scalars and arrays to Python, NaN/inf to None."""
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        x = float(x)
+        return x if np.isfinite(x) else None
+    return x

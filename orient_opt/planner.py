@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._validate import jsonable as _jsonable
 from .errors import OrientOptError
 
 __all__ = ["Plan", "plan", "nominal_axes", "atomic_write"]
@@ -364,24 +365,6 @@ def _tool_description(tool) -> str:
     r = getattr(c, "radius", 0.0)
     extra = f" r{getattr(c, 'corner_radius'):g}" if hasattr(c, "corner_radius") else ""
     return f"{kind} D{2 * r:g}{extra} gauge {getattr(tool, 'gauge_length', 0):g} mm"
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.floating,)):
-        x = float(x)
-    if isinstance(x, float):
-        return x if np.isfinite(x) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (np.bool_,)):
-        return bool(x)
-    return x
 
 
 # ----------------------------------------------------------------------------------

@@ -31,12 +31,12 @@ import base64
 import html
 import io
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from .._validate import jsonable
 from ..errors import ReportError
 
 __all__ = ["write_report", "ReportPaths", "report_data", "finite_differences"]
@@ -63,24 +63,6 @@ class ReportPaths:
 
 
 # ------------------------------------------------------------------ data
-def _clean(x):
-    """JSON-safe copy: numpy -> Python, NaN/inf -> None."""
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
-    if isinstance(x, (np.bool_, bool)):
-        return bool(x)
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        x = float(x)
-        return x if math.isfinite(x) else None
-    return x
-
-
 def finite_differences(s, y, order: int = 3):
     """k-th finite differences of ``y`` over non-uniform arc length ``s``, k = 1..order.
 
@@ -141,7 +123,7 @@ def report_data(plan_data: dict, worst_poses=None) -> dict:
         if key in plan_data and not isinstance(plan_data[key], typ):
             raise ReportError(f"plan_data[{key!r}] must be a {typ.__name__}; received "
                               f"{type(plan_data[key]).__name__}")
-    data = _clean(plan_data)
+    data = jsonable(plan_data)
     data["schema"] = SCHEMA
     data.setdefault("axis_names", list(axis_names))
     letters = _rotary_keys(axis_names)
@@ -164,9 +146,9 @@ def report_data(plan_data: dict, worst_poses=None) -> dict:
     if clr:
         c = np.asarray([np.nan if v is None else v for v in clr], dtype=np.float64)
         derived["min_clearance_mm"] = float(np.nanmin(c)) if np.isfinite(c).any() else None
-    data["derived"] = _clean(derived)
+    data["derived"] = jsonable(derived)
     if worst_poses is not None:
-        data["worst_poses"] = _clean(_normalise_worst(worst_poses))
+        data["worst_poses"] = jsonable(_normalise_worst(worst_poses))
     return data
 
 

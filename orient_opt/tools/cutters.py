@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
+from .._validate import positive
 from ..errors import ToolError
 
 __all__ = ["BallEnd", "FlatEnd", "BullNose", "Cutter", "CUTTER_TYPES"]
@@ -22,14 +23,7 @@ __all__ = ["BallEnd", "FlatEnd", "BullNose", "Cutter", "CUTTER_TYPES"]
 
 def _pos(cls_name: str, field: str, value, *, allow_zero: bool = False) -> float:
     """Return ``value`` as a float > 0 (>= 0 with ``allow_zero``) or raise ToolError."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ToolError(f"{cls_name}.{field} must be a number in mm; received {value!r}") from None
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        want = ">= 0" if allow_zero else "> 0"
-        raise ToolError(f"{cls_name}.{field} must be finite and {want} mm; received {v}")
-    return v
+    return positive(f"{cls_name}.{field}", value, allow_zero=allow_zero, unit="mm", error=ToolError)
 
 
 class _CutterBase:
