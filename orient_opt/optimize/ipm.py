@@ -19,7 +19,9 @@ library offers a banded interior-point QP.  This solver is used by the
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import cho_solve_banded, cholesky_banded, LinAlgError
+import scipy.sparse as sp
+from scipy.linalg import LinAlgError
+from scipy.linalg.lapack import dpbtrf, dpbtrs
 
 __all__ = ["BandedQP", "IPMResult", "single_thread_blas"]
 
@@ -147,31 +149,51 @@ class BandedQP:
         h = np.concatenate([u[iu], -l[il]])
         mg = h.size
 
-        size = (ub + 1) * nv
-        band0 = np.bincount(self.p_band, Px, minlength=size).reshape(ub + 1, nv)
+        # Fixed-structure operators of this QP, built once per solve as CSR matrices so
+        # that every IPM iteration is a handful of compiled sparse mat-vecs (no
+        # fancy-index gathers / bincount scatters over all rows).
+        ld = ub + 1
+        size = ld * nv
+        # banded storage in Fortran (column-major) order: entry (band row k, column j)
+        # at flat index k + j * ld, so ``flat.reshape(nv, ld).T`` is the F-contiguous
+        # (ld, nv) array LAPACK's dpbtrf wants (no copy inside the f2py wrapper)
+        p_band_f = (ub + self.p_rows - self.p_cols) + self.p_cols * ld
+        band0 = np.bincount(p_band_f, Px, minlength=size)
+        diag_f = ub + np.arange(nv) * ld
+        dscale = max(float(np.max(np.abs(band0[diag_f]))), 1.0)
+        band0[diag_f] += 1e-13 * dscale
         Pu_rows, Pu_cols = self.p_rows, self.p_cols
         off = ~self.p_diag
+        Psym = sp.csr_matrix((np.concatenate([Px, Px[off]]),
+                              (np.concatenate([Pu_rows, Pu_cols[off]]),
+                               np.concatenate([Pu_cols, Pu_rows[off]]))), shape=(nv, nv))
+        ridx = np.arange(mg)
+        Gs = sp.csr_matrix((np.concatenate([G1, G2[two]]),
+                            (np.concatenate([ridx, ridx[two]]), np.concatenate([C1, C2[two]]))),
+                           shape=(mg, nv))
+        GsT = Gs.T.tocsr()
+        # M @ w = the band of G^T diag(w) G (C1 <= C2: the cross term is in the upper band)
+        rt = ridx[two]
+        M = sp.csr_matrix((np.concatenate([G1 * G1, G2[two] * G2[two], (G1 * G2)[two]]),
+                           (np.concatenate([diag_f[C1], diag_f[C2[two]],
+                                            (ub + C1[two] - C2[two]) + C2[two] * ld]),
+                            np.concatenate([ridx, rt, rt]))), shape=(size, mg))
 
         def Pmul(x):
-            y = np.bincount(Pu_rows, Px * x[Pu_cols], minlength=nv)
-            y += np.bincount(Pu_cols[off], Px[off] * x[Pu_rows[off]], minlength=nv)
-            return y
+            return Psym @ x
 
         def Gmul(x):
-            return G1 * x[C1] + G2 * x[C2]
+            return Gs @ x
 
         def GTmul(v):
-            return np.bincount(C1, G1 * v, minlength=nv) + np.bincount(C2, G2 * v, minlength=nv)
-
-        diag_idx = ub * nv + np.arange(nv)
-        cross_t = ((ub + C1 - C2) * nv + C2)[two]     # C1 <= C2, upper band
-        dscale = max(float(np.max(np.abs(band0[ub]))), 1.0)
+            return GsT @ v
 
         def factor(w):
-            ab = band0.reshape(-1) + np.bincount(cross_t, (w * G1 * G2)[two], minlength=size)
-            dg = np.bincount(C1, w * G1 * G1, minlength=nv) + np.bincount(C2, w * G2 * G2, minlength=nv)
-            ab[diag_idx] += dg + 1e-13 * dscale
-            return cholesky_banded(ab.reshape(ub + 1, nv), lower=False, check_finite=False)
+            ab = (band0 + M @ w).reshape(nv, ld).T
+            c, info = dpbtrf(ab, lower=0, overwrite_ab=1)
+            if info != 0:
+                raise LinAlgError(f"dpbtrf info {info}")
+            return c
 
         x = np.zeros(nv) if x0 is None else np.array(x0, float)
         s = h - Gmul(x)
@@ -201,7 +223,9 @@ class BandedQP:
 
             def direction(rc):
                 rhs = -rd_v - GTmul(w * rp_v - rc / s)
-                dx = cho_solve_banded((L, False), rhs, check_finite=False)
+                dx, info = dpbtrs(L, rhs, lower=0)
+                if info != 0:
+                    raise LinAlgError(f"dpbtrs info {info}")
                 dz = w * (Gmul(dx) + rp_v) - rc / s
                 ds = -(rc + s * dz) / z
                 return dx, ds, dz
@@ -227,8 +251,9 @@ class BandedQP:
 
 
 def _step(v, dv):
-    """Largest ``a`` in (0, 1/0.995] with ``v + a dv >= 0``."""
-    neg = dv < 0
-    if not np.any(neg):
+    """Largest ``a`` in (0, 1/0.995] with ``v + a dv >= 0`` (``v > 0``): the ratio test
+    ``min over dv < 0 of -v/dv`` written as ``1 / max(-dv / v)`` (one pass, no mask)."""
+    if v.size == 0:
         return 1.0 / 0.995
-    return float(min(1.0 / 0.995, np.min(-v[neg] / dv[neg])))
+    m = float(np.max(-dv / v))
+    return 1.0 / max(m, 0.995)
