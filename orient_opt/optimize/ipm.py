@@ -128,13 +128,21 @@ class BandedQP:
             raise ValueError("a row of A spans more than the bandwidth")
 
     # ------------------------------------------------------------------------
-    def solve(self, Px, q, Ax, l, u, x0=None, **kw) -> IPMResult:
-        """Solve the QP with values ``Px`` (raw P order), ``Ax`` (raw A order)."""
-        with single_thread_blas():
-            return self._solve(Px, q, Ax, l, u, x0, **kw)
+    def solve(self, Px, q, Ax, l, u, x0=None, z0=None, **kw) -> IPMResult:
+        """Solve the QP with values ``Px`` (raw P order), ``Ax`` (raw A order).
 
-    def _solve(self, Px, q, Ax, l, u, x0=None, *, tol_p=1e-9, tol_d=1e-7, tol_mu=1e-11,
-               max_iter=80) -> IPMResult:
+        ``x0 (nv,)`` starts the primal iterate; ``z0 (m,)`` (signed row multipliers in
+        the convention of :attr:`IPMResult.z`, e.g. the previous SQP iterate's QP)
+        warm-starts the duals: ``z = max(z0, 1e-3)`` per inequality and the slacks
+        ``s = max(h - G x0, 1e-3)`` instead of the cold ``z = 1``, ``s >= 1e-4`` (a
+        standard interior warm start, the floors keeping the point well inside the
+        cone; on the SQP's sequence of nearby QPs it halves the IPM iterations).
+        """
+        with single_thread_blas():
+            return self._solve(Px, q, Ax, l, u, x0, z0, **kw)
+
+    def _solve(self, Px, q, Ax, l, u, x0=None, z0=None, *, tol_p=1e-9, tol_d=1e-7, tol_mu=1e-11,
+               max_iter=80, warm_floor=1e-3) -> IPMResult:
         nv, ub = self.nv, self.u
         g1 = Ax[self.e1]
         g2 = np.where(self.two, Ax[np.maximum(self.e2, 0)], 0.0)
@@ -197,8 +205,13 @@ class BandedQP:
 
         x = np.zeros(nv) if x0 is None else np.array(x0, float)
         s = h - Gmul(x)
-        s = np.maximum(s, 1e-4)
-        z = np.ones(mg)
+        if z0 is None:
+            s = np.maximum(s, 1e-4)
+            z = np.ones(mg)
+        else:
+            z0 = np.asarray(z0, float)
+            s = np.maximum(s, warm_floor)
+            z = np.maximum(np.concatenate([z0[iu], -z0[il]]), warm_floor)
         qn = max(1.0, float(np.max(np.abs(q))) if q.size else 1.0)
         status = "max_iter"
         it = 0

@@ -99,6 +99,7 @@ DEFAULT_OPTIONS = {
     "qp_solver": "osqp",      # "osqp" (ADMM) or "ipm" (banded interior point, ipm.py)
     "newton": True,           # exact (PSD-projected) Hessian of the deviation term, else Gauss-Newton
     "fallback_ipm": True,     # OSQP hits max_iter -> continue with the banded IPM (reported)
+    "ipm_warm_start": True,   # banded IPM: duals warm-started from the previous SQP iterate's QP
 }
 _OSQP_KEYS = ("eps_abs", "eps_rel", "max_iter", "polishing", "adaptive_rho", "time_limit", "verbose",
               "scaling", "rho")
@@ -494,20 +495,35 @@ class _OSQPEngine:
 
 class _IPMEngine:
     """The banded interior-point QP solver (:mod:`orient_opt.optimize.ipm`); falls back on
-    OSQP for an infeasibility certificate when the interior point method fails."""
+    OSQP for an infeasibility certificate when the interior point method fails.  With
+    ``warm`` each solve after the first starts from the previous solve's multipliers."""
 
-    def __init__(self, asm, settings, Px, q, Ax, l, u):
+    def __init__(self, asm, settings, Px, q, Ax, l, u, warm=True):
         from .ipm import BandedQP
 
         self.asm, self.settings = asm, settings
         self.qp = BandedQP(asm.nv, asm.band, asm.p_rows, asm.p_cols, asm.a_rows, asm.a_cols, asm.m_rows)
         self.vals = (Px, q, Ax, l, u)
+        self.warm = bool(warm)
+        self.z_last = None
 
     def solve(self, x_ws):
         t = time.perf_counter()
         Px, q, Ax, l, u = self.vals
-        res = self.qp.solve(Px, q, Ax, l, u, x0=x_ws)
-        out = {"status": res.status, "x": res.x, "iter": res.iterations,
+        iters = 0
+        if self.warm and self.z_last is not None:
+            # dual warm start from the previous SQP iterate's QP (ipm.BandedQP.solve);
+            # a failed warm solve is repeated cold before OSQP is asked
+            res = self.qp.solve(Px, q, Ax, l, u, x0=x_ws, z0=self.z_last)
+            if res.status != "solved":
+                iters = res.iterations
+                res = self.qp.solve(Px, q, Ax, l, u, x0=x_ws)
+        else:
+            res = self.qp.solve(Px, q, Ax, l, u, x0=x_ws)
+        iters += res.iterations
+        if res.status == "solved":
+            self.z_last = res.z
+        out = {"status": res.status, "x": res.x, "iter": iters,
                "time": time.perf_counter() - t, "cert": None, "y": res.z}
         if res.status != "solved":
             # ask OSQP: a certificate of infeasibility, or a solution
@@ -605,7 +621,7 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     if engine_name == "osqp":
         solver = _OSQPEngine(asm, settings, Px, q, Ax, l, u)
     elif engine_name == "ipm":
-        solver = _IPMEngine(asm, settings, Px, q, Ax, l, u)
+        solver = _IPMEngine(asm, settings, Px, q, Ax, l, u, warm=opt["ipm_warm_start"])
     else:
         from ..errors import OptimizerError
         raise OptimizerError(f"options['qp_solver'] must be 'osqp' or 'ipm'; received {engine_name!r}")
@@ -646,7 +662,7 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
             fallback_at = it
             inner_iters += int(res["iter"])
             engine_name = "ipm"
-            solver = _IPMEngine(asm, settings, Px, q, Ax, l, u)
+            solver = _IPMEngine(asm, settings, Px, q, Ax, l, u, warm=opt["ipm_warm_start"])
             res = solver.solve(x_ws)
             st = res["status"]
         inner_iters += int(res["iter"])
