@@ -386,3 +386,39 @@ def test_osqp_without_fallback_reports_max_iter_and_still_verifies():
     if res.status == "max_iter":
         assert "max_iter" in res.reason
     assert set(res.residuals) == {"deviation_cone", "rotary_min", "rotary_max", "rate", "halfspace"}
+
+
+def test_ipm_dual_warm_start_reaches_the_cold_start_optimum():
+    pb = problem(max_deviation_deg=0.3)
+    warm = smooth(pb, backend="banded-ipm")
+    cold = smooth(pb, backend="banded-ipm", options={"ipm_warm_start": False})
+    assert warm.status == cold.status == "optimal"
+    np.testing.assert_allclose(warm.joints, cold.joints, atol=1e-6)
+    assert warm.solver_info["qp_iterations"] < cold.solver_info["qp_iterations"]
+
+
+def test_banded_qp_warm_started_at_its_solution_returns_it_in_fewer_iterations():
+    from orient_opt.optimize.ipm import BandedQP
+
+    rng = np.random.default_rng(3)
+    nv = 40
+    # tridiagonal SPD P, box rows and difference rows (two entries, within the band)
+    d = 2.0 + rng.random(nv)
+    e = -0.5 * rng.random(nv - 1)
+    p_rows = np.concatenate([np.arange(nv), np.arange(nv - 1)])
+    p_cols = np.concatenate([np.arange(nv), np.arange(1, nv)])
+    Px = np.concatenate([d, e])
+    q = rng.normal(size=nv) * 3
+    nd = nv - 1
+    a_rows = np.concatenate([np.arange(nv), nv + np.arange(nd), nv + np.arange(nd)])
+    a_cols = np.concatenate([np.arange(nv), np.arange(nd), np.arange(1, nv)])
+    Ax = np.concatenate([np.ones(nv), -np.ones(nd), np.ones(nd)])
+    lo = np.concatenate([np.full(nv, -0.5), np.full(nd, -0.2)])
+    hi = np.concatenate([np.full(nv, 0.5), np.full(nd, 0.2)])
+    qp = BandedQP(nv, 1, p_rows, p_cols, a_rows, a_cols, nv + nd)
+    cold = qp.solve(Px, q, Ax, lo, hi)
+    warm = qp.solve(Px, q, Ax, lo, hi, x0=cold.x, z0=cold.z)
+    assert cold.status == warm.status == "solved"
+    assert np.sum(np.abs(cold.z) > 1e-6) > 0                  # some constraint binds
+    np.testing.assert_allclose(warm.x, cold.x, atol=1e-7)
+    assert warm.iterations < cold.iterations
