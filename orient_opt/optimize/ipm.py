@@ -126,6 +126,8 @@ class BandedQP:
         self.two = two
         if np.any(np.abs(self.c2 - self.c1) > self.u):
             raise ValueError("a row of A spans more than the bandwidth")
+        self._psym = None       # CSR patterns, built on the first solve
+        self._gpat = None
 
     # ------------------------------------------------------------------------
     def solve(self, Px, q, Ax, l, u, x0=None, z0=None, **kw) -> IPMResult:
@@ -170,22 +172,25 @@ class BandedQP:
         diag_f = ub + np.arange(nv) * ld
         dscale = max(float(np.max(np.abs(band0[diag_f]))), 1.0)
         band0[diag_f] += 1e-13 * dscale
-        Pu_rows, Pu_cols = self.p_rows, self.p_cols
-        off = ~self.p_diag
-        Psym = sp.csr_matrix((np.concatenate([Px, Px[off]]),
-                              (np.concatenate([Pu_rows, Pu_cols[off]]),
-                               np.concatenate([Pu_cols, Pu_rows[off]]))), shape=(nv, nv))
+        if self._psym is None:
+            off = ~self.p_diag
+            self._psym = _CSRPattern(np.concatenate([self.p_rows, self.p_cols[off]]),
+                                     np.concatenate([self.p_cols, self.p_rows[off]]), (nv, nv))
+        Psym = self._psym.matrix(np.concatenate([Px, Px[~self.p_diag]]))
         ridx = np.arange(mg)
-        Gs = sp.csr_matrix((np.concatenate([G1, G2[two]]),
-                            (np.concatenate([ridx, ridx[two]]), np.concatenate([C1, C2[two]]))),
-                           shape=(mg, nv))
-        GsT = Gs.T.tocsr()
-        # M @ w = the band of G^T diag(w) G (C1 <= C2: the cross term is in the upper band)
         rt = ridx[two]
-        M = sp.csr_matrix((np.concatenate([G1 * G1, G2[two] * G2[two], (G1 * G2)[two]]),
-                           (np.concatenate([diag_f[C1], diag_f[C2[two]],
-                                            (ub + C1[two] - C2[two]) + C2[two] * ld]),
-                            np.concatenate([ridx, rt, rt]))), shape=(size, mg))
+        if self._gpat is None or not np.array_equal(self._gpat[0], rows):
+            # the row set only changes with the finiteness of l, u: patterns cached
+            gr, gc = np.concatenate([ridx, rt]), np.concatenate([C1, C2[two]])
+            # M @ w = the band of G^T diag(w) G (C1 <= C2: the cross term is upper)
+            mr = np.concatenate([diag_f[C1], diag_f[C2[two]], (ub + C1[two] - C2[two]) + C2[two] * ld])
+            mc = np.concatenate([ridx, rt, rt])
+            self._gpat = (rows.copy(), _CSRPattern(gr, gc, (mg, nv)), _CSRPattern(gc, gr, (nv, mg)),
+                          _CSRPattern(mr, mc, (size, mg)))
+        _, gpat, gtpat, mpat = self._gpat
+        gv = np.concatenate([G1, G2[two]])
+        Gs, GsT = gpat.matrix(gv), gtpat.matrix(gv)
+        M = mpat.matrix(np.concatenate([G1 * G1, G2[two] * G2[two], (G1 * G2)[two]]))
 
         def Pmul(x):
             return Psym @ x
@@ -261,6 +266,23 @@ class BandedQP:
             status = "primal_infeasible"
         zfull = np.bincount(rows, z * sg, minlength=self.m)
         return IPMResult(status, x, it, rp, rd, mu, zfull)
+
+
+class _CSRPattern:
+    """A fixed CSR pattern from unique COO ``(rows, cols)``: ``matrix(values)`` returns
+    the CSR matrix with ``values`` (COO order) without re-sorting (the pattern is
+    reused over the SQP's QPs; only the data array is replaced)."""
+
+    def __init__(self, rows, cols, shape):
+        m = sp.csr_matrix((np.arange(1, len(rows) + 1, dtype=float), (rows, cols)), shape=shape)
+        if m.nnz != len(rows):
+            raise AssertionError("duplicate entries in a CSR pattern")
+        self.perm = m.data.astype(np.int64) - 1
+        self.mat = m
+
+    def matrix(self, values):
+        self.mat.data = np.asarray(values, float)[self.perm]
+        return self.mat
 
 
 def _step(v, dv):
