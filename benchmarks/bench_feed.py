@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from orient_opt.feed import schedule
-from orient_opt.suite import machine_info
+from orient_opt.suite import best_of, machine_info
 
 
 def spiral_path(n: int, turns: float = 10.0):
@@ -30,13 +30,6 @@ def spiral_path(n: int, turns: float = 10.0):
     return q, q[:, :3].copy()
 
 
-def best_of(fn, repeats: int):
-    best, out = np.inf, None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 def toppra_run(q, vel, acc):

@@ -16,13 +16,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 from orient_opt.kinematics import densify, load_machine, nonlinear_error, select_branch
-from orient_opt.suite import machine_info
+from orient_opt.suite import best_of, machine_info
 
 
 def pass_poses(n: int, turns: float = 40.0):
@@ -35,13 +34,6 @@ def pass_poses(n: int, turns: float = 40.0):
     return tip, ax
 
 
-def best_of(fn, repeats: int):
-    best, out = np.inf, None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 def main(argv=None) -> int:

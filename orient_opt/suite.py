@@ -23,7 +23,7 @@ from pathlib import Path
 
 from .errors import JobError, MissingFileError
 
-__all__ = ["SUITE_FILE", "load_suite", "load_case_job", "run_case", "run_suite", "machine_info",
+__all__ = ["SUITE_FILE", "load_suite", "load_case_job", "run_case", "run_suite", "machine_info", "best_of",
            "markdown_table"]
 
 SUITE_FILE = Path(__file__).resolve().parent.parent / "problems" / "suite.toml"
@@ -94,6 +94,16 @@ def run_suite(path=None, *, quick: bool = False, only: list[str] | None = None) 
             continue
         out.append(run_case(case, quick=quick))
     return out
+
+
+def best_of(fn, repeats: int):
+    """Run ``fn()`` ``repeats`` times; return ``(best wall time in s, last result)``."""
+    best, out = float("inf"), None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
 
 
 def machine_info() -> dict:
