@@ -272,7 +272,7 @@ class QPAssembly:
         """Upper-triangle values of P at Jacobian ``J (N,3,2)`` (raw pattern order);
         ``extra (N,2,2)`` is added (already scaled) to the per-pose blocks."""
         w = self.problem.weights.deviation
-        JtJ = np.einsum("nki,nkj->nij", J, J)                          # (n, 2, 2)
+        JtJ = np.swapaxes(J, 1, 2) @ J                          # (n, 2, 2)
         h = (2.0 * w) * self.omega[:, None, None] * JtJ
         if extra is not None:
             h = h + extra / self.scale
@@ -334,7 +334,7 @@ class QPAssembly:
             tdir = np.stack([-uu[:, 1], uu[:, 0]], axis=1)               # tangential unit
             gt = np.einsum("ni,nik->nk", tdir, G)                         # (n, 2)
             coef = np.where(nd > 1e-9, lam / np.maximum(nd, 1e-300), 0.0)
-            extra += coef[:, None, None] * np.einsum("ni,nj->nij", gt, gt)
+            extra += coef[:, None, None] * (gt[:, :, None] * gt[:, None, :])
         if newton or lam_h is not None:
             H2 = self.axis_hessian(r)                                    # (n, 3, 2, 2)
         if newton:
@@ -342,18 +342,18 @@ class QPAssembly:
             # vanishes in C and the residual curvature dominates, so Gauss-Newton alone
             # converges slowly there
             e = a - pb.axis_nominal
-            M = np.einsum("nk,nkij->nij", e, H2)
+            M = (e[:, None, :] @ H2.reshape(len(e), 3, 4)).reshape(len(e), 2, 2)
             extra += (2.0 * pb.weights.deviation * self.scale) * self.omega[:, None, None] * M
         if lam_h is not None:
             act = np.flatnonzero(lam_h > 0)
             p = hs.pose[act]
-            Hn = np.einsum("hk,hkij->hij", hs.normal[act], H2[p])        # d2 (n . a) / dr2
+            Hn = (hs.normal[act][:, None, :] @ H2[p].reshape(len(p), 3, 4)).reshape(len(p), 2, 2)        # d2 (n . a) / dr2
             np.add.at(extra, p, -lam_h[act, None, None] * Hn)
         # project the whole per-pose block onto PSD (the QP must stay convex)
-        JtJ = np.einsum("nki,nkj->nij", J, J)
+        JtJ = np.swapaxes(J, 1, 2) @ J
         base = (2.0 * pb.weights.deviation * self.scale) * self.omega[:, None, None] * JtJ
         wv, V = np.linalg.eigh(base + extra)
-        Hp = np.einsum("nij,nj,nkj->nik", V, np.maximum(wv, 0.0), V)
+        Hp = (V * np.maximum(wv, 0.0)[:, None, :]) @ np.swapaxes(V, 1, 2)
         return Hp - base
 
     def values(self, r: np.ndarray, a: np.ndarray, J: np.ndarray, trust: float | None = None,
@@ -364,7 +364,7 @@ class QPAssembly:
         n, m = self.n, self.m_facets
         dk = r - pb.rotary_nominal                                      # (n, 2)
         D = np.einsum("nij,nj->ni", self.T, a)                          # (n, 2) tangent deviation
-        G = np.einsum("nij,njk->nik", self.T, J)                        # (n, 2, 2)
+        G = self.T @ J                        # (n, 2, 2)
         nd = np.hypot(D[:, 0], D[:, 1])
         extra = self.curvature(r, a, J, D, G, nd, y)
         Px = self.P_values(J, extra)
@@ -397,7 +397,7 @@ class QPAssembly:
                                   phi[:, None]], axis=1)
             offs = np.broadcast_to(R[:, None], (n, mf + 1))
         U = np.stack([np.cos(psi), np.sin(psi)], axis=-1)               # (n, m, 2)
-        cone_vals = np.einsum("nmi,nik->nmk", U, G)                      # (n, m, 2)
+        cone_vals = U @ G                      # (n, m, 2)
         c = D - np.einsum("nik,nk->ni", G, dk)                           # constant part
         cone_u = offs - np.einsum("nmi,ni->nm", U, c)
         # half-spaces
