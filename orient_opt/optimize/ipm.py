@@ -236,29 +236,40 @@ class BandedQP:
             except LinAlgError:
                 status = "numerical_error"
                 break
-            # predictor (affine)
-            rc = s * z
+            wrp = w * rp_v
 
-            def direction(rc):
-                rhs = -rd_v - GTmul(w * rp_v - rc / s)
+            def direction(rcs):
+                """Newton direction for complementarity target ``s z = rc``, given
+                ``rcs = rc / s``; ``ds = -(rc + s dz) / z = -(rcs + dz) / w``."""
+                rhs = -rd_v - GTmul(wrp - rcs)
                 dx, info = dpbtrs(L, rhs, lower=0)
                 if info != 0:
                     raise LinAlgError(f"dpbtrs info {info}")
-                dz = w * (Gmul(dx) + rp_v) - rc / s
-                ds = -(rc + s * dz) / z
+                dz = w * Gmul(dx)
+                dz += wrp
+                dz -= rcs
+                ds = rcs + dz
+                ds /= w
+                np.negative(ds, out=ds)
                 return dx, ds, dz
 
-            dx, ds, dz = direction(rc)
+            # predictor (affine): rc = s z, so rc / s = z
+            dx, ds, dz = direction(z)
             a_aff = min(_step(s, ds), _step(z, dz))
             mu_aff = float((s + a_aff * ds) @ (z + a_aff * dz)) / mg
             sigma = (mu_aff / mu) ** 3 if mu > 0 else 0.0
-            rc = s * z + ds * dz - sigma * mu
-            dx, ds, dz = direction(rc)
+            # corrector: rc = s z + ds dz - sigma mu
+            rcs = ds * dz
+            rcs -= sigma * mu
+            rcs /= s
+            rcs += z
+            dx, ds, dz = direction(rcs)
             alpha = min(1.0, 0.995 * min(_step(s, ds), _step(z, dz)))
             x += alpha * dx
             s += alpha * ds
             z += alpha * dz
-            if not (np.all(np.isfinite(x)) and np.all(np.isfinite(z))):
+            # a sum is non-finite iff some entry is (one pass instead of isfinite + all)
+            if not np.isfinite(float(np.sum(x)) + float(np.sum(z))):
                 status = "numerical_error"
                 break
         # primal-infeasibility symptom: dual variables diverge while primal residual stays
@@ -290,5 +301,5 @@ def _step(v, dv):
     ``min over dv < 0 of -v/dv`` written as ``1 / max(-dv / v)`` (one pass, no mask)."""
     if v.size == 0:
         return 1.0 / 0.995
-    m = float(np.max(-dv / v))
+    m = -float(np.min(dv / v))
     return 1.0 / max(m, 0.995)
