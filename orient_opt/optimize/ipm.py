@@ -6,9 +6,13 @@ box rows, rate rows, cone facets and half-spaces touch one pose, or two
 neighbouring values of one axis).  Mehrotra's predictor-corrector method (Nocedal &
 Wright, *Numerical Optimization*, 2nd ed., Alg. 16.4 adapted to inequality QPs);
 each iteration forms the reduced normal matrix ``P + G^T W G`` directly in banded
-storage (``np.bincount``, no sparse product) and factors it once with
-:func:`scipy.linalg.cholesky_banded` for both the predictor and the corrector
-solve -- O(N) per iteration.
+storage (one CSR scatter mat-vec ``M w`` into the column-major band, no sparse
+product) and factors it once with LAPACK ``dpbtrf`` (called directly on the
+Fortran-ordered band, as :func:`scipy.linalg.cholesky_banded` would after a copy) for
+both the predictor and the corrector solve (``dpbtrs``) -- O(N) per iteration.  The
+CSR patterns of ``P``, ``G``, ``G^T`` and ``M`` are built on the first solve and
+reused by later solves with the same row set (the SQP's sequence of QPs); a solve can
+be warm-started from the previous QP's multipliers (``z0``).
 
 Why hand-written: OSQP (first-order ADMM) needs 1e4-1e5 iterations on the stiff
 jerk-penalised QPs of this problem (condition numbers 1e7 and more); no installed

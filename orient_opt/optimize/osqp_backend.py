@@ -36,7 +36,8 @@ the Hessian is banded (half-bandwidth ``2 k_max``).  At each SQP iterate ``r_k``
 
 The sparsity patterns of P and A are fixed once; every iteration only updates
 ``Px``, ``Ax``, ``q``, ``l``, ``u`` and OSQP warm-starts from the previous primal and
-dual solution.  After convergence the joints are verified with exact geometry; a
+dual solution (the banded IPM from the previous primal solution and, with
+``ipm_warm_start``, its multipliers).  After convergence the joints are verified with exact geometry; a
 pose whose exact cone (or half-space) is still violated (linearisation error) gets
 its bound tightened by the violation and the SQP continues.  Constraints carry a
 small ``margin`` (2e-6 with OSQP, 1e-8 with the interior-point engine) so that the
