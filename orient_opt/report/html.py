@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._files import atomic_write
 from .._validate import jsonable
 from ..errors import ReportError
 
@@ -665,6 +666,7 @@ def write_report(plan_data: dict, path, part_mesh=None, tool=None, worst_poses=N
     parts.append(f"<script>{_JS}</script></body></html>")
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("".join(parts), encoding="utf-8")
-    jpath.write_text(json.dumps(data, indent=2, allow_nan=False), encoding="utf-8")
+    # temporary file + rename: a failure never leaves a half-written report
+    atomic_write(jpath, json.dumps(data, indent=2, allow_nan=False))
+    atomic_write(path, "".join(parts))
     return ReportPaths(html=path, json=jpath)
