@@ -49,9 +49,10 @@ def _plot(rec, path: Path) -> None:
     letters = p.machine.axis_names[3:5]
     axs[0].set_ylabel(f"{letters[0]} [deg]")
     axs[1].set_ylabel(f"{letters[1]} [deg]")
-    seg = np.linalg.norm(np.diff(p.tip, axis=0), axis=1)
-    feed = seg / np.maximum(p.block_times, 1e-12) * 60.0
-    axs[2].plot(np.cumsum(seg), feed, lw=0.6)
+    for name, fd in p.series.get("feed", {}).items():
+        axs[2].plot(fd["s_mm"], fd["feed_mm_min"], lw=0.6, label=name)
+    if p.series.get("feed"):
+        axs[2].legend(fontsize=7)
     axs[2].set_ylabel("tip feed [mm/min]")
     axs[2].set_xlabel("tip path length [mm]")
     axs[0].legend(fontsize=7)

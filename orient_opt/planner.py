@@ -309,6 +309,15 @@ class Plan:
         return [(self.tip[idx[k]], self.tool_axes[idx[k]]) for k in order]
 
 
+def _feed_series(tips, sched, max_points: int = 2000) -> dict:
+    """Tip feed per block along the tip path (decimated to ``max_points``), for plots."""
+    seg = np.linalg.norm(np.diff(tips, axis=0), axis=1)
+    s_mid = np.cumsum(seg) - 0.5 * seg
+    feed = np.asarray(sched.block_feed_mm_min, float)
+    k = max(1, len(feed) // max_points)
+    return {"s_mm": s_mid[::k].tolist(), "feed_mm_min": feed[::k].tolist()}
+
+
 def _resample_toolpath(tp, idx):
     """The toolpath at fractional pose indices ``idx (M,)`` (CC points and feed
     directions interpolated linearly, normals normalised; a retract stays before the
@@ -561,6 +570,7 @@ class _Pipeline:
         with stage("feed"):
             from .metrics import schedule_with_breaks
             sched = schedule_with_breaks(self.machine, joints_d, tip_tab_d, f.feed_mm_min, retract_d)
+            self._final_tip_tab, self._final_schedule = tip_tab_d, sched
 
         with stage("verify"):
             coll = self._final_collisions(tips_d, axes_d, joints_d, retract_d, inserted, collision_info)
@@ -757,7 +767,9 @@ class _Pipeline:
                     met[k] = metrics_opt.get(k)
             met["cc_points"] = int(len(toolpath.cc_points))
             out[name] = met
+            feeds[name] = _feed_series(tips, sched)
 
+        feeds = {"optimized": _feed_series(self._final_tip_tab, self._final_schedule)}
         evaluate("normals", joints_nom, tips_tab, axes_tab, tp, breaks)
         ma = moving_average(joints_nom[:, 3:5], self.spec.smoothing.moving_average_window, breaks)
         ax_ma = m.axis_from_rotary(ma)
@@ -779,6 +791,7 @@ class _Pipeline:
         for name, rot in (("optimized", rotary_opt), ("normals", joints_nom[:, 3:5]), ("moving-average", ma)):
             series["methods"][name] = {f"{letters[0]}_deg": np.degrees(rot[:, 0]).tolist(),
                                        f"{letters[1]}_deg": np.degrees(rot[:, 1]).tolist()}
+        series["feed"] = feeds
         return out, series
 
     def _baseline_collisions(self, joints, tips_tab, axes_tab, brk):

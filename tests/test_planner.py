@@ -197,3 +197,11 @@ def _to_toml(d: dict) -> str:
             out.append(f"{k} = {val(v)}")
         out.append("")
     return "\n".join(out)
+
+
+def test_feed_series_per_method_for_the_plots(demo_plan):
+    feed = demo_plan.series["feed"]
+    assert set(feed) == {"optimized", "normals", "moving-average", "uniform"}
+    for name, fd in feed.items():
+        assert len(fd["s_mm"]) == len(fd["feed_mm_min"]) > 10, name
+        assert max(fd["feed_mm_min"]) <= demo_job().spec.feed.feed_mm_min * (1 + 1e-9), name
