@@ -67,6 +67,18 @@ def positive(name: str, value: float, *, allow_zero: bool = False, unit: str = "
     return v
 
 
+def as_breaks(n: int, breaks) -> np.ndarray:
+    """``(n,)`` bool retract flags (``breaks[i]``: the tool retracts before pose i);
+    ``None`` means none. Raises ShapeError naming the expected shape."""
+    if breaks is None:
+        return np.zeros(n, dtype=bool)
+    b = np.asarray(breaks, dtype=bool).reshape(-1)
+    if b.shape != (n,):
+        raise ShapeError(f"breaks must have shape ({n},) (one flag per pose); received shape "
+                         f"{np.shape(breaks)}")
+    return b
+
+
 def jsonable(x):
     """A JSON-safe copy of ``x``: numpy scalars and arrays to Python, NaN/inf to None."""
     if isinstance(x, dict):

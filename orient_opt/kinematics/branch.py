@@ -30,8 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_float_array, positive
-from ..errors import InputError, ShapeError
+from .._validate import as_breaks, as_float_array, positive
+from ..errors import InputError
 from .machine import TWO_PI, check_axis, check_tip, wrap_angle
 
 #: Node cost of a state outside the position limits (seconds-equivalent).  Finite so
@@ -236,12 +236,7 @@ def select_branch(machine, tip, axis, singular_cone_deg: float = 2.0, previous=N
         raise InputError(f"singular_mode must be 'blend' or 'hold'; received {singular_mode!r}")
     thr = np.radians(positive("jump_threshold_deg", jump_threshold_deg))
     jump_cost = positive("jump_cost", jump_cost, allow_zero=True)
-    if breaks is None:
-        brk = np.zeros(n, dtype=bool)
-    else:
-        brk = np.asarray(breaks, dtype=bool).reshape(-1)
-        if brk.shape != (n,):
-            raise ShapeError(f"breaks must have shape ({n},); received {np.shape(breaks)}")
+    brk = as_breaks(n, breaks)
     prev = None if previous is None else as_float_array("previous", previous, shape=(5,))
     lo, hi = machine.position_min, machine.position_max
     cont = machine.continuous

@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._validate import positive
+from .._validate import as_breaks, positive
 from ..errors import InputError, ShapeError
 from .machine import TWO_PI, check_axis, check_joints, check_tip
 
@@ -187,12 +187,7 @@ def densify(machine, tip, axis, joints, tol: float, breaks=None, *, orient_tol_d
         raise ShapeError(f"joints must have one row per tip ({n}); received {len(q)}")
     tol = positive("tol", tol)
     otol = None if orient_tol_deg is None else np.radians(positive("orient_tol_deg", orient_tol_deg))
-    if breaks is None:
-        brk = np.zeros(n, dtype=bool)
-    else:
-        brk = np.asarray(breaks, dtype=bool).reshape(-1)
-        if brk.shape != (n,):
-            raise ShapeError(f"breaks must have shape ({n},); received {np.shape(breaks)}")
+    brk = as_breaks(n, breaks)
     cone = np.radians(float(singular_cone_deg))
     limit = 50 * n if max_points is None else int(max_points)
     src = np.arange(n, dtype=float)

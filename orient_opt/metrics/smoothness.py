@@ -14,7 +14,7 @@ from math import factorial
 
 import numpy as np
 
-from .._validate import as_float_array, positive
+from .._validate import as_breaks, as_float_array, positive
 from ..errors import ShapeError
 
 __all__ = ["divided_differences", "rotary_smoothness", "rotary_smoothness_time", "segment_ids"]
@@ -30,10 +30,7 @@ def segment_ids(n: int, breaks=None) -> np.ndarray:
     """
     if breaks is None:
         return np.zeros(n, int)
-    b = np.asarray(breaks, bool).ravel()
-    if b.shape != (n,):
-        raise ShapeError(f"breaks must have shape ({n},) (one flag per pose); received shape {b.shape}")
-    b = b.copy()
+    b = as_breaks(n, breaks).copy()
     b[:1] = False
     return np.cumsum(b)
 

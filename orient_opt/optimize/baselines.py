@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from .._validate import as_float_array
+from .._validate import as_breaks, as_float_array
 from ..errors import InputError, ShapeError
 from .terms import segment_ids
 
@@ -56,10 +56,7 @@ def moving_average(rotary, window: int, breaks=None) -> np.ndarray:
     if breaks is None:
         seg = np.zeros(n, np.int64)
     else:
-        b = np.asarray(breaks, bool)
-        if b.shape != (n,):
-            raise ShapeError(f"breaks must have shape ({n},); received shape {b.shape}")
-        seg = segment_ids(b)
+        seg = segment_ids(as_breaks(n, breaks))
     idx = np.arange(n)
     starts = np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]])
     ends = np.r_[starts[1:], n] - 1
