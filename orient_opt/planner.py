@@ -401,11 +401,6 @@ class _Pipeline:
         kz = (n @ self.R.T)[:, 2]
         return bool(np.nanmean(kz) < 0)
 
-    @staticmethod
-    def _orient_normals(normals):
-        """The toolpath's normals already point away from the material (``flip_normals``)."""
-        return normals
-
     def _select(self, tips_tab, axes_tab, breaks):
         o = self.spec.orientation
         return self.machine.select_branch(tips_tab, axes_tab, singular_cone_deg=o.singular_cone_deg,
@@ -436,6 +431,14 @@ class _Pipeline:
         if self.checker is None:
             return None
         return self.checker.check(tips_part, axes_part, distances=False)
+
+    def _colliding_moves(self, joints, retract_before) -> int:
+        """Number of engaged moves whose sub-sampled joint interpolation collides."""
+        mt, ma, blk = self._motion_poses(joints, retract_before)
+        if mt is None or not len(mt):
+            return 0
+        rep = self.checker.check(mt, ma, distances=False)
+        return int(np.unique(blk[rep.pose_in_collision]).size)
 
     def _motion_poses(self, joints, retract_before):
         """Sub-sample the linear joint interpolation between poses (engaged blocks only)."""
@@ -470,9 +473,8 @@ class _Pipeline:
         breaks = np.asarray(tp.engaged_break, bool)
 
         with stage("axes"):
-            normals = self._orient_normals(tp.normals)
-            o = spec.orientation
-            axes_nom = nominal_axes(normals, tp.feed_dirs, o.lead_deg, o.tilt_deg)
+            o = spec.orientation           # tp.normals already point away from the material
+            axes_nom = nominal_axes(tp.normals, tp.feed_dirs, o.lead_deg, o.tilt_deg)
             tips_nom = tp.cl_points(self.tool, axes_nom)
             tips_tab, axes_tab = self._to_table(pts=tips_nom, vecs=axes_nom)
 
@@ -737,10 +739,7 @@ class _Pipeline:
                 if rep.in_collision[i, ci]:
                     info["poses"].append({"index": int(i), "pass": None, "component": name,
                                           "clearance_mm": None, "resolved": False})
-        mt, ma, blk = self._motion_poses(joints, retract)
-        if mt is not None and len(mt):
-            mrep = self.checker.check(mt, ma, distances=False)
-            out["collision_moves"] = int(np.unique(blk[mrep.pose_in_collision]).size)
+        out["collision_moves"] = self._colliding_moves(joints, retract)
         return out
 
     def _baselines(self, surface, trim, tp, joints_nom, tips_tab, axes_tab, breaks, s, rotary_opt,
@@ -777,9 +776,8 @@ class _Pipeline:
         evaluate("moving-average", joints_ma, self._to_table(pts=tips_ma_part), ax_ma, tp, breaks)
         try:
             tpu = self._toolpath(surface, trim, strategy="uniform", n_points=len(tp.cc_points))
-            nu = self._orient_normals(tpu.normals)
             o = self.spec.orientation
-            axu = nominal_axes(nu, tpu.feed_dirs, o.lead_deg, o.tilt_deg)
+            axu = nominal_axes(tpu.normals, tpu.feed_dirs, o.lead_deg, o.tilt_deg)
             tipu_tab, axu_tab = self._to_table(pts=tpu.cl_points(self.tool, axu), vecs=axu)
             bu = np.asarray(tpu.engaged_break, bool)
             selu = self._select(tipu_tab, axu_tab, bu)
@@ -801,9 +799,6 @@ class _Pipeline:
         rep = self.checker.check(tips, axes, distances=False)
         out = {"collisions": int(np.count_nonzero(rep.pose_in_collision)), "collision_moves": 0,
                "min_clearance_mm": None}
-        mt, ma, blk = self._motion_poses(joints, np.asarray(brk, bool))
-        if mt is not None and len(mt):
-            mrep = self.checker.check(mt, ma, distances=False)
-            out["collision_moves"] = int(np.unique(blk[mrep.pose_in_collision]).size)
+        out["collision_moves"] = self._colliding_moves(joints, np.asarray(brk, bool))
         return out
 
