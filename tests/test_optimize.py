@@ -85,6 +85,59 @@ def test_qp_and_casadi_agree_on_the_optimum_with_active_cone(backend):
     assert np.degrees(np.max(np.abs(qp.joints - nlp.joints))) < 1e-3
 
 
+def pole_pass(n=120, seed=3):
+    """A pass whose nominal axes tilt through the pole (A from 6 deg down to 0 and back,
+    C turning 180 deg there), with per-pose noise."""
+    rng = np.random.default_rng(seed)
+    s = np.cumsum(np.r_[0.0, rng.uniform(0.8, 1.2, n - 1)])
+    t = (s - s[n // 2]) / 20.0
+    A = np.radians(6.0) * np.abs(np.tanh(t)) + np.radians(0.2) * np.abs(rng.standard_normal(n))
+    C = np.radians(30.0) + np.radians(90.0) * np.tanh(3 * t) + np.radians(0.3) * rng.standard_normal(n)
+    r0 = np.stack([A, C], axis=1)
+    return r0, axis_formula(r0), s
+
+
+@pytest.mark.parametrize("deviation_model", ["chord", "linear"])
+def test_qp_and_casadi_agree_through_the_pole(deviation_model):
+    r0, a0, s = pole_pass()
+    pb = SmoothingProblem(r0, a0, s, MACHINE, weights=W(velocity=1.0, length_scale=2.0),
+                          max_deviation_deg=2.0, deviation_model=deviation_model)
+    qp = smooth(pb, backend="banded-ipm")
+    nlp = smooth(pb, backend="casadi", options={"warm_start": "nominal"})
+    assert qp.status == "optimal", qp.reason
+    assert nlp.status == "optimal", nlp.reason
+    assert np.count_nonzero(nlp.deviation_deg > 2.0 - 1e-4) >= 3           # the cone is active
+    rel = abs(qp.objective["total"] - nlp.objective["total"]) / nlp.objective["total"]
+    assert rel < 1e-3
+    assert np.degrees(np.max(np.abs(qp.joints - nlp.joints))) < 1e-3
+
+
+def test_linear_deviation_term_is_the_nominal_jacobian_quadratic():
+    # oracle: J0 of the closed-form axis map K = (sin C sin A, cos C sin A, cos A)
+    r0, a0, s = noisy_pass(60, seed=4)
+    pb = SmoothingProblem(r0, a0, s, MACHINE, weights=W(jerk=0.0), max_deviation_deg=5.0,
+                          deviation_model="linear")
+    rng = np.random.default_rng(5)
+    r = r0 + np.radians(1.0) * rng.standard_normal(r0.shape)
+    A, C = r0[:, 0], r0[:, 1]
+    dKdA = np.stack([np.sin(C) * np.cos(A), np.cos(C) * np.cos(A), -np.sin(A)], axis=1)
+    dKdC = np.stack([np.cos(C) * np.sin(A), -np.sin(C) * np.sin(A), np.zeros_like(A)], axis=1)
+    e = dKdA * (r - r0)[:, :1] + dKdC * (r - r0)[:, 1:]
+    ds = np.diff(s)
+    omega = np.r_[ds / 2, 0] + np.r_[0, ds / 2]
+    omega /= omega.sum()
+    from orient_opt.optimize.terms import objective_terms
+
+    assert objective_terms(pb, r)["deviation"] == pytest.approx(np.sum(omega * np.sum(e * e, axis=1)),
+                                                                rel=1e-10)
+
+
+def test_unknown_deviation_model_is_rejected_with_the_choices():
+    r0, a0, s = noisy_pass(30)
+    with pytest.raises(errors.OptimizerError, match="deviation_model.*chord.*linear.*'exact'"):
+        SmoothingProblem(r0, a0, s, MACHINE, deviation_model="exact")
+
+
 def test_casadi_warm_started_from_the_qp_reaches_the_same_optimum():
     pb = problem(n=100, weights=W(acceleration=0.1), max_deviation_deg=0.8)
     nlp = smooth(pb, backend="casadi", options={"osqp_options": {"qp_solver": "ipm"}})

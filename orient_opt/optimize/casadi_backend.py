@@ -3,7 +3,8 @@
 Same objective and constraints as :mod:`orient_opt.optimize.osqp_backend`, without
 linearisation:
 
-* deviation ``w sum_i omega_i |a(r_i) - a0_i|^2 = w sum_i omega_i 2 (1 - a(r_i) . a0_i)``;
+* deviation ``w sum_i omega_i |a(r_i) - a0_i|^2 = w sum_i omega_i 2 (1 - a(r_i) . a0_i)`` (``"chord"``),
+  or ``w sum_i omega_i |J0_i (r_i - r0_i)|^2`` (``deviation_model="linear"``);
 * exact cone ``a(r_i) . a0_i >= cos(theta)``;
 * exact half-spaces ``n . a(r_p) >= offset``;
 * box limits (variable bounds) and rate limits (linear rows);
@@ -207,7 +208,18 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     a0 = pb.axis_nominal
     dot = a[0] * ca.DM(a0[:, 0]) + a[1] * ca.DM(a0[:, 1]) + a[2] * ca.DM(a0[:, 2])
     Qd = ca.DM(ca.Sparsity(n, n, Q.indptr.tolist(), Q.indices.tolist()), Q.data.tolist())
-    f_dev = pb.weights.deviation * ca.dot(ca.DM(omega), 2.0 - 2.0 * dot)
+    if pb.deviation_model == "linear":
+        # |J0 (r - r0)|^2 per pose: omega (h00 dA^2 + 2 h01 dA dC + h11 dC^2), H = J0^T J0
+        from .terms import nominal_jacobian
+
+        J0 = nominal_jacobian(pb)
+        H = np.swapaxes(J0, 1, 2) @ J0
+        dA, dC = q1 - ca.DM(pb.rotary_nominal[:, 0]), q2 - ca.DM(pb.rotary_nominal[:, 1])
+        quad = (ca.DM(H[:, 0, 0]) * dA * dA + ca.DM(2.0 * H[:, 0, 1]) * dA * dC
+                + ca.DM(H[:, 1, 1]) * dC * dC)
+        f_dev = pb.weights.deviation * ca.dot(ca.DM(omega), quad)
+    else:
+        f_dev = pb.weights.deviation * ca.dot(ca.DM(omega), 2.0 - 2.0 * dot)
     f_smooth = ca.dot(q1, ca.mtimes(Qd, q1)) + ca.dot(q2, ca.mtimes(Qd, q2))
     f = scale * (f_dev + f_smooth)
     g, lbg, ubg = [dot], [np.full(n, np.cos(pb.max_deviation - opt["margin"]))], [np.full(n, np.inf)]

@@ -67,7 +67,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .problem import SmoothingProblem, SmoothingResult
-from .terms import deviation_weights, objective_terms, smoothness_matrix
+from .terms import deviation_weights, nominal_jacobian, objective_terms, smoothness_matrix
 from .verify import DEFAULT_TOL, verify
 
 __all__ = ["solve", "DEFAULT_OPTIONS", "QPAssembly", "tangent_basis"]
@@ -99,9 +99,14 @@ DEFAULT_OPTIONS = {
     "cone_model": "tangent",  # "tangent" (exact at convergence) or "inner" (fixed inscribed polygon)
     "qp_solver": "osqp",      # "osqp" (ADMM) or "ipm" (banded interior point, ipm.py)
     "newton": True,           # exact (PSD-projected) Hessian of the deviation term, else Gauss-Newton
+    "cone_curvature": False,  # add the cone cut's curvature through the axis map to the SQP Hessian
+                              # (measured on bench_optimize 1e4: no fewer SQP iterations, so off)
     "fallback_ipm": True,     # OSQP hits max_iter -> continue with the banded IPM (reported)
+    "inexact_qp": 1e-2,       # rad: looser IPM tolerances while the SQP step exceeds this (0: off)
     "ipm_warm_start": True,   # banded IPM: duals warm-started from the previous SQP iterate's QP
 }
+#: IPM tolerances of the early (large-step) QPs of the inexact SQP
+LOOSE_IPM_TOL = {"tol_p": 1e-6, "tol_d": 1e-4, "tol_mu": 1e-7}
 _OSQP_KEYS = ("eps_abs", "eps_rel", "max_iter", "polishing", "adaptive_rho", "time_limit", "verbose",
               "scaling", "rho")
 
@@ -158,6 +163,7 @@ class QPAssembly:
         self.n_facets = int(facets)
         self.cone_model = cone_model
         self.newton = True
+        self.cone_curvature = False
         if cone_model not in ("tangent", "inner"):
             raise ValueError("cone_model must be 'tangent' or 'inner'")
         # rows per pose: the polygon, plus the moving tangent cut for the "tangent" model
@@ -172,6 +178,10 @@ class QPAssembly:
         self.Q = smoothness_matrix(pb.s, pb.breaks, w)
         self.scale = objective_scale * n / np.sin(pb.max_deviation) ** 2
         self.T = tangent_basis(pb.axis_nominal)                      # (n, 2, 3)
+        # "linear" deviation model: the deviation term is the constant quadratic
+        # |J0 (r - r0)|^2 (no Newton term, no linear term); "chord": Gauss-Newton at r_k
+        self.linear_deviation = pb.deviation_model == "linear"
+        self.J0 = nominal_jacobian(pb) if self.linear_deviation else None
 
         # ---- P (upper triangle): diagonal, A-C coupling, same-channel bands ----
         idx = np.arange(n)
@@ -273,6 +283,8 @@ class QPAssembly:
         """Upper-triangle values of P at Jacobian ``J (N,3,2)`` (raw pattern order);
         ``extra (N,2,2)`` is added (already scaled) to the per-pose blocks."""
         w = self.problem.weights.deviation
+        if self.linear_deviation:
+            J = self.J0
         JtJ = np.swapaxes(J, 1, 2) @ J                          # (n, 2, 2)
         h = (2.0 * w) * self.omega[:, None, None] * JtJ
         if extra is not None:
@@ -324,7 +336,7 @@ class QPAssembly:
             lam_h = np.maximum(-np.asarray(y[self.hs_row0:self.hs_row0 + len(hs)], float), 0.0)
             if not np.any(lam_h > 0):
                 lam_h = None
-        newton = self.newton and pb.weights.deviation > 0
+        newton = self.newton and pb.weights.deviation > 0 and not self.linear_deviation
         cone = y is not None and self.cone_model == "tangent"
         if not (newton or cone or lam_h is not None):
             return None
@@ -336,8 +348,16 @@ class QPAssembly:
             gt = np.einsum("ni,nik->nk", tdir, G)                         # (n, 2)
             coef = np.where(nd > 1e-9, lam / np.maximum(nd, 1e-300), 0.0)
             extra += coef[:, None, None] * (gt[:, :, None] * gt[:, None, :])
-        if newton or lam_h is not None:
+        cone_act = np.flatnonzero(lam > 0) if cone and self.cone_curvature else np.zeros(0, np.int64)
+        if newton or lam_h is not None or cone_act.size:
             H2 = self.axis_hessian(r)                                    # (n, 3, 2, 2)
+        if cone_act.size:
+            # the cut u . T a(r) <= R is curved in the joints through the axis map: its
+            # Lagrangian term lam (T^T u) . d2a/dr2 (without it a C turn of tenths of a
+            # radian at A ~ 10 deg overshoots the cone by ~1 deg and the next step corrects)
+            v = np.einsum("ni,nik->nk", uu[cone_act], self.T[cone_act])          # (k, 3)
+            Hc = (v[:, None, :] @ H2[cone_act].reshape(len(cone_act), 3, 4)).reshape(len(cone_act), 2, 2)
+            extra[cone_act] += lam[cone_act, None, None] * Hc
         if newton:
             # full Newton block of the deviation term: near the pole J^T J ~ sin^2 A
             # vanishes in C and the residual curvature dominates, so Gauss-Newton alone
@@ -351,7 +371,8 @@ class QPAssembly:
             Hn = (hs.normal[act][:, None, :] @ H2[p].reshape(len(p), 3, 4)).reshape(len(p), 2, 2)        # d2 (n . a) / dr2
             np.add.at(extra, p, -lam_h[act, None, None] * Hn)
         # project the whole per-pose block onto PSD (the QP must stay convex)
-        JtJ = np.swapaxes(J, 1, 2) @ J
+        Jd = self.J0 if self.linear_deviation else J
+        JtJ = np.swapaxes(Jd, 1, 2) @ Jd
         base = (2.0 * pb.weights.deviation * self.scale) * self.omega[:, None, None] * JtJ
         wv, V = np.linalg.eigh(base + extra)
         Hp = (V * np.maximum(wv, 0.0)[:, None, :]) @ np.swapaxes(V, 1, 2)
@@ -375,11 +396,15 @@ class QPAssembly:
             qx = np.einsum("nij,nj->ni", extra, dk)
         else:
             qx = None
-        # deviation linear term: 2 w omega J^T b, b = e - J dk
-        e = a - pb.axis_nominal
-        b = e - np.einsum("nij,nj->ni", J, dk)
-        qd = (2.0 * pb.weights.deviation) * self.omega[:, None] * np.einsum("nki,nk->ni", J, b)
-        q = self.scale * (self.q_smooth + qd.reshape(-1))
+        if self.linear_deviation:
+            # |J0 x|^2 is all in P (x = r - r0)
+            q = self.scale * self.q_smooth
+        else:
+            # deviation linear term: 2 w omega J^T b, b = e - J dk
+            e = a - pb.axis_nominal
+            b = e - np.einsum("nij,nj->ni", J, dk)
+            qd = (2.0 * pb.weights.deviation) * self.omega[:, None] * np.einsum("nki,nk->ni", J, b)
+            q = self.scale * (self.q_smooth + qd.reshape(-1))
         if qx is not None:
             q = q - qx.reshape(-1)
 
@@ -507,6 +532,7 @@ class _IPMEngine:
         self.vals = (Px, q, Ax, l, u)
         self.warm = bool(warm)
         self.z_last = None
+        self.tol = {}           # IPM tolerances of the next solve (inexact SQP: looser early on)
 
     def solve(self, x_ws):
         t = time.perf_counter()
@@ -515,12 +541,12 @@ class _IPMEngine:
         if self.warm and self.z_last is not None:
             # dual warm start from the previous SQP iterate's QP (ipm.BandedQP.solve);
             # a failed warm solve is repeated cold before OSQP is asked
-            res = self.qp.solve(Px, q, Ax, l, u, x0=x_ws, z0=self.z_last)
+            res = self.qp.solve(Px, q, Ax, l, u, x0=x_ws, z0=self.z_last, **self.tol)
             if res.status != "solved":
                 iters = res.iterations
-                res = self.qp.solve(Px, q, Ax, l, u, x0=x_ws)
+                res = self.qp.solve(Px, q, Ax, l, u, x0=x_ws, **self.tol)
         else:
-            res = self.qp.solve(Px, q, Ax, l, u, x0=x_ws)
+            res = self.qp.solve(Px, q, Ax, l, u, x0=x_ws, **self.tol)
         iters += res.iterations
         if res.status == "solved":
             self.z_last = res.z
@@ -541,8 +567,10 @@ class _IPMEngine:
 
 def _fast_objective(asm: "QPAssembly", r: np.ndarray, a: np.ndarray) -> float:
     """The problem's objective at ``r`` (exact axis ``a``), cheaply (Q already built)."""
+    from .terms import squared_deviation
+
     pb = asm.problem
-    dev = pb.weights.deviation * float(np.sum(asm.omega * np.sum((a - pb.axis_nominal) ** 2, axis=1)))
+    dev = pb.weights.deviation * float(np.sum(asm.omega * squared_deviation(pb, r, a, asm.J0)))
     return dev + float(np.sum(r * (asm.Q @ r)))
 
 
@@ -608,6 +636,7 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     asm = QPAssembly(problem, facets=opt["facets"], margin=opt["margin"],
                      objective_scale=opt["objective_scale"], cone_model=opt["cone_model"])
     asm.newton = bool(opt["newton"])
+    asm.cone_curvature = bool(opt["cone_curvature"])
     pb = problem
     r = pb.rotary_nominal.copy() if initial is None else np.asarray(initial, float).reshape(pb.n, 2)
     r = np.clip(r, pb.rotary_min, pb.rotary_max)
@@ -727,6 +756,11 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
             break
         Px, q, Ax, l, u = asm.values(r, a, J, trust, y=res.get("y"))
         solver.update(Px, q, Ax, l, u)
+        if engine_name == "ipm" and opt["inexact_qp"]:
+            # inexact SQP: while the steps are large the QP's optimum moves anyway, so it
+            # is solved to looser tolerances; full accuracy once the step is small
+            loose = step > opt["inexact_qp"]
+            solver.tol = dict(LOOSE_IPM_TOL) if loose else {}
     solve_time = time.perf_counter() - t1
 
     r = np.clip(r, pb.rotary_min, pb.rotary_max)      # exact projection onto the box

@@ -8,6 +8,7 @@ construction; every backend reads the converted arrays.
 The objective (identical for every backend, reported term by term)::
 
     f(r) = w_dev  * sum_i  omega_i |a(r_i) - a0_i|^2                       (deviation)
+           (or w_dev * sum_i omega_i |J(r0_i) (r_i - r0_i)|^2 with deviation_model="linear")
          + sum_k w_k * sum_j sigma_kj (l^k (D_k r)_j)^2   k = 1, 2, 3     (smoothness)
 
 * ``a(r)`` is ``machine.axis_from_rotary``; ``|a - a0|^2 = 2 (1 - a . a0)`` is the
@@ -49,6 +50,7 @@ __all__ = [
     "SmoothingProblem",
     "SmoothingResult",
     "DEFAULT_MAX_DEVIATION_DEG",
+    "DEVIATION_MODELS",
     "rate_limits",
     "lead_tilt_halfspaces",
 ]
@@ -57,6 +59,9 @@ __all__ = [
 DEFAULT_MAX_DEVIATION_DEG = 15.0
 
 _UNIT_TOL = 1e-6
+
+#: The deviation term's models (see :class:`SmoothingProblem`).
+DEVIATION_MODELS = ("chord", "linear")
 
 
 # ----------------------------------------------------------------------------------
@@ -250,6 +255,14 @@ class SmoothingProblem:
     breaks : (N,) bool, optional
         True where the tool retracts before pose i; segments are smoothed
         separately.  ``breaks[0]`` is ignored.
+    deviation_model : {"chord", "linear"}
+        How the objective's deviation term measures the distance to the nominal axis:
+        ``"chord"`` (default) the exact squared chord ``|a(r_i) - a0_i|^2`` between unit
+        axes; ``"linear"`` its linearisation at the nominal joints,
+        ``|J(r0_i) (r_i - r0_i)|^2`` with the exact axis Jacobian (DESIGN.md §6: with
+        ``J^T J = diag(1, sin^2 A0)`` on an A/C table), a convex quadratic in the joints,
+        so the SQP only iterates on the constraints.  The deviation *cone* is exact in
+        both models.
     """
 
     rotary_nominal: np.ndarray
@@ -263,6 +276,7 @@ class SmoothingProblem:
     max_deviation_deg: float = DEFAULT_MAX_DEVIATION_DEG
     halfspaces: Sequence[AxisHalfSpace] | HalfSpaces = ()
     breaks: np.ndarray | None = None
+    deviation_model: str = "chord"
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
@@ -362,6 +376,9 @@ class SmoothingProblem:
         if not (0.0 < cone < 90.0):
             raise OptimizerError(f"max_deviation_deg must lie in (0, 90) degrees; received {cone}")
         hs = _as_halfspaces(self.halfspaces, n)
+        if self.deviation_model not in DEVIATION_MODELS:
+            raise OptimizerError(f"deviation_model must be one of {list(DEVIATION_MODELS)}; received "
+                                 f"{self.deviation_model!r}")
 
         set_("rotary_nominal", r0)
         set_("axis_nominal", a0)
@@ -393,7 +410,7 @@ class SmoothingProblem:
         """A new problem with some fields replaced (validated again)."""
         kw = {k: getattr(self, k) for k in (
             "rotary_nominal", "axis_nominal", "s", "machine", "weights", "rotary_min",
-            "rotary_max", "rate_max", "max_deviation_deg", "halfspaces", "breaks")}
+            "rotary_max", "rate_max", "max_deviation_deg", "halfspaces", "breaks", "deviation_model")}
         kw.update(changes)
         return SmoothingProblem(**kw)
 

@@ -16,6 +16,8 @@ __all__ = [
     "difference_operator",
     "smoothness_matrix",
     "deviation_weights",
+    "nominal_jacobian",
+    "squared_deviation",
     "rotary_derivative",
     "objective_terms",
     "segment_ids",
@@ -134,6 +136,30 @@ def rotary_derivative(rotary: np.ndarray, s: np.ndarray, k: int,
     return np.asarray(D @ np.asarray(rotary, float))
 
 
+def nominal_jacobian(problem) -> np.ndarray:
+    """``(N, 3, 2)`` axis Jacobian at the nominal joints (the ``"linear"`` deviation model)."""
+    return np.asarray(problem.machine.axis_jacobian(problem.rotary_nominal), float)
+
+
+def squared_deviation(problem, rotary: np.ndarray, axes: np.ndarray | None = None,
+                      J0: np.ndarray | None = None) -> np.ndarray:
+    """``(N,) float``: the deviation term's per-pose measure at ``rotary (N,2)``.
+
+    ``"chord"``: ``|a(r_i) - a0_i|^2`` (exact axes ``axes (N,3)``, computed if not given);
+    ``"linear"``: ``|J0_i (r_i - r0_i)|^2`` with ``J0 (N,3,2)`` the nominal Jacobian
+    (:func:`nominal_jacobian`, computed if not given).
+    """
+    if getattr(problem, "deviation_model", "chord") == "linear":
+        if J0 is None:
+            J0 = nominal_jacobian(problem)
+        e = np.einsum("nij,nj->ni", J0, np.asarray(rotary, float) - problem.rotary_nominal)
+    else:
+        if axes is None:
+            axes = np.asarray(problem.machine.axis_from_rotary(rotary), float)
+        e = axes - problem.axis_nominal
+    return np.sum(e * e, axis=1)
+
+
 def objective_terms(problem, rotary: np.ndarray, axes: np.ndarray | None = None,
                     Q: sp.spmatrix | None = None, omega: np.ndarray | None = None) -> dict:
     """The objective's terms at ``rotary (N,2)`` with the exact axis map.
@@ -145,12 +171,9 @@ def objective_terms(problem, rotary: np.ndarray, axes: np.ndarray | None = None,
         ``total``.
     """
     w = problem.weights
-    if axes is None:
-        axes = np.asarray(problem.machine.axis_from_rotary(rotary), float)
     if omega is None:
         omega = deviation_weights(problem.s, problem.breaks)
-    dev = w.deviation * float(np.sum(omega * np.sum((axes - problem.axis_nominal) ** 2, axis=1)))
-    out = {"deviation": dev}
+    out = {"deviation": w.deviation * float(np.sum(omega * squared_deviation(problem, rotary, axes)))}
     L = _engaged_length(problem.s, problem.breaks)
     for k, (name, wk) in enumerate(zip(("velocity", "acceleration", "jerk"), w.smoothness), start=1):
         if wk <= 0:
