@@ -130,8 +130,8 @@ class BandedQP:
         self.two = two
         if np.any(np.abs(self.c2 - self.c1) > self.u):
             raise ValueError("a row of A spans more than the bandwidth")
-        self._psym = None       # CSR patterns, built on the first solve
-        self._gpat = None
+        self._psym = None       # CSR pattern of P, built on the first solve
+        self._rowset = None     # index arrays of the inequality rows (finite l, u)
 
     # ------------------------------------------------------------------------
     def solve(self, Px, q, Ax, l, u, x0=None, z0=None, **kw) -> IPMResult:
@@ -145,27 +145,49 @@ class BandedQP:
         cone; on the SQP's sequence of nearby QPs it halves the IPM iterations).
         """
         with single_thread_blas():
-            return self._solve(Px, q, Ax, l, u, x0, z0, **kw)
+            res = self._solve(Px, q, Ax, l, u, x0, z0, **kw)
+            if res.status not in ("solved", "primal_infeasible") and kw.get("screen", True):
+                # insurance: a screened solve that failed is repeated on every row
+                # (iterations of both counted)
+                kw2 = dict(kw, screen=False)
+                full = self._solve(Px, q, Ax, l, u, x0, z0, **kw2)
+                full.iterations += res.iterations
+                res = full
+            return res
 
     def _solve(self, Px, q, Ax, l, u, x0=None, z0=None, *, tol_p=1e-9, tol_d=1e-7, tol_mu=1e-11,
-               max_iter=80, warm_floor=1e-3) -> IPMResult:
+               max_iter=80, warm_floor=1e-3, screen=True, screen_tol=0.05, screen_min_rows=2000,
+               grow_tol=None, z_active=1e-6, grow_every=2, predict=True) -> IPMResult:
         nv, ub = self.nv, self.u
-        g1 = Ax[self.e1]
-        g2 = np.where(self.two, Ax[np.maximum(self.e2, 0)], 0.0)
-        # inequality form G x <= h: finite upper rows, then negated finite lower rows
-        iu = np.flatnonzero(np.isfinite(u) & (u < 1e19))
-        il = np.flatnonzero(np.isfinite(l) & (l > -1e19))
-        rows = np.concatenate([iu, il])
-        sg = np.concatenate([np.ones(iu.size), -np.ones(il.size)])
-        G1, G2 = sg * g1[rows], sg * g2[rows]
-        C1, C2 = self.c1[rows], self.c2[rows]
-        two = self.two[rows]
+        Px, q, Ax = np.asarray(Px, float), np.asarray(q, float), np.asarray(Ax, float)
+        l, u = np.asarray(l, float), np.asarray(u, float)
+        # inequality form G x <= h: finite upper rows, then negated finite lower rows;
+        # every row as two (value, column) pairs (a one-entry row has G2 = 0, C2 = C1).
+        # The row set only changes with the finiteness of l, u: its index arrays are
+        # cached across the SQP's QPs.
+        fu, fl = u < 1e19, l > -1e19
+        st = self._rowset
+        if st is None or not (np.array_equal(st[0], fu) and np.array_equal(st[1], fl)):
+            iu, il = np.flatnonzero(fu), np.flatnonzero(fl)
+            rows = np.concatenate([iu, il])
+            sg = np.ones(rows.size)
+            sg[iu.size:] = -1.0
+            e1, e2 = self.e1[rows], np.where(self.two[rows], self.e2[rows], -1)
+            has2 = e2 >= 0
+            C1, C2 = self.c1[rows], self.c2[rows]
+            ridx = np.arange(rows.size)
+            gpat = _CSRPattern(np.concatenate([ridx, ridx[has2]]), np.concatenate([C1, C2[has2]]),
+                               (rows.size, self.nv))
+            st = self._rowset = (fu.copy(), fl.copy(), iu, il, rows, sg, e1, np.maximum(e2, 0), has2,
+                                 C1, C2, gpat)
+        _, _, iu, il, rows, sg, e1, e2, has2, C1, C2, gpat = st
+        G1 = sg * Ax[e1]
+        G2 = Ax[e2]
+        G2 *= sg
+        G2[~has2] = 0.0
         h = np.concatenate([u[iu], -l[il]])
-        mg = h.size
+        mf = h.size
 
-        # Fixed-structure operators of this QP, built once per solve as CSR matrices so
-        # that every IPM iteration is a handful of compiled sparse mat-vecs (no
-        # fancy-index gathers / bincount scatters over all rows).
         ld = ub + 1
         size = ld * nv
         # banded storage in Fortran (column-major) order: entry (band row k, column j)
@@ -181,57 +203,97 @@ class BandedQP:
             self._psym = _CSRPattern(np.concatenate([self.p_rows, self.p_cols[off]]),
                                      np.concatenate([self.p_cols, self.p_rows[off]]), (nv, nv))
         Psym = self._psym.matrix(np.concatenate([Px, Px[~self.p_diag]]))
-        ridx = np.arange(mg)
-        rt = ridx[two]
-        if self._gpat is None or not np.array_equal(self._gpat[0], rows):
-            # the row set only changes with the finiteness of l, u: patterns cached
-            gr, gc = np.concatenate([ridx, rt]), np.concatenate([C1, C2[two]])
-            # M @ w = the band of G^T diag(w) G (C1 <= C2: the cross term is upper)
-            mr = np.concatenate([diag_f[C1], diag_f[C2[two]], (ub + C1[two] - C2[two]) + C2[two] * ld])
-            mc = np.concatenate([ridx, rt, rt])
-            self._gpat = (rows.copy(), _CSRPattern(gr, gc, (mg, nv)), _CSRPattern(gc, gr, (nv, mg)),
-                          _CSRPattern(mr, mc, (size, mg)))
-        _, gpat, gtpat, mpat = self._gpat
-        gv = np.concatenate([G1, G2[two]])
-        Gs, GsT = gpat.matrix(gv), gtpat.matrix(gv)
-        M = mpat.matrix(np.concatenate([G1 * G1, G2[two] * G2[two], (G1 * G2)[two]]))
 
-        def Pmul(x):
-            return Psym @ x
+        x = np.zeros(nv) if x0 is None else np.array(x0, float)
+        zin = None if z0 is None else sg * np.asarray(z0, float)[rows]
+        Gfull = gpat.matrix(np.concatenate([G1, G2[has2]]))
+        Gx_full = Gfull @ x
+        # slack in units of x: |G_i (x - x0)| <= (|G1|+|G2|) max|x - x0|, so a row whose
+        # normalised slack at x0 exceeds D + t has slack > t anywhere within D of x0
+        rn = np.abs(G1) + np.abs(G2)
+        rn = np.maximum(rn, 1e-300)
+        tau = float(screen_tol)
+        gtau = tau if grow_tol is None else float(grow_tol)
+        screening = bool(screen) and mf > screen_min_rows
+        if screening:
+            s0n = (h - Gx_full) / rn
+            keep = s0n < tau
+            zsig = None
+            if zin is not None and mf:
+                zmax = float(np.max(zin))
+                if zmax > 0:
+                    act = zin > z_active * zmax
+                    keep |= act
+                    zsig = np.where(act, zin, 0.0)
+            # predicted minimiser: one Newton step on the objective with the warm
+            # start's active multipliers held fixed; the rows whose slack along the
+            # segment x0 -> xp (linear in t, so the smaller end value) is small are the
+            # likely active ones
+            xp = None if not predict else self._predict(band0, Psym, q, x, zsig, G1, G2, C1, C2, dscale, ld)
+            if xp is not None:
+                keep |= (h - Gfull @ xp) / rn < tau
+            W = np.flatnonzero(keep)
+            excl_min = float(np.min(s0n[~keep])) if W.size < mf else np.inf
+            inW = keep
+        else:
+            W = np.arange(mf)
+        ws = _WorkSet(G1, G2, C1, C2, h, W, diag_f, ub, ld, nv)
 
-        def Gmul(x):
-            return Gs @ x
+        s = h[W] - Gx_full[W]
+        if zin is None:
+            s = np.maximum(s, 1e-4)
+            z = np.ones(W.size)
+        else:
+            s = np.maximum(s, warm_floor)
+            z = np.maximum(zin[W], warm_floor)
+        x_ref = x.copy()
+        qn = max(1.0, float(np.max(np.abs(q))) if q.size else 1.0)
 
-        def GTmul(v):
-            return GsT @ v
-
-        def factor(w):
-            ab = (band0 + M @ w).reshape(nv, ld).T
+        def factor(wv):
+            ab = band0 + ws.band(wv, size)
+            ab = ab.reshape(nv, ld).T
             c, info = dpbtrf(ab, lower=0, overwrite_ab=1)
             if info != 0:
                 raise LinAlgError(f"dpbtrf info {info}")
             return c
 
-        x = np.zeros(nv) if x0 is None else np.array(x0, float)
-        s = h - Gmul(x)
-        if z0 is None:
-            s = np.maximum(s, 1e-4)
-            z = np.ones(mg)
-        else:
-            z0 = np.asarray(z0, float)
-            s = np.maximum(s, warm_floor)
-            z = np.maximum(np.concatenate([z0[iu], -z0[il]]), warm_floor)
-        qn = max(1.0, float(np.max(np.abs(q))) if q.size else 1.0)
+        def candidates(xc, thr):
+            """Excluded rows (full-set indices) whose slack at ``xc`` is below ``thr``
+            (normalised), found among the rows the a-priori bound cannot rule out."""
+            D = float(np.max(np.abs(xc - x_ref))) if nv else 0.0
+            if D + thr < excl_min:
+                return rows[:0], h[:0]
+            sl = h - Gfull @ xc
+            c = np.flatnonzero((sl < thr * rn) & ~inW)
+            return c, sl[c]
+
         status = "max_iter"
         it = 0
         rp = rd = mu = np.inf
-        for it in range(1, max_iter + 1):
-            rd_v = Pmul(x) + q + GTmul(z)
-            rp_v = Gmul(x) + s - h
-            mu = float(s @ z) / mg if mg else 0.0
-            rp = float(np.max(np.abs(rp_v))) if mg else 0.0
+        while it < max_iter:
+            it += 1
+            rd_v = Psym @ x
+            rd_v += q
+            rd_v += ws.gt(z)
+            rp_v = ws.g(x)
+            rp_v += s
+            rp_v -= ws.h
+            mw = s.size
+            mu = float(s @ z) / mw if mw else 0.0
+            rp = float(np.max(np.abs(rp_v))) if mw else 0.0
             rd = float(np.max(np.abs(rd_v)))
             if rp < tol_p and rd < tol_d * qn and mu < tol_mu:
+                if screening:
+                    add, sl = candidates(x, 0.0)
+                    viol = sl < -tol_p * np.maximum(rn[add], 1.0)
+                    if np.any(viol):
+                        # excluded rows violated at the working-set optimum: add them
+                        # (and the near-active ones) and continue from a re-centred point
+                        add, sl = candidates(x, gtau)
+                        s = np.maximum(s, warm_floor)
+                        z = np.maximum(z, warm_floor)
+                        s, z = self._grow(ws, inW, add, sl, s, z, warm_floor, warm_floor)
+                        continue
                 status = "solved"
                 break
             w = z / s
@@ -245,11 +307,14 @@ class BandedQP:
             def direction(rcs):
                 """Newton direction for complementarity target ``s z = rc``, given
                 ``rcs = rc / s``; ``ds = -(rc + s dz) / z = -(rcs + dz) / w``."""
-                rhs = -rd_v - GTmul(wrp - rcs)
-                dx, info = dpbtrs(L, rhs, lower=0)
+                rhs = ws.gt(wrp - rcs)
+                rhs += rd_v
+                np.negative(rhs, out=rhs)
+                dx, info = dpbtrs(L, rhs, lower=0, overwrite_b=1)
                 if info != 0:
                     raise LinAlgError(f"dpbtrs info {info}")
-                dz = w * Gmul(dx)
+                dz = ws.g(dx)
+                dz *= w
                 dz += wrp
                 dz -= rcs
                 ds = rcs + dz
@@ -260,7 +325,7 @@ class BandedQP:
             # predictor (affine): rc = s z, so rc / s = z
             dx, ds, dz = direction(z)
             a_aff = min(_step(s, ds), _step(z, dz))
-            mu_aff = float((s + a_aff * ds) @ (z + a_aff * dz)) / mg
+            mu_aff = float((s + a_aff * ds) @ (z + a_aff * dz)) / mw if mw else 0.0
             sigma = (mu_aff / mu) ** 3 if mu > 0 else 0.0
             # corrector: rc = s z + ds dz - sigma mu
             rcs = ds * dz
@@ -276,11 +341,93 @@ class BandedQP:
             if not np.isfinite(float(np.sum(x)) + float(np.sum(z))):
                 status = "numerical_error"
                 break
+            if screening and grow_every and it % grow_every == 0:
+                # constraint generation inside the iterations: excluded rows the
+                # iterate now violates join the working set, centred at mu
+                add, sl = candidates(x, 0.0)
+                if add.size:
+                    mu_now = max(float(s @ z) / s.size if s.size else 1.0, tol_mu)
+                    s, z = self._grow(ws, inW, add, sl, s, z, warm_floor, None, mu_now)
+        if screening and status != "solved":
+            # report the violation of the rows left out as part of the primal residual
+            add, sl = candidates(x, 0.0)
+            if add.size:
+                rp = max(rp, float(np.max(-sl)))
         # primal-infeasibility symptom: dual variables diverge while primal residual stays
-        if status != "solved" and rp > 1e-6 and np.max(z) > 1e8:
+        if status != "solved" and rp > 1e-6 and z.size and np.max(z) > 1e8:
             status = "primal_infeasible"
-        zfull = np.bincount(rows, z * sg, minlength=self.m)
+        zfull = np.bincount(rows[ws.idx], z * sg[ws.idx], minlength=self.m)
         return IPMResult(status, x, it, rp, rd, mu, zfull)
+
+    @staticmethod
+    def _grow(ws, inW, add, sl, s, z, s_floor, z_floor, mu=None):
+        """Append full-set rows ``add`` (slacks ``sl`` at the current x) to the working set."""
+        inW[add] = True
+        # a violated row starts with slack |violation| (symmetric infeasible start; a
+        # tiny slack there would cap the step length at the row for many iterations)
+        s_new = np.maximum(np.abs(sl), s_floor)
+        z_new = np.full(add.size, z_floor) if mu is None else mu / s_new
+        ws.extend(add)
+        return np.concatenate([s, s_new]), np.concatenate([z, z_new])
+
+    @staticmethod
+    def _predict(band0, Psym, q, x, zsig, G1, G2, C1, C2, dscale, ld):
+        """``x - P^-1 (P x + q + G^T zsig)`` by one banded Cholesky of ``P`` (lightly
+        regularised); ``None`` if ``P`` cannot be factored."""
+        nv = x.size
+        ab = band0.copy()
+        ab[ld - 1::ld] += 1e-9 * dscale
+        c, info = dpbtrf(ab.reshape(nv, ld).T, lower=0, overwrite_ab=1)
+        if info != 0:
+            return None
+        g = Psym @ x + q
+        if zsig is not None:
+            g += np.bincount(C1, G1 * zsig, minlength=nv) + np.bincount(C2, G2 * zsig, minlength=nv)
+        dx, info = dpbtrs(c, g, lower=0)
+        if info != 0 or not np.all(np.isfinite(dx)):
+            return None
+        return x - dx
+
+
+class _WorkSet:
+    """The rows of ``G x <= h`` in the working set as gather/scatter index arrays:
+    ``g(x) = G_W x``, ``gt(v) = G_W^T v``, ``band(w)`` = the band of ``G_W^T diag(w) G_W``
+    (column-major flat, see :meth:`BandedQP._solve`).  Growing is a concatenation."""
+
+    def __init__(self, G1, G2, C1, C2, h, idx, diag_f, ub, ld, nv):
+        self.full = (G1, G2, C1, C2, h)
+        self.diag_f, self.ub, self.ld, self.nv = diag_f, ub, ld, nv
+        self.idx = np.zeros(0, np.int64)
+        self._set(np.asarray(idx, np.int64))
+
+    def _set(self, idx):
+        G1, G2, C1, C2, h = self.full
+        self.idx = idx
+        self.g1, self.g2, self.c1, self.c2, self.h = G1[idx], G2[idx], C1[idx], C2[idx], h[idx]
+        self.cc = np.concatenate([self.c1, self.c2])
+        self.gg = np.concatenate([self.g1, self.g2])
+        self.bidx = np.concatenate([self.diag_f[self.c1], self.diag_f[self.c2],
+                                    (self.ub + self.c1 - self.c2) + self.c2 * self.ld])
+        self.bval = np.concatenate([self.g1 * self.g1, self.g2 * self.g2, self.g1 * self.g2])
+        self.m = idx.size
+
+    def extend(self, add):
+        self._set(np.concatenate([self.idx, np.asarray(add, np.int64)]))
+
+    def g(self, x):
+        out = self.g1 * x[self.c1]
+        out += self.g2 * x[self.c2]
+        return out
+
+    def gt(self, v):
+        if not self.m:
+            return np.zeros(self.nv)
+        return np.bincount(self.cc, self.gg * np.tile(v, 2), minlength=self.nv)
+
+    def band(self, w, size):
+        if not self.m:
+            return np.zeros(size)
+        return np.bincount(self.bidx, self.bval * np.tile(w, 3), minlength=size)
 
 
 class _CSRPattern:

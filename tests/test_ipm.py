@@ -1,0 +1,155 @@
+"""Tests of the banded interior-point QP solver (orient_opt.optimize.ipm.BandedQP).
+
+Oracle: OSQP at tight tolerances with solution polishing on the same QP; KKT
+conditions computed here from the returned (x, z)."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from orient_opt.optimize.ipm import BandedQP
+
+INF = np.inf
+
+
+def _banded_qp(n=60, seed=0, cone=0.3, box=2.0, rate=0.25, x_shift=1.0):
+    """A smoothing-like QP on ``nv = 2 n`` interleaved variables (two axes):
+    P = w_dev I + jerk (third differences per axis, half-bandwidth 6); rows: a box row
+    per variable, a rate row ``x[i+2] - x[i]`` per variable, and a two-entry "cone" row
+    per pose ``c1 x[2k] + c2 x[2k+1] <= cone``.  ``q`` pulls towards a random target."""
+    rng = np.random.default_rng(seed)
+    nv = 2 * n
+    D3 = sp.diags([-1.0, 3.0, -3.0, 1.0], [0, 1, 2, 3], shape=(n - 3, n)).tocsr()
+    Pa = 0.5 * sp.eye(n) + 4.0 * (D3.T @ D3)
+    perm_a = sp.kron(Pa, sp.diags([1.0, 0.0]))          # axis 0 on even indices
+    perm_c = sp.kron(Pa, sp.diags([0.0, 1.0]))          # axis 1 on odd indices
+    P = (perm_a + perm_c).tocsr()
+    target = x_shift * np.cumsum(rng.normal(size=(n, 2)), axis=0).ravel() * 0.5
+    q = -(P @ target) + rng.normal(scale=0.1, size=nv)
+    rows, cols, vals, lo, hi = [], [], [], [], []
+    r = 0
+    for i in range(nv):                                  # box rows
+        rows.append(r); cols.append(i); vals.append(1.0); lo.append(-box); hi.append(box); r += 1
+    for i in range(nv - 2):                              # rate rows
+        rows += [r, r]; cols += [i, i + 2]; vals += [-1.0, 1.0]; lo.append(-rate); hi.append(rate); r += 1
+    for k in range(n):                                   # cone facets (upper only)
+        c = rng.normal(size=2)
+        rows += [r, r]; cols += [2 * k, 2 * k + 1]; vals += list(c / np.linalg.norm(c))
+        lo.append(-INF); hi.append(cone); r += 1
+    A = sp.csr_matrix((vals, (rows, cols)), shape=(r, nv))
+    Pu = sp.triu(P).tocoo()
+    Ac = A.tocoo()
+    return dict(nv=nv, band=6, P=P, A=A, p_rows=Pu.row, p_cols=Pu.col, Px=Pu.data,
+                a_rows=Ac.row, a_cols=Ac.col, Ax=Ac.data, m=r, q=q,
+                l=np.array(lo), u=np.array(hi))
+
+
+def _solve(d, **kw):
+    qp = BandedQP(d["nv"], d["band"], d["p_rows"], d["p_cols"], d["a_rows"], d["a_cols"], d["m"])
+    return qp.solve(d["Px"], d["q"], d["Ax"], d["l"], d["u"], **kw)
+
+
+def _osqp(d):
+    import osqp
+
+    s = osqp.OSQP()
+    Pu = sp.csc_matrix((d["Px"], (d["p_rows"], d["p_cols"])), shape=(d["nv"], d["nv"]))
+    A = sp.csc_matrix((d["Ax"], (d["a_rows"], d["a_cols"])), shape=(d["m"], d["nv"]))
+    s.setup(Pu, d["q"], A, np.maximum(d["l"], -1e30), np.minimum(d["u"], 1e30), eps_abs=1e-11,
+            eps_rel=1e-11, max_iter=200000, polishing=True, verbose=False)
+    res = s.solve()
+    return res.x
+
+
+def _objective(d, x):
+    return 0.5 * float(x @ (d["P"] @ x)) + float(d["q"] @ x)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_banded_ipm_matches_osqp_on_random_banded_qps(seed):
+    d = _banded_qp(seed=seed)
+    res = _solve(d, screen_min_rows=0)
+    ref = _osqp(d)
+    assert res.status == "solved"
+    f, fr = _objective(d, res.x), _objective(d, ref)
+    assert abs(f - fr) <= 1e-7 * max(abs(fr), 1.0)
+    assert np.max(np.abs(res.x - ref)) < 1e-5
+
+
+def test_screening_on_and_off_give_the_same_solution():
+    d = _banded_qp(seed=3)
+    on = _solve(d, screen_min_rows=0)
+    off = _solve(d, screen=False)
+    assert on.status == off.status == "solved"
+    assert np.max(np.abs(on.x - off.x)) < 1e-6
+    assert abs(_objective(d, on.x) - _objective(d, off.x)) <= 1e-9 * abs(_objective(d, off.x))
+
+
+def test_screening_excludes_far_rows_and_gives_them_zero_multipliers():
+    d = _banded_qp(seed=4, box=50.0)           # box rows far from everything
+    res = _solve(d, screen_min_rows=0)
+    assert res.status == "solved"
+    assert np.all(res.z[: d["nv"]] == 0.0)      # the box rows were never in the working set
+
+
+def test_rows_excluded_at_the_start_that_become_active_still_give_the_exact_optimum():
+    # cold start at x0 = 0, far from the optimum (target shifted by 10), no prediction:
+    # the active cone and rate rows have large slack at x0 and are screened out at
+    # first; constraint generation must bring them back
+    d = _banded_qp(seed=5, x_shift=10.0, cone=3.0, rate=1.0, box=30.0)
+    x0 = np.zeros(d["nv"])
+    res = _solve(d, x0=x0, screen_min_rows=0, predict=False)
+    ref = _osqp(d)
+    Ar = d["A"] @ ref
+    slack_ref = np.minimum(d["u"] - Ar, Ar - d["l"])
+    slack0 = np.minimum(d["u"] - d["A"] @ x0, d["A"] @ x0 - d["l"])
+    late = (slack_ref < 1e-7) & (slack0 > 0.5)
+    assert np.count_nonzero(late) >= 3         # the scenario really has late-active rows
+    assert res.status == "solved"
+    assert abs(_objective(d, res.x) - _objective(d, ref)) <= 1e-7 * abs(_objective(d, ref))
+    assert np.max(np.abs(res.x - ref)) < 1e-5
+
+
+def test_warm_started_solve_gives_the_same_optimum():
+    d = _banded_qp(seed=6)
+    cold = _solve(d, screen_min_rows=0)
+    d2 = dict(d, q=d["q"] + np.random.default_rng(7).normal(scale=0.05, size=d["nv"]))
+    warm = _solve(d2, x0=cold.x, z0=cold.z, screen_min_rows=0)
+    ref = _osqp(d2)
+    assert warm.status == "solved"
+    assert np.max(np.abs(warm.x - ref)) < 1e-5
+
+
+def test_infeasible_qp_is_not_reported_solved():
+    d = _banded_qp(seed=8)
+    # two rows of one variable that cannot both hold: x[0] >= 1 (box row) and the
+    # rate row x[2] - x[0] >= 1 with the box x[2] <= 1.5 -> x[0] <= 0.5
+    d = dict(d, l=d["l"].copy(), u=d["u"].copy())
+    d["l"][0], d["u"][0] = 1.0, 2.0
+    d["l"][2], d["u"][2] = -1.5, 1.5
+    d["l"][d["nv"]], d["u"][d["nv"]] = 1.0, 2.0
+    for kw in ({"screen_min_rows": 0}, {"screen": False}):
+        res = _solve(d, **kw)
+        assert res.status != "solved"
+        assert res.status in ("primal_infeasible", "max_iter", "numerical_error")
+
+
+def test_multipliers_are_signed_per_row_and_zero_for_free_rows():
+    d = _banded_qp(seed=9)
+    d = dict(d, l=d["l"].copy(), u=d["u"].copy())
+    free = np.arange(d["nv"], d["nv"] + 10)     # some rate rows made free
+    d["l"][free], d["u"][free] = -INF, INF
+    res = _solve(d, screen_min_rows=0)
+    assert res.status == "solved"
+    Ax = d["A"] @ res.x
+    z = res.z
+    assert z.shape == (d["m"],)
+    assert np.all(z[free] == 0.0)
+    # stationarity P x + q + A^T z = 0 with this sign convention
+    assert np.max(np.abs(d["P"] @ res.x + d["q"] + d["A"].T @ z)) < 1e-6
+    at_u = np.abs(Ax - d["u"]) < 1e-7
+    at_l = np.abs(Ax - d["l"]) < 1e-7
+    assert at_u.any() and at_l.any()
+    big = np.abs(z) > 1e-6
+    assert np.all(z[big & at_u] > 0) and np.all(z[big & at_l] < 0)
+    assert np.all(~big[~(at_u | at_l)])          # inactive rows: (numerically) zero multipliers
