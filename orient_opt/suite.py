@@ -152,7 +152,8 @@ _COLS = [("cc_points", "CC pts", "{:d}"), ("chord_error_max_mm", "chord mm", "{:
          ("{r0}_velocity_max", "{R0} vel", "{:.3g}"), ("{r0}_acceleration_max", "{R0} acc", "{:.3g}"),
          ("{r0}_jerk_max", "{R0} jerk", "{:.3g}"), ("{r1}_velocity_max", "{R1} vel", "{:.3g}"),
          ("{r1}_acceleration_max", "{R1} acc", "{:.3g}"), ("{r1}_jerk_max", "{R1} jerk", "{:.3g}"),
-         ("cycle_time_s", "cycle s", "{:.2f}"), ("collisions", "coll", "{:d}"),
+         ("cycle_time_s", "cycle s", "{:.2f}"), ("feed_floor_s", "floor s", "{:.2f}"),
+         ("collisions", "coll", "{:d}"),
          ("limit_violations", "limits", "{:d}")]
 
 

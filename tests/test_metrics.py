@@ -188,7 +188,7 @@ def test_compute_metrics_returns_design_keys_and_rms_companions(fake_nonlinear):
     q, tip, s = _helix()
     out = compute_metrics(machine=stand_in_machine(), joints=q, tip=tip, tool_axes=np.tile([0, 0, 1.0], (60, 1)),
                           s=s, feed_mm_min=800.0)
-    assert set(out) == set(DESIGN_KEYS) | set(RMS_KEYS) | set(TIME_KEYS)
+    assert set(out) == set(DESIGN_KEYS) | set(RMS_KEYS) | set(TIME_KEYS) | {"feed_floor_s"}
     json.dumps(out, allow_nan=False)
     assert all(type(v) in (int, float, type(None)) for v in out.values())
 
@@ -240,6 +240,33 @@ def test_compute_metrics_ignores_linking_move_at_a_break(fake_nonlinear, monkeyp
     stops = np.zeros(40, bool)
     stops[[19, 20]] = True
     assert out["cycle_time_s"] == pytest.approx(schedule(m, q, tip, f, stops=stops).cycle_time_s)
+
+
+def test_feed_floor_is_engaged_length_over_feed_and_bounds_the_cycle_time(fake_nonlinear):
+    m = stand_in_machine()
+    q, tip, s = _helix(40)
+    breaks = np.zeros(40, bool)
+    breaks[20] = True
+    out = compute_metrics(machine=m, joints=q, tip=tip, tool_axes=np.tile([0, 0, 1.0], (40, 1)), s=s,
+                          feed_mm_min=800.0, breaks=breaks)
+    seg = np.linalg.norm(np.diff(tip, axis=0), axis=1)
+    seg[19] = 0.0                                   # the linking move into the break pose
+    assert out["feed_floor_s"] == pytest.approx(np.sum(seg) / (800.0 / 60.0))
+    assert out["feed_floor_s"] < out["cycle_time_s"]
+
+
+def test_feed_floor_is_reached_on_a_long_straight_line_within_the_ramps():
+    # X only, 200 mm at 600 mm/min = 10 mm/s, 300 mm/s^2: trapezoid = L/v + v/a
+    from orient_opt.metrics import feed_floor
+
+    m = stand_in_machine()
+    x = np.linspace(0.0, 200.0, 201)
+    q = np.zeros((201, 5))
+    q[:, 0] = x
+    tip = q[:, :3].copy()
+    floor = feed_floor(tip, 600.0)
+    assert floor == pytest.approx(20.0)
+    assert schedule(m, q, tip, 600.0).cycle_time_s == pytest.approx(floor + 10.0 / 300.0, rel=1e-3)
 
 
 def test_compute_metrics_uses_machine_rotary_letters(fake_nonlinear):

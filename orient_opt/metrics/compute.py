@@ -10,7 +10,7 @@ from .._validate import as_float_array
 from .limits import limit_violations
 from .smoothness import rotary_smoothness, rotary_smoothness_time, segment_ids
 
-__all__ = ["METRIC_KEYS", "compute_metrics", "compute", "metric_keys"]
+__all__ = ["METRIC_KEYS", "compute_metrics", "compute", "feed_floor", "metric_keys"]
 
 
 def metric_keys(letters=("a", "c")) -> tuple[str, ...]:
@@ -68,6 +68,28 @@ def _nonlinear(machine, joints, breaks, samples):
     return tmax, omax
 
 
+def feed_floor(tip: np.ndarray, feed_mm_min, breaks=None) -> float:
+    """Lower bound of any cycle time on this tip path: engaged tip length / programmed feed (s).
+
+    No schedule that keeps the tip at or below the programmed feed can be faster, whatever
+    the orientations (the linking moves into break poses count as instantaneous rapids),
+    so ``1 - feed_floor_s / cycle_time_s`` bounds the cycle-time reduction any tool-axis
+    planner can reach on the same path.
+
+    Parameters
+    ----------
+    tip : (N, 3) float
+    feed_mm_min : float or (N-1,) float
+    breaks : (N,) bool, optional
+    """
+    p = np.asarray(tip, float)
+    n = len(p)
+    f = np.broadcast_to(np.asarray(feed_mm_min, float), (n - 1,))
+    engaged = _engaged_blocks(n, breaks)
+    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    return float(np.sum(seg[engaged] / (f[engaged] / 60.0)))
+
+
 def schedule_with_breaks(machine, joints, tip, feed_mm_min, breaks):
     """Feed schedule where each linking move into a break pose is a stop-to-stop rapid."""
     from ..feed import schedule
@@ -113,6 +135,8 @@ def compute_metrics(*, machine, joints, tip, tool_axes, s, feed_mm_min, surface=
         rapid between two stops.
     schedule : FeedSchedule, optional
         Reused for ``cycle_time_s`` and the rate-limit check; computed when omitted.
+        ``feed_floor_s`` (:func:`feed_floor`) goes with it: the engaged tip length over
+        the programmed feed, a lower bound of every method's cycle time.
     trim : optional
         Trim loops passed to ``measure_scallop`` (only samples inside are measured).
     nonlinear_samples : int
@@ -154,6 +178,7 @@ def compute_metrics(*, machine, joints, tip, tool_axes, s, feed_mm_min, surface=
     if schedule is None and n > 1:
         schedule = schedule_with_breaks(machine, q, p, feed_mm_min, breaks)
     out["cycle_time_s"] = _plain(schedule.cycle_time_s) if schedule is not None else 0.0
+    out["feed_floor_s"] = _plain(feed_floor(p, feed_mm_min, breaks)) if n > 1 else 0.0
     if schedule is not None:
         out.update(rotary_smoothness_time(q[:, 3:5], schedule.times, letters=letters, breaks=breaks))
 
