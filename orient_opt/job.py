@@ -117,6 +117,7 @@ class WeightsSpec(_Model):
 class SmoothingSpec(_Model):
     enabled: bool = True
     backend: str = "banded-ipm"
+    deviation_model: Literal["chord", "linear"] = "chord"
     weights: WeightsSpec = WeightsSpec()
     iterations: int = Field(4, ge=1, le=50)
     moving_average_window: int = Field(9, ge=1)

@@ -665,7 +665,7 @@ class _Pipeline:
                                        weights=weights, rotary_min=m.position_min[3:5],
                                        rotary_max=m.position_max[3:5], rate_max=state["rate"],
                                        max_deviation_deg=o.max_deviation_deg, halfspaces=hs,
-                                       breaks=breaks)
+                                       breaks=breaks, deviation_model=sm.deviation_model)
             result = smooth(problem, backend=sm.backend)
             if result.status != "optimal" and state["rate"] is not None:
                 # The per-step rate limits keep the programmed feed achievable; when they

@@ -56,6 +56,12 @@ def test_wrong_type_names_field_and_received_value(tmp_path):
         load_job(p)
 
 
+def test_unknown_deviation_model_names_field_and_choices(tmp_path):
+    p = _write(tmp_path, MINIMAL + '\n[smoothing]\ndeviation_model = "exact"\n')
+    with pytest.raises(JobError, match=r"smoothing\.deviation_model: .*'chord'.*'linear'.*received 'exact'"):
+        load_job(p)
+
+
 def test_negative_tolerance_rejected(tmp_path):
     p = _write(tmp_path, MINIMAL + "\n[toolpath]\nscallop_height = -0.01\n")
     with pytest.raises(JobError, match=r"toolpath\.scallop_height: .*greater than 0"):
