@@ -157,7 +157,8 @@ class BandedQP:
 
     def _solve(self, Px, q, Ax, l, u, x0=None, z0=None, *, tol_p=1e-9, tol_d=1e-7, tol_mu=1e-11,
                max_iter=80, warm_floor=1e-3, screen=True, screen_tol=0.05, screen_min_rows=2000,
-               grow_tol=None, z_active=1e-6, grow_every=2, predict=True) -> IPMResult:
+               grow_tol=None, z_active=1e-6, grow_every=2, predict=True, floor_adapt=10.0,
+               warm_floor_min=1e-6) -> IPMResult:
         nv, ub = self.nv, self.u
         Px, q, Ax = np.asarray(Px, float), np.asarray(q, float), np.asarray(Ax, float)
         l, u = np.asarray(l, float), np.asarray(u, float)
@@ -244,8 +245,16 @@ class BandedQP:
             s = np.maximum(s, 1e-4)
             z = np.ones(W.size)
         else:
-            s = np.maximum(s, warm_floor)
-            z = np.maximum(zin[W], warm_floor)
+            f = warm_floor
+            if floor_adapt is not None and mf:
+                # a warm start that is already nearly optimal for this QP (complementarity
+                # z0 * slack and violation of G x0 <= h both tiny, as in the SQP's last
+                # iterations) needs less re-centring: floor ~ floor_adapt * that gap
+                s_all = h - Gx_full
+                gap = max(float(np.max(np.maximum(zin, 0.0) * np.abs(s_all))), float(np.max(-s_all)), 0.0)
+                f = min(warm_floor, max(floor_adapt * gap, warm_floor_min))
+            s = np.maximum(s, f)
+            z = np.maximum(zin[W], f)
         x_ref = x.copy()
         qn = max(1.0, float(np.max(np.abs(q))) if q.size else 1.0)
 
@@ -270,6 +279,7 @@ class BandedQP:
         status = "max_iter"
         it = 0
         rp = rd = mu = np.inf
+        L = None
         while it < max_iter:
             it += 1
             rd_v = Psym @ x
