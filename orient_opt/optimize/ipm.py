@@ -130,7 +130,13 @@ class BandedQP:
         self.two = two
         if np.any(np.abs(self.c2 - self.c1) > self.u):
             raise ValueError("a row of A spans more than the bandwidth")
-        self._psym = None       # CSR pattern of P, built on the first solve
+        ld = self.u + 1
+        # P's entries in the column-major band (see _solve) and the band's diagonal
+        self.p_band_f = (self.u + p_rows - p_cols) + p_cols * ld
+        self.diag_f = self.u + np.arange(self.nv) * ld
+        off = ~self.p_diag
+        self._psym = _CSRPattern(np.concatenate([p_rows, p_cols[off]]), np.concatenate([p_cols, p_rows[off]]),
+                                 (self.nv, self.nv), src=np.concatenate([np.arange(p_rows.size), np.flatnonzero(off)]))
         self._rowset = None     # index arrays of the inequality rows (finite l, u)
 
     # ------------------------------------------------------------------------
@@ -169,23 +175,8 @@ class BandedQP:
         fu, fl = u < 1e19, l > -1e19
         st = self._rowset
         if st is None or not (np.array_equal(st[0], fu) and np.array_equal(st[1], fl)):
-            iu, il = np.flatnonzero(fu), np.flatnonzero(fl)
-            rows = np.concatenate([iu, il])
-            sg = np.ones(rows.size)
-            sg[iu.size:] = -1.0
-            e1, e2 = self.e1[rows], np.where(self.two[rows], self.e2[rows], -1)
-            has2 = e2 >= 0
-            C1, C2 = self.c1[rows], self.c2[rows]
-            ridx = np.arange(rows.size)
-            gpat = _CSRPattern(np.concatenate([ridx, ridx[has2]]), np.concatenate([C1, C2[has2]]),
-                               (rows.size, self.nv))
-            st = self._rowset = (fu.copy(), fl.copy(), iu, il, rows, sg, e1, np.maximum(e2, 0), has2,
-                                 C1, C2, gpat)
-        _, _, iu, il, rows, sg, e1, e2, has2, C1, C2, gpat = st
-        G1 = sg * Ax[e1]
-        G2 = Ax[e2]
-        G2 *= sg
-        G2[~has2] = 0.0
+            st = self._rowset = self._build_rowset(fu, fl)
+        _, _, iu, il, rows, sg, e1, e2, m2, C1, C2, gpat, gsrc, gsgn = st
         h = np.concatenate([u[iu], -l[il]])
         mf = h.size
 
@@ -194,33 +185,38 @@ class BandedQP:
         # banded storage in Fortran (column-major) order: entry (band row k, column j)
         # at flat index k + j * ld, so ``flat.reshape(nv, ld).T`` is the F-contiguous
         # (ld, nv) array LAPACK's dpbtrf wants (no copy inside the f2py wrapper)
-        p_band_f = (ub + self.p_rows - self.p_cols) + self.p_cols * ld
-        band0 = np.bincount(p_band_f, Px, minlength=size)
-        diag_f = ub + np.arange(nv) * ld
+        band0 = np.bincount(self.p_band_f, Px, minlength=size)
+        diag_f = self.diag_f
         dscale = max(float(np.max(np.abs(band0[diag_f]))), 1.0)
         band0[diag_f] += 1e-13 * dscale
-        if self._psym is None:
-            off = ~self.p_diag
-            self._psym = _CSRPattern(np.concatenate([self.p_rows, self.p_cols[off]]),
-                                     np.concatenate([self.p_cols, self.p_rows[off]]), (nv, nv))
-        Psym = self._psym.matrix(np.concatenate([Px, Px[~self.p_diag]]))
+        Psym = self._psym.matrix_from(Px)
 
         x = np.zeros(nv) if x0 is None else np.array(x0, float)
         zin = None if z0 is None else sg * np.asarray(z0, float)[rows]
-        Gfull = gpat.matrix(np.concatenate([G1, G2[has2]]))
-        Gx_full = Gfull @ x
-        # slack in units of x: |G_i (x - x0)| <= (|G1|+|G2|) max|x - x0|, so a row whose
-        # normalised slack at x0 exceeds D + t has slack > t anywhere within D of x0
-        rn = np.abs(G1) + np.abs(G2)
-        rn = np.maximum(rn, 1e-300)
+        # G (all inequality rows) as CSR, its data gathered straight from Ax
+        Gfull = gpat.matrix_from(Ax, gsgn)
+        s0 = h - Gfull @ x                                  # slacks at x0
+        # slack in units of x: |G_i (x - x0)| <= (|G_i1|+|G_i2|) max|x - x0|, so a row
+        # whose normalised slack at x0 exceeds D + t has slack > t anywhere within D of x0
+        gabs = sp.csr_matrix((np.abs(Gfull.data), Gfull.indices, Gfull.indptr), shape=Gfull.shape)
+        rn = gabs @ np.ones(nv)
+        np.maximum(rn, 1e-300, out=rn)
         tau = float(screen_tol)
         gtau = tau if grow_tol is None else float(grow_tol)
         screening = bool(screen) and mf > screen_min_rows
+
+        f = warm_floor
+        if zin is not None and floor_adapt is not None and mf:
+            # a warm start that is already nearly optimal for this QP (complementarity
+            # z0 * slack and violation of G x0 <= h both tiny, as in the SQP's last
+            # iterations) needs less re-centring: floor ~ floor_adapt * that gap
+            gap = max(float(np.max(np.maximum(zin, 0.0) * np.abs(s0))), float(np.max(-s0)), 0.0)
+            f = min(warm_floor, max(floor_adapt * gap, warm_floor_min))
         if screening:
-            s0n = (h - Gx_full) / rn
+            s0n = s0 / rn
             keep = s0n < tau
             zsig = None
-            if zin is not None and mf:
+            if zin is not None:
                 zmax = float(np.max(zin))
                 if zmax > 0:
                     act = zin > z_active * zmax
@@ -229,30 +225,23 @@ class BandedQP:
             # predicted minimiser: one Newton step on the objective with the warm
             # start's active multipliers held fixed; the rows whose slack along the
             # segment x0 -> xp (linear in t, so the smaller end value) is small are the
-            # likely active ones
-            xp = None if not predict else self._predict(band0, Psym, q, x, zsig, G1, G2, C1, C2, dscale, ld)
-            if xp is not None:
-                keep |= (h - Gfull @ xp) / rn < tau
+            # likely active ones.  Skipped for a nearly optimal warm start.
+            if predict and f >= warm_floor:
+                xp = self._predict(band0, Psym, q, x, zsig, Gfull, dscale, ld)
+                if xp is not None:
+                    keep |= (h - Gfull @ xp) < tau * rn
             W = np.flatnonzero(keep)
             excl_min = float(np.min(s0n[~keep])) if W.size < mf else np.inf
             inW = keep
         else:
             W = np.arange(mf)
-        ws = _WorkSet(G1, G2, C1, C2, h, W, diag_f, ub, ld, nv)
+        ws = _WorkSet((Ax, sg, e1, e2, m2, C1, C2, h), W, diag_f, ub, ld, nv)
 
-        s = h[W] - Gx_full[W]
+        s = s0[W]
         if zin is None:
             s = np.maximum(s, 1e-4)
             z = np.ones(W.size)
         else:
-            f = warm_floor
-            if floor_adapt is not None and mf:
-                # a warm start that is already nearly optimal for this QP (complementarity
-                # z0 * slack and violation of G x0 <= h both tiny, as in the SQP's last
-                # iterations) needs less re-centring: floor ~ floor_adapt * that gap
-                s_all = h - Gx_full
-                gap = max(float(np.max(np.maximum(zin, 0.0) * np.abs(s_all))), float(np.max(-s_all)), 0.0)
-                f = min(warm_floor, max(floor_adapt * gap, warm_floor_min))
             s = np.maximum(s, f)
             z = np.maximum(zin[W], f)
         x_ref = x.copy()
@@ -369,6 +358,25 @@ class BandedQP:
         zfull = np.bincount(rows[ws.idx], z * sg[ws.idx], minlength=self.m)
         return IPMResult(status, x, it, rp, rd, mu, zfull)
 
+    def _build_rowset(self, fu, fl):
+        """Index arrays of the inequality rows ``G x <= h`` for the finite bounds
+        ``fu`` (upper) and ``fl`` (lower): rows, signs, the raw A entries of each row's
+        (first, second) pair, and the CSR pattern of G with its data's source in A."""
+        iu, il = np.flatnonzero(fu), np.flatnonzero(fl)
+        rows = np.concatenate([iu, il])
+        sg = np.ones(rows.size)
+        sg[iu.size:] = -1.0
+        two = self.two[rows]
+        e1, e2 = self.e1[rows], np.where(two, self.e2[rows], self.e1[rows])
+        m2 = two.astype(float)
+        C1, C2 = self.c1[rows], self.c2[rows]
+        ridx = np.arange(rows.size)
+        src = np.concatenate([e1, e2[two]])
+        gpat = _CSRPattern(np.concatenate([ridx, ridx[two]]), np.concatenate([C1, C2[two]]),
+                           (rows.size, self.nv), src=src)
+        gsgn = np.concatenate([sg, sg[two]])[gpat.perm]
+        return (fu.copy(), fl.copy(), iu, il, rows, sg, e1, e2, m2, C1, C2, gpat, src, gsgn)
+
     @staticmethod
     def _grow(ws, inW, add, sl, s, z, s_floor, z_floor, mu=None):
         """Append full-set rows ``add`` (slacks ``sl`` at the current x) to the working set."""
@@ -381,7 +389,7 @@ class BandedQP:
         return np.concatenate([s, s_new]), np.concatenate([z, z_new])
 
     @staticmethod
-    def _predict(band0, Psym, q, x, zsig, G1, G2, C1, C2, dscale, ld):
+    def _predict(band0, Psym, q, x, zsig, Gfull, dscale, ld):
         """``x - P^-1 (P x + q + G^T zsig)`` by one banded Cholesky of ``P`` (lightly
         regularised); ``None`` if ``P`` cannot be factored."""
         nv = x.size
@@ -392,7 +400,7 @@ class BandedQP:
             return None
         g = Psym @ x + q
         if zsig is not None:
-            g += np.bincount(C1, G1 * zsig, minlength=nv) + np.bincount(C2, G2 * zsig, minlength=nv)
+            g += Gfull.T @ zsig
         dx, info = dpbtrs(c, g, lower=0)
         if info != 0 or not np.all(np.isfinite(dx)):
             return None
@@ -404,16 +412,19 @@ class _WorkSet:
     ``g(x) = G_W x``, ``gt(v) = G_W^T v``, ``band(w)`` = the band of ``G_W^T diag(w) G_W``
     (column-major flat, see :meth:`BandedQP._solve`).  Growing is a concatenation."""
 
-    def __init__(self, G1, G2, C1, C2, h, idx, diag_f, ub, ld, nv):
-        self.full = (G1, G2, C1, C2, h)
+    def __init__(self, src, idx, diag_f, ub, ld, nv):
+        self.full = src                 # (Ax, sg, e1, e2, m2, C1, C2, h) of all rows
         self.diag_f, self.ub, self.ld, self.nv = diag_f, ub, ld, nv
         self.idx = np.zeros(0, np.int64)
         self._set(np.asarray(idx, np.int64))
 
     def _set(self, idx):
-        G1, G2, C1, C2, h = self.full
+        Ax, sg, e1, e2, m2, C1, C2, h = self.full
         self.idx = idx
-        self.g1, self.g2, self.c1, self.c2, self.h = G1[idx], G2[idx], C1[idx], C2[idx], h[idx]
+        sgi = sg[idx]
+        self.g1 = sgi * Ax[e1[idx]]
+        self.g2 = sgi * m2[idx] * Ax[e2[idx]]
+        self.c1, self.c2, self.h = C1[idx], C2[idx], h[idx]
         self.cc = np.concatenate([self.c1, self.c2])
         self.gg = np.concatenate([self.g1, self.g2])
         self.bidx = np.concatenate([self.diag_f[self.c1], self.diag_f[self.c2],
@@ -445,12 +456,22 @@ class _CSRPattern:
     the CSR matrix with ``values`` (COO order) without re-sorting (the pattern is
     reused over the SQP's QPs; only the data array is replaced)."""
 
-    def __init__(self, rows, cols, shape):
+    def __init__(self, rows, cols, shape, src=None):
         m = sp.csr_matrix((np.arange(1, len(rows) + 1, dtype=float), (rows, cols)), shape=shape)
         if m.nnz != len(rows):
             raise AssertionError("duplicate entries in a CSR pattern")
         self.perm = m.data.astype(np.int64) - 1
         self.mat = m
+        self.src = None if src is None else np.asarray(src, np.int64)[self.perm]
+
+    def matrix_from(self, source, scale=None):
+        """The matrix with COO value ``k`` taken as ``source[src[k]]`` (times ``scale``
+        in CSR order): one gather, no concatenation."""
+        d = np.asarray(source, float)[self.src]
+        if scale is not None:
+            d *= scale
+        self.mat.data = d
+        return self.mat
 
     def matrix(self, values):
         self.mat.data = np.asarray(values, float)[self.perm]
