@@ -164,7 +164,7 @@ class BandedQP:
     def _solve(self, Px, q, Ax, l, u, x0=None, z0=None, *, tol_p=1e-9, tol_d=1e-7, tol_mu=1e-11,
                max_iter=80, warm_floor=1e-3, screen=True, screen_tol=0.05, screen_min_rows=2000,
                grow_tol=None, z_active=1e-6, grow_every=2, predict=True, floor_adapt=10.0,
-               warm_floor_min=1e-6) -> IPMResult:
+               warm_floor_min=1e-6, gondzio=0) -> IPMResult:
         nv, ub = self.nv, self.u
         Px, q, Ax = np.asarray(Px, float), np.asarray(q, float), np.asarray(Ax, float)
         l, u = np.asarray(l, float), np.asarray(u, float)
@@ -176,7 +176,7 @@ class BandedQP:
         st = self._rowset
         if st is None or not (np.array_equal(st[0], fu) and np.array_equal(st[1], fl)):
             st = self._rowset = self._build_rowset(fu, fl)
-        _, _, iu, il, rows, sg, e1, e2, m2, C1, C2, gpat, gsrc, gsgn = st
+        _, _, iu, il, rows, sg, e1, e2, m2, C1, C2, gpat, gabs, gsgn = st
         h = np.concatenate([u[iu], -l[il]])
         mf = h.size
 
@@ -198,7 +198,7 @@ class BandedQP:
         s0 = h - Gfull @ x                                  # slacks at x0
         # slack in units of x: |G_i (x - x0)| <= (|G_i1|+|G_i2|) max|x - x0|, so a row
         # whose normalised slack at x0 exceeds D + t has slack > t anywhere within D of x0
-        gabs = sp.csr_matrix((np.abs(Gfull.data), Gfull.indices, Gfull.indptr), shape=Gfull.shape)
+        gabs.data = np.abs(Gfull.data)
         rn = gabs @ np.ones(nv)
         np.maximum(rn, 1e-300, out=rn)
         tau = float(screen_tol)
@@ -231,7 +231,8 @@ class BandedQP:
                 if xp is not None:
                     keep |= (h - Gfull @ xp) < tau * rn
             W = np.flatnonzero(keep)
-            excl_min = float(np.min(s0n[~keep])) if W.size < mf else np.inf
+            # every row with s0n < tau is kept, so tau bounds the excluded rows' s0n below
+            excl_min = tau
             inW = keep
         else:
             W = np.arange(mf)
@@ -303,18 +304,24 @@ class BandedQP:
                 break
             wrp = w * rp_v
 
-            def direction(rcs):
+            def direction(rcs, residuals=True):
                 """Newton direction for complementarity target ``s z = rc``, given
-                ``rcs = rc / s``; ``ds = -(rc + s dz) / z = -(rcs + dz) / w``."""
-                rhs = ws.gt(wrp - rcs)
-                rhs += rd_v
-                np.negative(rhs, out=rhs)
+                ``rcs = rc / s``; ``ds = -(rc + s dz) / z = -(rcs + dz) / w``.  Without
+                ``residuals`` the primal and dual residuals are taken as zero (a
+                centrality corrector's direction)."""
+                if residuals:
+                    rhs = ws.gt(wrp - rcs)
+                    rhs += rd_v
+                    np.negative(rhs, out=rhs)
+                else:
+                    rhs = ws.gt(rcs)
                 dx, info = dpbtrs(L, rhs, lower=0, overwrite_b=1)
                 if info != 0:
                     raise LinAlgError(f"dpbtrs info {info}")
                 dz = ws.g(dx)
                 dz *= w
-                dz += wrp
+                if residuals:
+                    dz += wrp
                 dz -= rcs
                 ds = rcs + dz
                 ds /= w
@@ -332,7 +339,32 @@ class BandedQP:
             rcs /= s
             rcs += z
             dx, ds, dz = direction(rcs)
-            alpha = min(1.0, 0.995 * min(_step(s, ds), _step(z, dz)))
+            a_p = min(_step(s, ds), _step(z, dz))
+            # Gondzio's multiple centrality correctors (Gondzio 1996; Colombo & Gondzio
+            # 2008): push the complementarity products at a longer trial step into
+            # [beta_min, beta_max] * sigma mu; keep a corrector while it lengthens the
+            # step by enough.  Each costs one banded solve (no new factorisation).
+            smu = sigma * mu
+            for _ in range(gondzio):
+                if a_p >= 1.0 / 0.995 or mw == 0:
+                    break
+                a_t = min(1.0, 1.5 * a_p + 0.1)
+                v = (s + a_t * ds) * (z + a_t * dz)
+                t = np.clip(v, 0.1 * smu, 10.0 * smu)
+                t -= v
+                np.maximum(t, -10.0 * smu, out=t)
+                # complementarity target z ds + s dz = t, i.e. rc = -t
+                t /= s
+                np.negative(t, out=t)
+                cx, cs, cz = direction(t, residuals=False)
+                cx += dx
+                cs += ds
+                cz += dz
+                a_c = min(_step(s, cs), _step(z, cz))
+                if a_c < a_p + 0.1 * (a_t - a_p):
+                    break
+                dx, ds, dz, a_p = cx, cs, cz, a_c
+            alpha = min(1.0, 0.995 * a_p)
             x += alpha * dx
             s += alpha * ds
             z += alpha * dz
@@ -375,7 +407,8 @@ class BandedQP:
         gpat = _CSRPattern(np.concatenate([ridx, ridx[two]]), np.concatenate([C1, C2[two]]),
                            (rows.size, self.nv), src=src)
         gsgn = np.concatenate([sg, sg[two]])[gpat.perm]
-        return (fu.copy(), fl.copy(), iu, il, rows, sg, e1, e2, m2, C1, C2, gpat, src, gsgn)
+        gabs = gpat.mat.copy()          # same pattern; data = |G| for the row norms
+        return (fu.copy(), fl.copy(), iu, il, rows, sg, e1, e2, m2, C1, C2, gpat, gabs, gsgn)
 
     @staticmethod
     def _grow(ws, inW, add, sl, s, z, s_floor, z_floor, mu=None):
