@@ -112,6 +112,45 @@ def test_qp_and_casadi_agree_through_the_pole(deviation_model):
     assert np.degrees(np.max(np.abs(qp.joints - nlp.joints))) < 1e-3
 
 
+def test_coarse_poses_keep_segment_ends_and_halfspace_poses():
+    from orient_opt.optimize.osqp_backend import coarse_poses
+
+    r0, a0, s = noisy_pass(100)
+    breaks = np.zeros(100, bool)
+    breaks[37] = True
+    hs = [AxisHalfSpace(pose=53, normal=a0[53], offset=0.5)]
+    pb = SmoothingProblem(r0, a0, s, MACHINE, breaks=breaks, halfspaces=hs)
+    idx = coarse_poses(pb, 8)
+    assert {0, 36, 37, 53, 99} <= set(idx.tolist())
+    assert set(range(0, 37, 8)) <= set(idx.tolist())
+    assert set(range(37, 100, 8)) <= set(idx.tolist())
+
+
+def test_coarse_problem_sums_the_rate_limits_of_the_steps_it_merges():
+    from orient_opt.optimize.osqp_backend import coarse_problem
+
+    r0, a0, s = noisy_pass(30)
+    rate = np.random.default_rng(1).uniform(0.01, 0.02, (29, 2))
+    rate[5, 1] = np.inf
+    pb = SmoothingProblem(r0, a0, s, MACHINE, rate_max=rate)
+    idx = np.array([0, 4, 9, 29])
+    sub = coarse_problem(pb, idx)
+    np.testing.assert_allclose(sub.rate_max[0], rate[0:4].sum(axis=0))
+    assert sub.rate_max[1, 0] == pytest.approx(rate[4:9, 0].sum()) and np.isinf(sub.rate_max[1, 1])
+    np.testing.assert_array_equal(sub.s, s[idx])
+
+
+def test_coarse_start_reaches_the_same_optimum_on_a_convex_pass():
+    # far from the pole, small cone: a unique optimum whatever the start
+    r0, a0, s = noisy_pass(2400, seed=7, a_mean_deg=35.0)
+    pb = SmoothingProblem(r0, a0, s, MACHINE, weights=W(velocity=1.0), max_deviation_deg=0.5)
+    plain = smooth(pb, backend="banded-ipm", options={"coarse_start": 0})
+    coarse = smooth(pb, backend="banded-ipm", options={"coarse_start": 8, "coarse_min_poses": 2000})
+    assert coarse.solver_info["coarse_start"]["status"] == "optimal"
+    assert plain.status == coarse.status == "optimal"
+    assert np.degrees(np.max(np.abs(plain.joints - coarse.joints))) < 1e-4
+
+
 def test_linear_deviation_term_is_the_nominal_jacobian_quadratic():
     # oracle: J0 of the closed-form axis map K = (sin C sin A, cos C sin A, cos A)
     r0, a0, s = noisy_pass(60, seed=4)

@@ -102,6 +102,8 @@ DEFAULT_OPTIONS = {
     "cone_curvature": False,  # add the cone cut's curvature through the axis map to the SQP Hessian
                               # (measured on bench_optimize 1e4: no fewer SQP iterations, so off)
     "fallback_ipm": True,     # OSQP hits max_iter -> continue with the banded IPM (reported)
+    "coarse_start": 8,        # start from the optimum of the 8x subsampled problem (0: off) ...
+    "coarse_min_poses": 2000,  # ... when the problem has at least this many poses
     "inexact_qp": 1e-2,       # rad: looser IPM tolerances while the SQP step exceeds this (0: off)
     "ipm_warm_start": True,   # banded IPM: duals warm-started from the previous SQP iterate's QP
 }
@@ -565,6 +567,79 @@ class _IPMEngine:
         self.vals = (Px, q, Ax, l, u)
 
 
+def coarse_poses(problem: SmoothingProblem, factor: int) -> np.ndarray:
+    """Indices of the poses kept by a ``factor``-fold subsampling of ``problem``.
+
+    Every ``factor``-th pose of each segment, plus each segment's first and last pose
+    (so no coarse step spans a retract) and every pose carrying a half-space.
+    """
+    n = problem.n
+    keep = np.zeros(n, bool)
+    seg_start = np.flatnonzero(np.r_[True, problem.breaks[1:]])
+    seg_end = np.r_[seg_start[1:] - 1, n - 1]
+    keep[seg_start] = keep[seg_end] = True
+    pos = np.arange(n) - np.repeat(seg_start, seg_end - seg_start + 1)
+    keep[pos % factor == 0] = True
+    if len(problem.halfspaces):
+        keep[problem.halfspaces.pose] = True
+    return np.flatnonzero(keep)
+
+
+def coarse_problem(problem: SmoothingProblem, idx: np.ndarray) -> SmoothingProblem:
+    """The problem restricted to poses ``idx`` (sorted, from :func:`coarse_poses`).
+
+    A coarse step's rate limit is the sum of the fine steps' limits it replaces;
+    half-spaces are re-indexed to the kept poses.
+    """
+    from .problem import HalfSpaces
+
+    pb = problem
+    rate = None
+    if pb.rate_max is not None:
+        fin = np.isfinite(pb.rate_max)
+        cum = np.vstack([np.zeros((1, 2)), np.cumsum(np.where(fin, pb.rate_max, 0.0), axis=0)])
+        rate = cum[idx[1:]] - cum[idx[:-1]]
+        cnt = np.vstack([np.zeros((1, 2)), np.cumsum(~fin, axis=0)])
+        rate = np.where((cnt[idx[1:]] - cnt[idx[:-1]]) > 0, np.inf, rate)
+    hs = pb.halfspaces
+    if len(hs):
+        where = np.searchsorted(idx, hs.pose)
+        hs = HalfSpaces(pose=where, normal=hs.normal, offset=hs.offset)
+    return pb.replace(rotary_nominal=pb.rotary_nominal[idx], axis_nominal=pb.axis_nominal[idx],
+                      s=pb.s[idx], rate_max=rate, halfspaces=hs, breaks=pb.breaks[idx])
+
+
+def interpolate_coarse(problem: SmoothingProblem, idx: np.ndarray, joints: np.ndarray) -> np.ndarray:
+    """``(N, 2)`` joints linear in arc length between the coarse poses ``idx``."""
+    s = problem.s
+    i = np.arange(problem.n)
+    j = np.clip(np.searchsorted(idx, i, side="right") - 1, 0, len(idx) - 2)
+    s0, s1 = s[idx[j]], s[idx[j + 1]]
+    t = np.where(s1 > s0, (s - s0) / np.where(s1 > s0, s1 - s0, 1.0), 0.0)
+    t = np.clip(t, 0.0, 1.0)[:, None]
+    return (1.0 - t) * joints[j] + t * joints[j + 1]
+
+
+def coarse_start(problem: SmoothingProblem, opt: dict):
+    """Starting joints from the optimum of the ``opt["coarse_start"]``-fold subsampled
+    problem (solved recursively, so large problems get a pyramid); ``(None, info)``
+    when the coarse problem is not solved to optimality."""
+    t = time.perf_counter()
+    idx = coarse_poses(problem, int(opt["coarse_start"]))
+    info = {"poses": int(idx.size), "time_s": 0.0}
+    if idx.size >= problem.n or idx.size < 2 * max(problem.weights.order, 1) + 2:
+        info["status"] = "skipped"
+        return None, info
+    sub = coarse_problem(problem, idx)
+    res = _solve(sub, options={k: v for k, v in opt.items() if k in DEFAULT_OPTIONS})
+    info.update(status=res.status, iterations=res.iterations,
+                qp_iterations=res.solver_info.get("qp_iterations"), time_s=time.perf_counter() - t,
+                nested=res.solver_info.get("coarse_start"))
+    if res.status != "optimal":
+        return None, info
+    return interpolate_coarse(problem, idx, res.joints), info
+
+
 def _fast_objective(asm: "QPAssembly", r: np.ndarray, a: np.ndarray) -> float:
     """The problem's objective at ``r`` (exact axis ``a``), cheaply (Q already built)."""
     from .terms import squared_deviation
@@ -638,6 +713,15 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     asm.newton = bool(opt["newton"])
     asm.cone_curvature = bool(opt["cone_curvature"])
     pb = problem
+    coarse_info = None
+    if initial is None and opt["coarse_start"] and pb.n >= opt["coarse_min_poses"]:
+        # coarse-to-fine: the SQP's early, large steps are taken on a subsampled problem
+        # (the weights do not depend on the sampling density), its optimum interpolated
+        # as the starting iterate here (its time is counted in this level's solve time)
+        initial, coarse_info = coarse_start(pb, opt)
+        t_coarse = coarse_info.get("time_s", 0.0)
+    else:
+        t_coarse = 0.0
     r = pb.rotary_nominal.copy() if initial is None else np.asarray(initial, float).reshape(pb.n, 2)
     r = np.clip(r, pb.rotary_min, pb.rotary_max)
     a, J = asm.linearise(r)
@@ -655,7 +739,7 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     else:
         from ..errors import OptimizerError
         raise OptimizerError(f"options['qp_solver'] must be 'osqp' or 'ipm'; received {engine_name!r}")
-    build_time = time.perf_counter() - t0
+    build_time = time.perf_counter() - t0 - t_coarse
 
     t1 = time.perf_counter()
     x_ws = (r - pb.rotary_nominal).reshape(-1)
@@ -761,7 +845,7 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
             # is solved to looser tolerances; full accuracy once the step is small
             loose = step > opt["inexact_qp"]
             solver.tol = dict(LOOSE_IPM_TOL) if loose else {}
-    solve_time = time.perf_counter() - t1
+    solve_time = time.perf_counter() - t1 + t_coarse
 
     r = np.clip(r, pb.rotary_min, pb.rotary_max)      # exact projection onto the box
     ver = verify(pb, r, tol=opt["verify_tol"])
@@ -782,7 +866,8 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     info = {"sqp_iterations": it, "qp_solver": opt["qp_solver"], "qp_solver_final": engine_name,
             "ipm_fallback_at": fallback_at, "qp_iterations": inner_iters, "history": history,
             "shrink_rounds": shrink_round, "facets": asm.m_facets, "n_variables": asm.nv,
-            "n_constraints": asm.m_rows, "settings": settings, "margin": opt["margin"]}
+            "n_constraints": asm.m_rows, "settings": settings, "margin": opt["margin"],
+            "coarse_start": coarse_info}
     return SmoothingResult(status=status, reason=reason, joints=r, tool_axes=ver.axes,
                            objective=terms, residuals=ver.residuals,
                            offending_poses=np.asarray(offending, np.int64),
