@@ -92,13 +92,15 @@ def test_screening_excludes_far_rows_and_gives_them_zero_multipliers():
     assert np.all(res.z[: d["nv"]] == 0.0)      # the box rows were never in the working set
 
 
-def test_rows_excluded_at_the_start_that_become_active_still_give_the_exact_optimum():
+@pytest.mark.parametrize("seed,grow_every", [(5, 2), (5, 0), (12, 1)])
+def test_rows_excluded_at_the_start_that_become_active_still_give_the_exact_optimum(seed, grow_every):
     # cold start at x0 = 0, far from the optimum (target shifted by 10), no prediction:
     # the active cone and rate rows have large slack at x0 and are screened out at
-    # first; constraint generation must bring them back
-    d = _banded_qp(seed=5, x_shift=10.0, cone=3.0, rate=1.0, box=30.0)
+    # first; constraint generation (during the iterations, or with grow_every = 0 only
+    # once the working-set QP has converged) must bring them back
+    d = _banded_qp(seed=seed, x_shift=10.0, cone=3.0, rate=1.0, box=30.0)
     x0 = np.zeros(d["nv"])
-    res = _solve(d, x0=x0, screen_min_rows=0, predict=False)
+    res = _solve(d, x0=x0, screen_min_rows=0, predict=False, grow_every=grow_every)
     ref = _osqp(d)
     Ar = d["A"] @ ref
     slack_ref = np.minimum(d["u"] - Ar, Ar - d["l"])
@@ -153,3 +155,13 @@ def test_multipliers_are_signed_per_row_and_zero_for_free_rows():
     big = np.abs(z) > 1e-6
     assert np.all(z[big & at_u] > 0) and np.all(z[big & at_l] < 0)
     assert np.all(~big[~(at_u | at_l)])          # inactive rows: (numerically) zero multipliers
+
+
+def test_near_convergence_factorisation_failure_is_regularised_not_an_error():
+    # on this QP w = z / s spans so many decades near the optimum that the plain
+    # banded Cholesky breaks down (the solver used to stop with numerical_error)
+    d = _banded_qp(seed=11, x_shift=10.0, cone=3.0, rate=1.0, box=30.0)
+    res = _solve(d, x0=np.zeros(d["nv"]), screen=False)
+    ref = _osqp(d)
+    assert res.status == "solved"
+    assert abs(_objective(d, res.x) - _objective(d, ref)) <= 1e-7 * abs(_objective(d, ref))

@@ -5,14 +5,29 @@ row of ``A`` has at most two entries within the band (true for the smoothing QP:
 box rows, rate rows, cone facets and half-spaces touch one pose, or two
 neighbouring values of one axis).  Mehrotra's predictor-corrector method (Nocedal &
 Wright, *Numerical Optimization*, 2nd ed., Alg. 16.4 adapted to inequality QPs);
-each iteration forms the reduced normal matrix ``P + G^T W G`` directly in banded
-storage (one CSR scatter mat-vec ``M w`` into the column-major band, no sparse
-product) and factors it once with LAPACK ``dpbtrf`` (called directly on the
-Fortran-ordered band, as :func:`scipy.linalg.cholesky_banded` would after a copy) for
-both the predictor and the corrector solve (``dpbtrs``) -- O(N) per iteration.  The
-CSR patterns of ``P``, ``G``, ``G^T`` and ``M`` are built on the first solve and
+each iteration forms the reduced normal matrix ``P + G_W^T diag(z/s) G_W`` directly in
+banded storage (one scatter into the column-major band) and factors it once with
+LAPACK ``dpbtrf`` (called directly on the Fortran-ordered band, as
+:func:`scipy.linalg.cholesky_banded` would after a copy) for both the predictor and
+the corrector solve (``dpbtrs``) -- O(N) per iteration.
+
+Constraint screening / generation (the QPs have ~1e5 rows of which a few hundred are
+active): the iterations run on a working set ``W`` of rows -- those with a small
+slack (``screen_tol``, in units of x: slack / (|a_i1| + |a_i2|)) at ``x0`` or at a
+predicted minimiser (one Newton step on the objective with the warm start's active
+multipliers held), and those with a significant warm-start multiplier.  Every
+``grow_every`` iterations, and again when the working-set QP has converged, the
+excluded rows are checked at the iterate (only rows that the bound
+``|a_i (x - x0)| <= (|a_i1| + |a_i2|) max|x - x0|`` cannot rule out are evaluated);
+violated ones join ``W`` (slack ``max(|violation|, floor)``, multiplier ``mu / s``) and the
+iterations continue.  The result is returned only when no excluded row is violated
+(beyond ``tol_p``), so for the convex QP it is the optimum of the full QP (the excluded
+rows are inactive there, their multipliers zero), and its iteration count covers all
+of it.  A screened solve that fails is repeated on all rows.  The CSR patterns
+of ``P`` and ``G`` and the row-set index arrays are built on the first solve and
 reused by later solves with the same row set (the SQP's sequence of QPs); a solve can
-be warm-started from the previous QP's multipliers (``z0``).
+be warm-started from the previous QP's multipliers (``z0``), with floors adapted to
+how nearly optimal the warm start already is.
 
 Why hand-written: OSQP (first-order ADMM) needs 1e4-1e5 iterations on the stiff
 jerk-penalised QPs of this problem (condition numbers 1e7 and more); no installed
@@ -138,6 +153,7 @@ class BandedQP:
         self._psym = _CSRPattern(np.concatenate([p_rows, p_cols[off]]), np.concatenate([p_cols, p_rows[off]]),
                                  (self.nv, self.nv), src=np.concatenate([np.arange(p_rows.size), np.flatnonzero(off)]))
         self._rowset = None     # index arrays of the inequality rows (finite l, u)
+        self._excluded_rows = 0
 
     # ------------------------------------------------------------------------
     def solve(self, Px, q, Ax, l, u, x0=None, z0=None, **kw) -> IPMResult:
@@ -145,14 +161,37 @@ class BandedQP:
 
         ``x0 (nv,)`` starts the primal iterate; ``z0 (m,)`` (signed row multipliers in
         the convention of :attr:`IPMResult.z`, e.g. the previous SQP iterate's QP)
-        warm-starts the duals: ``z = max(z0, 1e-3)`` per inequality and the slacks
-        ``s = max(h - G x0, 1e-3)`` instead of the cold ``z = 1``, ``s >= 1e-4`` (a
-        standard interior warm start, the floors keeping the point well inside the
-        cone; on the SQP's sequence of nearby QPs it halves the IPM iterations).
+        warm-starts the duals: ``z = max(z0, f)`` per inequality and the slacks
+        ``s = max(h - G x0, f)`` instead of the cold ``z = 1``, ``s >= 1e-4`` (a
+        standard interior warm start, the floor keeping the point well inside the
+        cone), ``f = warm_floor`` (1e-3), lowered to ``floor_adapt`` (10) times the warm
+        start's complementarity gap / violation when that is smaller (not below
+        ``warm_floor_min``, 1e-6).
+
+        Keyword options (all optional): ``tol_p, tol_d, tol_mu`` (stopping: max primal
+        residual, max dual residual relative to ``max(1, |q|_inf)``, mean
+        complementarity), ``max_iter`` (80), ``screen`` (True; working-set screening,
+        see the module docstring; only for more than ``screen_min_rows`` = 2000
+        inequality rows), ``screen_tol`` (0.05, normalised slack below which a row is
+        in the working set from the start), ``grow_tol`` (normalised slack below which
+        rows join when excluded rows are violated at convergence; default
+        ``screen_tol``), ``grow_every`` (2; 0 checks only at convergence), ``predict``
+        (True), ``z_active`` (1e-6, relative warm-start multiplier counted as active),
+        ``gondzio`` (0; number of Gondzio centrality correctors per iteration).
+
+        Returns
+        -------
+        IPMResult
+            ``status`` ('solved', 'max_iter', 'primal_infeasible', 'numerical_error'),
+            ``x (nv,)``, ``iterations`` (all IPM iterations of the call), residuals,
+            ``mu`` and ``z (m,)``: signed multipliers per row of A (positive at the
+            upper bound, negative at the lower; zero for rows with both bounds
+            infinite and for rows left out of the working set), so that
+            ``P x + q + A^T z = 0`` at the optimum.
         """
         with single_thread_blas():
             res = self._solve(Px, q, Ax, l, u, x0, z0, **kw)
-            if res.status not in ("solved", "primal_infeasible") and kw.get("screen", True):
+            if res.status not in ("solved", "primal_infeasible") and self._excluded_rows:
                 # insurance: a screened solve that failed is repeated on every row
                 # (iterations of both counted)
                 kw2 = dict(kw, screen=False)
@@ -249,12 +288,19 @@ class BandedQP:
         qn = max(1.0, float(np.max(np.abs(q))) if q.size else 1.0)
 
         def factor(wv):
-            ab = band0 + ws.band(wv, size)
-            ab = ab.reshape(nv, ld).T
-            c, info = dpbtrf(ab, lower=0, overwrite_ab=1)
-            if info != 0:
-                raise LinAlgError(f"dpbtrf info {info}")
-            return c
+            """Banded Cholesky of ``P + G_W^T diag(wv) G_W``; if LAPACK finds it not
+            numerically positive definite (w = z / s spans ~1e20 near convergence), the
+            diagonal is shifted by 1e-12, 1e-10, 1e-8 times its largest entry in turn (a
+            regularised, inexact Newton step; the stopping test is on the true
+            residuals, so the accuracy of the result is unaffected)."""
+            for reg in (0.0, 1e-12, 1e-10, 1e-8):
+                ab = band0 + ws.band(wv, size)
+                if reg:
+                    ab[diag_f] += reg * float(np.max(ab[diag_f]))
+                c, info = dpbtrf(ab.reshape(nv, ld).T, lower=0, overwrite_ab=1)
+                if info == 0:
+                    return c
+            raise LinAlgError(f"dpbtrf info {info}")
 
         def candidates(xc, thr):
             """Excluded rows (full-set indices) whose slack at ``xc`` is below ``thr``
@@ -387,6 +433,7 @@ class BandedQP:
         # primal-infeasibility symptom: dual variables diverge while primal residual stays
         if status != "solved" and rp > 1e-6 and z.size and np.max(z) > 1e8:
             status = "primal_infeasible"
+        self._excluded_rows = mf - ws.m     # rows never in the working set (0 unscreened)
         zfull = np.bincount(rows[ws.idx], z * sg[ws.idx], minlength=self.m)
         return IPMResult(status, x, it, rp, rd, mu, zfull)
 
