@@ -271,6 +271,38 @@ def test_joint_limit_below_the_cone_is_infeasible_at_those_poses():
     assert np.all(r0[res.offending_poses, 0] > hi[0] - np.radians(1.0))
 
 
+def test_infeasibility_found_on_the_coarse_level_names_fine_poses():
+    r0, a0, s = noisy_pass(2400, seed=2, a_mean_deg=30.0)
+    hi = np.array([r0[:, 0].max() - np.radians(1.5), 100.0])
+    pb = SmoothingProblem(r0, a0, s, MACHINE, weights=W(), max_deviation_deg=1.0, rotary_max=hi,
+                          rotary_min=np.array([-2.0, -100.0]))
+    res = smooth(pb, backend="banded-ipm", options={"coarse_start": 8, "coarse_min_poses": 2000})
+    assert res.status == "infeasible"
+    assert "subsampled" in res.reason
+    assert res.solver_info["coarse_start"]["status"] == "infeasible"
+    # every pose named really needs A above the limit minus the cone
+    assert res.offending_poses.size >= 1
+    assert np.all(r0[res.offending_poses, 0] > hi[0] - np.radians(1.0))
+
+
+def test_interior_point_infeasibility_certificate_is_farkas_checked():
+    from orient_opt.optimize.osqp_backend import QPAssembly, farkas_certificate_ok
+
+    r0, a0, s = noisy_pass(100, seed=2, a_mean_deg=30.0)
+    hi = np.array([r0[:, 0].max() - np.radians(1.5), 100.0])
+    pb = SmoothingProblem(r0, a0, s, MACHINE, weights=W(), max_deviation_deg=1.0, rotary_max=hi,
+                          rotary_min=np.array([-2.0, -100.0]))
+    res = smooth(pb, backend="banded-ipm")
+    assert res.status == "infeasible" and "Farkas-checked" in res.reason
+    # the check itself: a random multiplier vector is no certificate
+    asm = QPAssembly(pb, margin=1e-8)
+    a, J = asm.linearise(pb.rotary_nominal)
+    _, _, Ax, l, u = asm.values(pb.rotary_nominal, a, J)
+    y = np.random.default_rng(0).standard_normal(asm.m_rows)
+    assert not farkas_certificate_ok(asm, Ax, l, u, y)
+    assert not farkas_certificate_ok(asm, Ax, l, u, np.zeros(asm.m_rows))
+
+
 def test_pole_crossing_pass_has_bounded_c_velocity():
     n = 301
     s = np.linspace(0.0, 150.0, n)

@@ -372,6 +372,8 @@ class QPAssembly:
             p = hs.pose[act]
             Hn = (hs.normal[act][:, None, :] @ H2[p].reshape(len(p), 3, 4)).reshape(len(p), 2, 2)        # d2 (n . a) / dr2
             np.add.at(extra, p, -lam_h[act, None, None] * Hn)
+        if not newton and lam_h is None and not cone_act.size:
+            return extra        # Gauss-Newton + the cut's lam/|D| g g^T: PSD already
         # project the whole per-pose block onto PSD (the QP must stay convex)
         Jd = self.J0 if self.linear_deviation else J
         JtJ = np.swapaxes(Jd, 1, 2) @ Jd
@@ -535,6 +537,7 @@ class _IPMEngine:
         self.warm = bool(warm)
         self.z_last = None
         self.tol = {}           # IPM tolerances of the next solve (inexact SQP: looser early on)
+        self.ipm_certificate = True
 
     def solve(self, x_ws):
         t = time.perf_counter()
@@ -554,6 +557,15 @@ class _IPMEngine:
             self.z_last = res.z
         out = {"status": res.status, "x": res.x, "iter": iters,
                "time": time.perf_counter() - t, "cert": None, "y": res.z}
+        if res.status == "primal_infeasible" and self.ipm_certificate:
+            # the diverging multipliers point along a Farkas certificate (their large rows
+            # name the conflicting constraints); OSQP's ADMM took 20 s per certificate
+            # on the bowl job's stiff QPs.  Accepted only when it checks out.
+            y = np.asarray(res.z, float)
+            if farkas_certificate_ok(self.asm, Ax, l, u, y):
+                out["cert"] = y
+                out["certificate"] = "interior-point multipliers, Farkas-checked"
+                return out
         if res.status != "solved":
             # ask OSQP: a certificate of infeasibility, or a solution
             eng = _OSQPEngine(self.asm, self.settings, Px, q, Ax, l, u)
@@ -565,6 +577,24 @@ class _IPMEngine:
 
     def update(self, Px, q, Ax, l, u):
         self.vals = (Px, q, Ax, l, u)
+
+
+def farkas_certificate_ok(asm: "QPAssembly", Ax, l, u, y, tol: float = 1e-6) -> bool:
+    """Whether ``y (m,)`` certifies that ``l <= A x <= u`` has no solution (Farkas):
+    ``A^T y = 0`` and ``u^T y+ - l^T y- < 0`` (OSQP's test), to ``tol`` after scaling
+    ``y`` to unit max norm."""
+    y = np.asarray(y, float)
+    ymax = float(np.max(np.abs(y))) if y.size else 0.0
+    if not np.isfinite(ymax) or ymax <= 0:
+        return False
+    y = y / ymax
+    A = asm.A_pattern.csc(Ax)
+    if float(np.max(np.abs(A.T @ y))) > tol:
+        return False
+    yp, ym = np.maximum(y, 0.0), np.maximum(-y, 0.0)
+    if np.any((yp > 0) & ~np.isfinite(u)) or np.any((ym > 0) & ~np.isfinite(l)):
+        return False
+    return float(u[yp > 0] @ yp[yp > 0] - l[ym > 0] @ ym[ym > 0]) < -tol
 
 
 def coarse_poses(problem: SmoothingProblem, factor: int) -> np.ndarray:
@@ -623,21 +653,23 @@ def interpolate_coarse(problem: SmoothingProblem, idx: np.ndarray, joints: np.nd
 def coarse_start(problem: SmoothingProblem, opt: dict):
     """Starting joints from the optimum of the ``opt["coarse_start"]``-fold subsampled
     problem (solved recursively, so large problems get a pyramid); ``(None, info)``
-    when the coarse problem is not solved to optimality."""
+    when the coarse problem is not solved to optimality.  Returns ``(joints, info,
+    coarse result)``."""
     t = time.perf_counter()
     idx = coarse_poses(problem, int(opt["coarse_start"]))
     info = {"poses": int(idx.size), "time_s": 0.0}
     if idx.size >= problem.n or idx.size < 2 * max(problem.weights.order, 1) + 2:
         info["status"] = "skipped"
-        return None, info
+        return None, info, None
     sub = coarse_problem(problem, idx)
     res = _solve(sub, options={k: v for k, v in opt.items() if k in DEFAULT_OPTIONS})
     info.update(status=res.status, iterations=res.iterations,
                 qp_iterations=res.solver_info.get("qp_iterations"), time_s=time.perf_counter() - t,
                 nested=res.solver_info.get("coarse_start"))
+    info["idx"] = idx
     if res.status != "optimal":
-        return None, info
-    return interpolate_coarse(problem, idx, res.joints), info
+        return None, info, res
+    return interpolate_coarse(problem, idx, res.joints), info, res
 
 
 def _fast_objective(asm: "QPAssembly", r: np.ndarray, a: np.ndarray) -> float:
@@ -718,10 +750,11 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         # coarse-to-fine: the SQP's early, large steps are taken on a subsampled problem
         # (the weights do not depend on the sampling density), its optimum interpolated
         # as the starting iterate here (its time is counted in this level's solve time)
-        initial, coarse_info = coarse_start(pb, opt)
+        initial, coarse_info, coarse_res = coarse_start(pb, opt)
+        coarse_idx = coarse_info.pop("idx", None)
         t_coarse = coarse_info.get("time_s", 0.0)
     else:
-        t_coarse = 0.0
+        t_coarse, coarse_res = 0.0, None
     r = pb.rotary_nominal.copy() if initial is None else np.asarray(initial, float).reshape(pb.n, 2)
     r = np.clip(r, pb.rotary_min, pb.rotary_max)
     a, J = asm.linearise(r)
@@ -767,6 +800,13 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
                   f"{float(np.max(hs.offset[unreach] - asm.hs_reach[unreach])):.3g}) at "
                   f"{offending.size} pose(s) {offending[:20].tolist()}"
                   + (" ..." if offending.size > 20 else ""))
+    if not unreach.size and coarse_res is not None and coarse_res.status == "infeasible":
+        # the subsampled problem is a relaxation of this one (fewer cones, summed rate
+        # limits, the same half-spaces): no joints here either
+        unreach = np.array([-1])
+        offending = coarse_idx[coarse_res.offending_poses]
+        status = "infeasible"
+        reason = f"{coarse_res.reason} [poses of the {opt['coarse_start']}x subsampled problem, a relaxation of this one]"
     while not unreach.size:
         it += 1
         res = solver.solve(x_ws)
@@ -790,7 +830,8 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
             reason = (f"no joints satisfy the constraints ({', '.join(fams)}) at "
                       f"{offending.size} pose(s) {offending[:20].tolist()}"
                       + (" ..." if offending.size > 20 else "")
-                      + f" (OSQP primal infeasibility certificate, SQP iteration {it})")
+                      + f" ({res.get('certificate', 'OSQP primal infeasibility certificate')}, "
+                        f"SQP iteration {it})")
             break
         if st in ("dual_infeasible", "non_convex", "error", "numerical_error"):
             status, reason = "solver_error", f"QP solver returned {st} at SQP iteration {it}"
