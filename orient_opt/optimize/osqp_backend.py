@@ -806,7 +806,10 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         unreach = np.array([-1])
         offending = coarse_idx[coarse_res.offending_poses]
         status = "infeasible"
-        reason = f"{coarse_res.reason} [poses of the {opt['coarse_start']}x subsampled problem, a relaxation of this one]"
+        reason = (f"no joints satisfy the constraints at {offending.size} pose(s) "
+                  f"{offending[:20].tolist()}" + (" ..." if offending.size > 20 else "")
+                  + f", found on the {opt['coarse_start']}x subsampled problem (a relaxation of "
+                  f"this one; its pose numbers): {coarse_res.reason}")
     while not unreach.size:
         it += 1
         res = solver.solve(x_ws)
