@@ -177,7 +177,10 @@ class BandedQP:
         rows join when excluded rows are violated at convergence; default
         ``screen_tol``), ``grow_every`` (2; 0 checks only at convergence), ``predict``
         (True), ``z_active`` (1e-6, relative warm-start multiplier counted as active),
-        ``gondzio`` (0; number of Gondzio centrality correctors per iteration).
+        ``gondzio`` (0; at most this many Gondzio centrality correctors per iteration,
+        tried only when the Mehrotra step length is below ``gondzio_below``; on the
+        SQP's QPs they saved < 5 % of the iterations for about as much extra work, so
+        they are off by default).
 
         Returns
         -------
@@ -203,7 +206,7 @@ class BandedQP:
     def _solve(self, Px, q, Ax, l, u, x0=None, z0=None, *, tol_p=1e-9, tol_d=1e-7, tol_mu=1e-11,
                max_iter=80, warm_floor=1e-3, screen=True, screen_tol=0.05, screen_min_rows=2000,
                grow_tol=None, z_active=1e-6, grow_every=2, predict=True, floor_adapt=10.0,
-               warm_floor_min=1e-6, gondzio=0) -> IPMResult:
+               warm_floor_min=1e-6, gondzio=0, gondzio_below=1.0 / 0.995) -> IPMResult:
         nv, ub = self.nv, self.u
         Px, q, Ax = np.asarray(Px, float), np.asarray(q, float), np.asarray(Ax, float)
         l, u = np.asarray(l, float), np.asarray(u, float)
@@ -392,7 +395,7 @@ class BandedQP:
             # step by enough.  Each costs one banded solve (no new factorisation).
             smu = sigma * mu
             for _ in range(gondzio):
-                if a_p >= 1.0 / 0.995 or mw == 0:
+                if a_p >= gondzio_below or mw == 0:
                     break
                 a_t = min(1.0, 1.5 * a_p + 0.1)
                 v = (s + a_t * ds) * (z + a_t * dz)
