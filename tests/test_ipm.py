@@ -57,7 +57,8 @@ def _osqp(d):
     A = sp.csc_matrix((d["Ax"], (d["a_rows"], d["a_cols"])), shape=(d["m"], d["nv"]))
     s.setup(Pu, d["q"], A, np.maximum(d["l"], -1e30), np.minimum(d["u"], 1e30), eps_abs=1e-11,
             eps_rel=1e-11, max_iter=200000, polishing=True, verbose=False)
-    res = s.solve()
+    res = s.solve(raise_error=False)
+    assert res.info.status == 'solved'
     return res.x
 
 
