@@ -137,6 +137,25 @@ def test_infeasible_qp_is_not_reported_solved():
         assert res.status in ("primal_infeasible", "max_iter", "numerical_error")
 
 
+@pytest.mark.parametrize("kw", [{"screen_min_rows": 0}, {"screen": False}])
+def test_primal_infeasible_multipliers_are_a_farkas_certificate(kw):
+    # the backend checks res.z of a 'primal_infeasible' result as a Farkas
+    # certificate: A^T y = 0, u^T y+ - l^T y- < 0 (y scaled to unit max norm); rows
+    # left out of the working set carry y = 0, which keeps it a certificate
+    d = _banded_qp(seed=8)
+    d = dict(d, l=d["l"].copy(), u=d["u"].copy())
+    d["l"][0], d["u"][0] = 1.0, 2.0
+    d["l"][2], d["u"][2] = -1.5, 1.5
+    d["l"][d["nv"]], d["u"][d["nv"]] = 1.0, 2.0
+    res = _solve(d, **kw)
+    assert res.status == "primal_infeasible"
+    y = res.z / np.max(np.abs(res.z))
+    assert np.max(np.abs(d["A"].T @ y)) < 1e-6
+    yp, ym = np.maximum(y, 0.0), np.maximum(-y, 0.0)
+    assert np.all(np.isfinite(d["u"][yp > 0])) and np.all(np.isfinite(d["l"][ym > 0]))
+    assert d["u"][yp > 0] @ yp[yp > 0] - d["l"][ym > 0] @ ym[ym > 0] < -1e-6
+
+
 def test_multipliers_are_signed_per_row_and_zero_for_free_rows():
     d = _banded_qp(seed=9)
     d = dict(d, l=d["l"].copy(), u=d["u"].copy())
