@@ -331,7 +331,10 @@ class BandedQP:
             mu = float(s @ z) / mw if mw else 0.0
             rp = float(np.max(np.abs(rp_v))) if mw else 0.0
             rd = float(np.max(np.abs(rd_v)))
-            if rp < tol_p and rd < tol_d * qn and mu < tol_mu:
+            # at least one Newton step per solve: with few working rows the start can
+            # meet the (relative) tolerances already, and x0 returned unchanged would
+            # read as a zero step to the SQP's convergence test
+            if rp < tol_p and rd < tol_d * qn and mu < tol_mu and it > 1:
                 if screening:
                     add, sl = candidates(x, 0.0)
                     viol = sl < -tol_p * np.maximum(rn[add], 1.0)
