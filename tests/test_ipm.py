@@ -185,3 +185,16 @@ def test_near_convergence_factorisation_failure_is_regularised_not_an_error():
     ref = _osqp(d)
     assert res.status == "solved"
     assert abs(_objective(d, res.x) - _objective(d, ref)) <= 1e-7 * abs(_objective(d, ref))
+
+
+def test_screened_solve_without_binding_rows_refines_a_near_optimal_start():
+    # no row binds (wide limits): the screened working set is empty, and a start that
+    # already meets the relative dual tolerance must still be moved to the minimiser
+    # (the SQP reads an unchanged x as convergence)
+    d = _banded_qp(seed=13, box=1e3, rate=1e3, cone=1e3)
+    x_star = np.linalg.solve(d["P"].toarray(), -d["q"])
+    x0 = x_star + 1e-9 * np.random.default_rng(14).normal(size=d["nv"])
+    res = _solve(d, x0=x0, screen_min_rows=0)
+    assert res.status == "solved"
+    assert np.max(np.abs(res.x - x_star)) < 1e-11
+    assert np.all(res.z == 0.0)
