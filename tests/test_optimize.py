@@ -7,6 +7,8 @@ from the machine), hand computations and invariants.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -301,6 +303,26 @@ def test_interior_point_infeasibility_certificate_is_farkas_checked():
     y = np.random.default_rng(0).standard_normal(asm.m_rows)
     assert not farkas_certificate_ok(asm, Ax, l, u, y)
     assert not farkas_certificate_ok(asm, Ax, l, u, np.zeros(asm.m_rows))
+
+
+def test_qp_infeasible_only_at_a_far_start_is_solved_again_from_the_nominal(monkeypatch):
+    # start every pose at the pole with C turned 90 deg: the linearised axis can then only
+    # move along a line that misses the 3 deg cone around the nominal (A 10 deg, C 0),
+    # so the first QP is infeasible although the problem is not
+    import orient_opt.optimize.osqp_backend as ob
+
+    n = 60
+    s = np.arange(n, dtype=float)
+    r0 = np.column_stack([np.full(n, np.radians(10.0)), np.zeros(n)])
+    pb = SmoothingProblem(r0, axis_formula(r0), s, MACHINE, weights=W(), max_deviation_deg=3.0)
+    far = np.column_stack([np.zeros(n), np.full(n, np.pi / 2)])
+    ok = SimpleNamespace(status="optimal")
+    monkeypatch.setattr(ob, "coarse_start", lambda problem, opt: (far, {"poses": 8, "time_s": 0.0}, ok))
+    res = smooth(pb, backend="banded-ipm", options={"coarse_start": 8, "coarse_min_poses": 10})
+    assert res.status == "optimal", res.reason
+    assert "infeasible" not in res.reason
+    assert "no joints satisfy" in res.solver_info["retried_after"]["reason"]
+    np.testing.assert_allclose(res.joints, r0, atol=1e-9)
 
 
 def test_pole_crossing_pass_has_bounded_c_velocity():

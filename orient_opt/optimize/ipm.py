@@ -192,7 +192,9 @@ class BandedQP:
             infinite and for rows left out of the working set), so that
             ``P x + q + A^T z = 0`` at the optimum.
         """
-        with single_thread_blas():
+        # an infeasible QP makes the multipliers diverge (that is the certificate): the
+        # overflow on the way is expected, not a warning for the caller
+        with single_thread_blas(), np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             res = self._solve(Px, q, Ax, l, u, x0, z0, **kw)
             if res.status not in ("solved", "primal_infeasible") and self._excluded_rows:
                 # insurance: a screened solve that failed is repeated on every row
@@ -436,8 +438,17 @@ class BandedQP:
             add, sl = candidates(x, 0.0)
             if add.size:
                 rp = max(rp, float(np.max(-sl)))
+        if status == "max_iter" and rp < 1e3 * tol_p and rd < 1e3 * tol_d * qn and mu < 1e3 * tol_mu:
+            # out of iterations just short of the tolerances (seen on the bowl job: rp 4e-16,
+            # rd 2e-9, mu 2.2e-11 against 1e-11): usable, and said so
+            ok = True
+            if screening:
+                add, sl = candidates(x, 0.0)
+                ok = not np.any(sl < -1e3 * tol_p * np.maximum(rn[add], 1.0))
+            if ok:
+                status = "solved_inaccurate"
         # primal-infeasibility symptom: dual variables diverge while primal residual stays
-        if status != "solved" and rp > 1e-6 and z.size and np.max(z) > 1e8:
+        if status not in ("solved", "solved_inaccurate") and rp > 1e-6 and z.size and np.max(z) > 1e8:
             status = "primal_infeasible"
         self._excluded_rows = mf - ws.m     # rows never in the working set (0 unscreened)
         zfull = np.bincount(rows[ws.idx], z * sg[ws.idx], minlength=self.m)

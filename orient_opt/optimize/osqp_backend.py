@@ -523,6 +523,11 @@ class _OSQPEngine:
         self.solver.update(Px=self.asm.P_pattern.data(Px), q=q, Ax=self.asm.A_pattern.data(Ax), l=l, u=u)
 
 
+_IPM_SOLVED = ("solved", "solved_inaccurate")
+#: seconds OSQP may try on a QP the interior-point method failed on
+OSQP_RESCUE_TIME_S = 5.0
+
+
 class _IPMEngine:
     """The banded interior-point QP solver (:mod:`orient_opt.optimize.ipm`); falls back on
     OSQP for an infeasibility certificate when the interior point method fails.  With
@@ -547,13 +552,13 @@ class _IPMEngine:
             # dual warm start from the previous SQP iterate's QP (ipm.BandedQP.solve);
             # a failed warm solve is repeated cold before OSQP is asked
             res = self.qp.solve(Px, q, Ax, l, u, x0=x_ws, z0=self.z_last, **self.tol)
-            if res.status != "solved":
+            if res.status not in _IPM_SOLVED:
                 iters = res.iterations
                 res = self.qp.solve(Px, q, Ax, l, u, x0=x_ws, **self.tol)
         else:
             res = self.qp.solve(Px, q, Ax, l, u, x0=x_ws, **self.tol)
         iters += res.iterations
-        if res.status == "solved":
+        if res.status in _IPM_SOLVED:
             self.z_last = res.z
         out = {"status": res.status, "x": res.x, "iter": iters,
                "time": time.perf_counter() - t, "cert": None, "y": res.z}
@@ -566,9 +571,11 @@ class _IPMEngine:
                 out["cert"] = y
                 out["certificate"] = "interior-point multipliers, Farkas-checked"
                 return out
-        if res.status != "solved":
-            # ask OSQP: a certificate of infeasibility, or a solution
-            eng = _OSQPEngine(self.asm, self.settings, Px, q, Ax, l, u)
+        if res.status not in _IPM_SOLVED:
+            # ask OSQP: a certificate of infeasibility, or a solution (capped: on the stiff
+            # QPs where the IPM fails, ADMM rarely gets there and took 20-30 s trying)
+            eng = _OSQPEngine(self.asm, {**self.settings, "time_limit": min(
+                float(self.settings.get("time_limit", 1e10)), OSQP_RESCUE_TIME_S)}, Px, q, Ax, l, u)
             o = eng.solve(res.x if np.all(np.isfinite(res.x)) else x_ws)
             o["iter"] += res.iterations
             o["time"] += out["time"]
@@ -658,7 +665,8 @@ def coarse_start(problem: SmoothingProblem, opt: dict):
     t = time.perf_counter()
     idx = coarse_poses(problem, int(opt["coarse_start"]))
     info = {"poses": int(idx.size), "time_s": 0.0}
-    if idx.size >= problem.n or idx.size < 2 * max(problem.weights.order, 1) + 2:
+    if idx.size > problem.n // 2 or idx.size < 2 * max(problem.weights.order, 1) + 2:
+        # (half-space poses are all kept: with caps on most poses there is little to gain)
         info["status"] = "skipped"
         return None, info, None
     sub = coarse_problem(problem, idx)
@@ -912,6 +920,21 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
             "shrink_rounds": shrink_round, "facets": asm.m_facets, "n_variables": asm.nv,
             "n_constraints": asm.m_rows, "settings": settings, "margin": opt["margin"],
             "coarse_start": coarse_info}
+    started_elsewhere = coarse_res is not None and coarse_res.status == "optimal"
+    if status != "optimal" and started_elsewhere and it >= 1:
+        # A QP linearised at an iterate far from the nominal can be infeasible while the
+        # problem is not: at the pole (A ~ 0) the linearised axis moves along one line
+        # only, which can miss the cone (seen at 1e5 poses from the interpolated coarse
+        # start); with many collision caps the QPs from the interpolated start were too
+        # hard for the interior-point method (bowl job).  Solve again from the standard
+        # start near the nominal.
+        from dataclasses import replace
+
+        retry = _solve(problem, options={**opt, "coarse_start": 0}, backend_name=backend_name)
+        first = {"reason": reason, "coarse_start": coarse_info, "solve_time_s": solve_time,
+                 "sqp_iterations": it}
+        return replace(retry, solve_time_s=retry.solve_time_s + solve_time,
+                       solver_info={**retry.solver_info, "retried_after": first})
     return SmoothingResult(status=status, reason=reason, joints=r, tool_axes=ver.axes,
                            objective=terms, residuals=ver.residuals,
                            offending_poses=np.asarray(offending, np.int64),
