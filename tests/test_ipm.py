@@ -198,3 +198,15 @@ def test_screened_solve_without_binding_rows_refines_a_near_optimal_start():
     assert res.status == "solved"
     assert np.max(np.abs(res.x - x_star)) < 1e-11
     assert np.all(res.z == 0.0)
+
+
+def test_running_out_of_iterations_just_short_of_the_tolerance_is_solved_inaccurate():
+    d = _banded_qp(seed=3)
+    ref = _solve(d)
+    assert ref.status == "solved"
+    # a complementarity tolerance 100x below what was reached, no more iterations allowed
+    short = _solve(d, tol_mu=ref.mu / 100.0, max_iter=ref.iterations)
+    assert short.status == "solved_inaccurate"
+    np.testing.assert_allclose(short.x, ref.x, atol=1e-6)
+    # far from the tolerances it stays a failure
+    assert _solve(d, max_iter=3).status == "max_iter"
