@@ -17,8 +17,12 @@ job-file default feed.  Passes of 100 poses, so the problem size grows by adding
 passes (same local structure at every size).
 
 Reported per size: build and solve time of the ``osqp`` backend (with its banded-IPM
-fallback; whether it was needed), of OSQP alone (no fallback; its status), of
-``banded-ipm`` and of ``casadi`` (IPOPT, wall-time capped); the time of one
+fallback; whether it was needed; up to ``--full-max`` poses), of OSQP alone (no
+fallback; its status), of ``banded-ipm`` to convergence at every size with the chosen
+deviation model (``--deviation-model``, default the job file's) and with the other one
+(``banded-ipm[chord]`` / ``banded-ipm[linear]``), of the fixed 4-SQP-iteration runs (no
+coarse level: the same work at every size) and of ``casadi`` (IPOPT, wall-time
+capped); the time of one
 :func:`scipy.linalg.solveh_banded` solve of the unconstrained problem on the same
 data and the ratio of each QP solve to it; the max |A'''| and |C'''| per tip arc
 length and their reduction against the ``normals`` baseline (and the
@@ -91,11 +95,13 @@ def max_jerk(r, s):
     return np.max(np.abs(rotary_derivative(r, s, 3)), axis=0)       # (2,) rad/mm^3
 
 
-def run_size(n, machine, weights, cone, feed, with_casadi, casadi_cap, full_max):
+def run_size(n, machine, weights, cone, feed, with_casadi, casadi_cap, full_max, model="linear"):
     r0, K, s = make_job(n)
     rate = rate_limits(machine.velocity[3:5], s, feed)
-    pb = SmoothingProblem(r0, K, s, machine, weights=weights, max_deviation_deg=cone, rate_max=rate)
-    out = {"poses": int(pb.n), "cone_deg": cone}
+    pb = SmoothingProblem(r0, K, s, machine, weights=weights, max_deviation_deg=cone, rate_max=rate,
+                          deviation_model=model)
+    other = "chord" if model == "linear" else "linear"
+    out = {"poses": int(pb.n), "cone_deg": cone, "deviation_model": model}
     j_nom = max_jerk(r0, s)
     ma = moving_average(r0, 9)
     j_ma = max_jerk(ma, s)
@@ -134,13 +140,19 @@ def run_size(n, machine, weights, cone, feed, with_casadi, casadi_cap, full_max)
         r_pure = smooth(pb, backend="osqp", options={"fallback_ipm": False, "max_sqp": 4,
                                                      "shrink_rounds": 0, "time_limit": 60.0})
         record("osqp_only(4 SQP)", r_pure, time.perf_counter() - t)
-        t = time.perf_counter()
-        r_ipm = smooth(pb, backend="banded-ipm")
-        record("banded-ipm", r_ipm, time.perf_counter() - t)
-    # the same fixed amount of work at every size (4 SQP iterations): linear scaling
+        out["osqp_only(4 SQP)"]["note"] = "OSQP alone, no IPM fallback, 4 SQP iterations, 60 s cap per QP"
+    # the default backend to convergence at every size (coarse-to-fine start included)
+    t = time.perf_counter()
+    r_ipm = smooth(pb, backend="banded-ipm")
+    record("banded-ipm", r_ipm, time.perf_counter() - t)
+    # ... and with the other deviation model, for comparison
+    t = time.perf_counter()
+    record(f"banded-ipm[{other}]", smooth(pb.replace(deviation_model=other), backend="banded-ipm"),
+           time.perf_counter() - t)
+    # the same fixed amount of work at every size (4 SQP iterations, no coarse level)
     for b in ("osqp", "banded-ipm"):
         t = time.perf_counter()
-        rc = smooth(pb, backend=b, options={"max_sqp": 4, "shrink_rounds": 0,
+        rc = smooth(pb, backend=b, options={"max_sqp": 4, "shrink_rounds": 0, "coarse_start": 0,
                                             **({"time_limit": 20.0} if b == "osqp" else {})})
         record(f"{b}(4 SQP)", rc, time.perf_counter() - t)
     if with_casadi:
@@ -169,26 +181,35 @@ def main(argv=None):
     ap.add_argument("--casadi-cap", type=float, default=120.0, help="IPOPT wall-time cap (s)")
     ap.add_argument("--full-max", type=int, default=10000,
                     help="largest size solved to convergence (larger: the fixed 4-SQP runs only)")
+    ap.add_argument("--deviation-model", choices=("chord", "linear"), default=None,
+                    help="deviation term (default: the job-file default)")
     args = ap.parse_args(argv)
+    if args.deviation_model is None:
+        from orient_opt.job import SmoothingSpec
+
+        args.deviation_model = SmoothingSpec().deviation_model
     sizes = [1000, 10000] if args.quick else [1000, 10000, 100000]
     cas_sizes = {1000} if args.quick else {1000, 10000}
     machine = load_machine(MACHINE)
     weights, cone, feed = job_defaults()
     results = {"machine": machine_info(), "job": {"weights": weights.__dict__, "cone_deg": cone,
-                                                   "feed_mm_min": feed, "machine": machine.name},
+                                                   "feed_mm_min": feed, "machine": machine.name,
+                                                   "deviation_model": args.deviation_model},
                "sizes": []}
     for n in sizes:
         print(f"... {n} poses", flush=True)
         results["sizes"].append(run_size(n, machine, weights, cone, feed, n in cas_sizes, args.casadi_cap,
-                                         args.full_max))
+                                         args.full_max, args.deviation_model))
 
     rows = results["sizes"]
     print()
-    print(f"cone {cone} deg, weights {weights}, feed {feed} mm/min, machine {machine.name}")
+    print(f"cone {cone} deg, weights {weights}, feed {feed} mm/min, machine {machine.name}, "
+          f"deviation model {args.deviation_model}")
     print(f"{'poses':>7} {'backend':>21} {'status':>10} {'build s':>8} {'solve s':>8} {'xbanded':>8} "
           f"{'A jerk -%':>9} {'C jerk -%':>9} {'max dev':>8}")
     for r in rows:
-        for b in ("osqp", "osqp_only(4 SQP)", "banded-ipm", "osqp(4 SQP)", "banded-ipm(4 SQP)",
+        for b in ("osqp", "osqp_only(4 SQP)", "banded-ipm", "banded-ipm[chord]", "banded-ipm[linear]",
+                  "osqp(4 SQP)", "banded-ipm(4 SQP)",
                   "casadi", "casadi(nominal start)"):
             if b not in r:
                 continue
@@ -203,10 +224,13 @@ def main(argv=None):
     by_n = {r["poses"]: r for r in rows}
     summary = {}
     if 10000 in by_n and 100000 in by_n:
-        for b in ("osqp(4 SQP)", "banded-ipm(4 SQP)"):
+        for b in ("osqp(4 SQP)", "banded-ipm(4 SQP)", "banded-ipm", "banded-ipm[chord]", "banded-ipm[linear]"):
+            if b not in by_n[100000] or b not in by_n[10000]:
+                continue
             summary[f"{b}_ratio_1e5_1e4"] = by_n[100000][b]["solve_s"] / by_n[10000][b]["solve_s"]
     if 10000 in by_n:
-        for b in ("osqp", "banded-ipm", "osqp(4 SQP)", "banded-ipm(4 SQP)", "casadi"):
+        for b in ("osqp", "banded-ipm", "banded-ipm[chord]", "banded-ipm[linear]", "osqp(4 SQP)",
+                  "banded-ipm(4 SQP)", "casadi"):
             if b in by_n[10000]:
                 summary[f"{b}_1e4_solve_s"] = by_n[10000][b]["solve_s"]
     results["summary"] = summary
