@@ -8,7 +8,9 @@ the Hessian is banded (half-bandwidth ``2 k_max``).  At each SQP iterate ``r_k``
   Gauss-Newton block ``w omega_i J_i^T J_i`` (C is free near the pole because
   ``|J_i[:, 1]| = sin A_i`` there) plus, by default (``newton``), the residual
   curvature ``sum_k e_k d2a_k/dr2`` from central differences of the Jacobian, the
-  2x2 block projected onto PSD -- near the pole that term dominates in C;
+  2x2 block projected onto PSD -- near the pole that term dominates in C; with
+  ``deviation_model="linear"`` the term is the constant ``w omega_i |J0_i x_i|^2``
+  (``J0`` at the nominal) and only the constraints are re-linearised;
 * smoothness: exact quadratic ``sum_c r_c^T Q r_c`` (constant values);
 * box limits and per-step rate limits: exact linear rows;
 * deviation cone ``angle(a(r_i), a0_i) <= theta``, i.e. ``|T_i a(r_i)| <= sin theta``
@@ -51,8 +53,20 @@ QP engine: OSQP (``qp_solver="osqp"``, the contract's solver).  OSQP's ADMM need
 above ~1e6); when it reaches ``max_iter`` the remaining QPs are solved by the banded
 interior-point method of :mod:`orient_opt.optimize.ipm` (``fallback_ipm``, reported in
 ``reason`` and ``solver_info``).  The ``banded-ipm`` backend uses that engine from
-the start.  Infeasibility: OSQP's primal infeasibility certificate names the
-constraint rows, hence the poses, that cannot be satisfied together.
+the start.  Infeasibility: a primal infeasibility certificate names the constraint
+rows, hence the poses, that cannot be satisfied together -- the interior-point
+method's diverging multipliers once they pass a Farkas check
+(:func:`farkas_certificate_ok`), else OSQP's (at most ``OSQP_RESCUE_TIME_S``).
+
+Coarse-to-fine start (``coarse_start``, problems of ``coarse_min_poses`` or more): the
+SQP first solves the problem restricted to every 8th pose of each segment (segment
+ends and half-space poses kept, rate limits summed; recursively), interpolates its
+optimum in arc length and starts there, so the large early steps are taken on the
+small problem.  The restricted problem is a relaxation: its infeasibility is reported
+for the full problem.  A coarse-started solve that ends non-optimal is solved again
+from the standard start (a QP linearised far from the nominal can be infeasible when
+the problem is not).  Early QPs, while the SQP step exceeds ``inexact_qp``, are solved
+to looser interior-point tolerances.
 
 Objective scaling: the problem's objective (means of squares, ~ theta^2) is
 multiplied by ``N / sin^2 theta`` inside the QP so that OSQP's absolute tolerances are
