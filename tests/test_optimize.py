@@ -73,18 +73,25 @@ def max_jerk(rotary, s, breaks=None):
 # ----------------------------------------------------------------------------------
 # agreement with the exact NLP
 # ----------------------------------------------------------------------------------
-@pytest.mark.parametrize("backend", ["banded-ipm", "osqp"])
-def test_qp_and_casadi_agree_on_the_optimum_with_active_cone(backend):
-    # length_scale 1 keeps the QP mild enough for OSQP's ADMM to reach full accuracy
-    pb = problem(n=120, weights=W(length_scale=1.0), max_deviation_deg=0.5)
+def assert_qp_matches_casadi(pb, backend, min_active):
+    """The QP backend's optimum equals IPOPT's on the exact model (from the nominal):
+    objective within 1e-3 relative, joints within 1e-3 deg, with the cone active at
+    ``min_active`` poses or more."""
     qp = smooth(pb, backend=backend)
     nlp = smooth(pb, backend="casadi", options={"warm_start": "nominal"})
     assert qp.status == "optimal", qp.reason
     assert nlp.status == "optimal", nlp.reason
-    assert np.count_nonzero(nlp.deviation_deg > 0.5 - 1e-4) >= 5        # the cone is active
+    assert np.count_nonzero(nlp.deviation_deg > pb.max_deviation_deg - 1e-4) >= min_active
     rel = abs(qp.objective["total"] - nlp.objective["total"]) / nlp.objective["total"]
     assert rel < 1e-3
     assert np.degrees(np.max(np.abs(qp.joints - nlp.joints))) < 1e-3
+
+
+@pytest.mark.parametrize("backend", ["banded-ipm", "osqp"])
+def test_qp_and_casadi_agree_on_the_optimum_with_active_cone(backend):
+    # length_scale 1 keeps the QP mild enough for OSQP's ADMM to reach full accuracy
+    pb = problem(n=120, weights=W(length_scale=1.0), max_deviation_deg=0.5)
+    assert_qp_matches_casadi(pb, backend, min_active=5)
 
 
 def pole_pass(n=120, seed=3):
@@ -104,14 +111,7 @@ def test_qp_and_casadi_agree_through_the_pole(deviation_model):
     r0, a0, s = pole_pass()
     pb = SmoothingProblem(r0, a0, s, MACHINE, weights=W(velocity=1.0, length_scale=2.0),
                           max_deviation_deg=2.0, deviation_model=deviation_model)
-    qp = smooth(pb, backend="banded-ipm")
-    nlp = smooth(pb, backend="casadi", options={"warm_start": "nominal"})
-    assert qp.status == "optimal", qp.reason
-    assert nlp.status == "optimal", nlp.reason
-    assert np.count_nonzero(nlp.deviation_deg > 2.0 - 1e-4) >= 3           # the cone is active
-    rel = abs(qp.objective["total"] - nlp.objective["total"]) / nlp.objective["total"]
-    assert rel < 1e-3
-    assert np.degrees(np.max(np.abs(qp.joints - nlp.joints))) < 1e-3
+    assert_qp_matches_casadi(pb, "banded-ipm", min_active=3)
 
 
 def test_coarse_poses_keep_segment_ends_and_halfspace_poses():
@@ -258,42 +258,41 @@ def test_limits_tighter_than_the_cone_give_infeasible_status_with_the_offending_
     assert "deviation_cone" in res.reason or "halfspace" in res.reason
 
 
-def test_joint_limit_below_the_cone_is_infeasible_at_those_poses():
-    r0, a0, s = noisy_pass(100, seed=2, a_mean_deg=30.0)
-    # A max 1.5 deg below the pass's largest A: the poses near that maximum cannot stay
-    # inside a 1 deg cone
+def a_limit_below_the_cone(n):
+    """A pass whose A limit is 1.5 deg below its largest nominal A, with a 1 deg cone:
+    infeasible at the poses near that maximum.  Returns ``(problem, r0, A limit)``."""
+    r0, a0, s = noisy_pass(n, seed=2, a_mean_deg=30.0)
     hi = np.array([r0[:, 0].max() - np.radians(1.5), 100.0])
     pb = SmoothingProblem(r0, a0, s, MACHINE, weights=W(), max_deviation_deg=1.0, rotary_max=hi,
                           rotary_min=np.array([-2.0, -100.0]))
+    return pb, r0, hi[0]
+
+
+def test_joint_limit_below_the_cone_is_infeasible_at_those_poses():
+    pb, r0, a_max = a_limit_below_the_cone(100)
     res = smooth(pb, backend="osqp")
     assert res.status == "infeasible"
-    need = np.flatnonzero(r0[:, 0] - np.radians(1.0) > hi[0] + 1e-9)      # provably infeasible
+    need = np.flatnonzero(r0[:, 0] - np.radians(1.0) > a_max + 1e-9)      # provably infeasible
     assert need.size >= 1
     assert set(res.offending_poses.tolist()) & set(need.tolist())
-    assert np.all(r0[res.offending_poses, 0] > hi[0] - np.radians(1.0))
+    assert np.all(r0[res.offending_poses, 0] > a_max - np.radians(1.0))
 
 
 def test_infeasibility_found_on_the_coarse_level_names_fine_poses():
-    r0, a0, s = noisy_pass(2400, seed=2, a_mean_deg=30.0)
-    hi = np.array([r0[:, 0].max() - np.radians(1.5), 100.0])
-    pb = SmoothingProblem(r0, a0, s, MACHINE, weights=W(), max_deviation_deg=1.0, rotary_max=hi,
-                          rotary_min=np.array([-2.0, -100.0]))
+    pb, r0, a_max = a_limit_below_the_cone(2400)
     res = smooth(pb, backend="banded-ipm", options={"coarse_start": 8, "coarse_min_poses": 2000})
     assert res.status == "infeasible"
     assert "subsampled" in res.reason
     assert res.solver_info["coarse_start"]["status"] == "infeasible"
     # every pose named really needs A above the limit minus the cone
     assert res.offending_poses.size >= 1
-    assert np.all(r0[res.offending_poses, 0] > hi[0] - np.radians(1.0))
+    assert np.all(r0[res.offending_poses, 0] > a_max - np.radians(1.0))
 
 
 def test_interior_point_infeasibility_certificate_is_farkas_checked():
     from orient_opt.optimize.osqp_backend import QPAssembly, farkas_certificate_ok
 
-    r0, a0, s = noisy_pass(100, seed=2, a_mean_deg=30.0)
-    hi = np.array([r0[:, 0].max() - np.radians(1.5), 100.0])
-    pb = SmoothingProblem(r0, a0, s, MACHINE, weights=W(), max_deviation_deg=1.0, rotary_max=hi,
-                          rotary_min=np.array([-2.0, -100.0]))
+    pb, _, _ = a_limit_below_the_cone(100)
     res = smooth(pb, backend="banded-ipm")
     assert res.status == "infeasible" and "Farkas-checked" in res.reason
     # the check itself: a random multiplier vector is no certificate
