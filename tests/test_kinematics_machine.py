@@ -128,6 +128,21 @@ def test_axis_jacobian_matches_finite_differences(name, sense):
         np.testing.assert_allclose(J[:, :, j], fd, atol=1e-8)
 
 
+@pytest.mark.parametrize("name", PRESETS)
+@pytest.mark.parametrize("sense", [(1, 1), (-1, -1), (1, -1)])
+def test_axis_hessian_matches_finite_differences_of_the_jacobian(name, sense):
+    m = load_machine(name, rotary_sense=sense)
+    r = np.random.default_rng(5).uniform(-3, 3, (30, 2))
+    H = m.axis_hessian(r)
+    np.testing.assert_allclose(H, np.swapaxes(H, 2, 3), atol=0)          # symmetric
+    h = 1e-6
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = h
+        fd = (m.axis_jacobian(r + e) - m.axis_jacobian(r - e)) / (2 * h)
+        np.testing.assert_allclose(H[:, :, :, j], fd, atol=1e-8)
+
+
 def test_jacobian_gram_matrix_is_diag_1_sin2_tilt():
     m = load_machine("xyzac-trt")
     r = np.random.default_rng(8).uniform(-3, 3, (20, 2))

@@ -114,6 +114,19 @@ def test_qp_and_casadi_agree_through_the_pole(deviation_model):
     assert_qp_matches_casadi(pb, "banded-ipm", min_active=3)
 
 
+def test_closed_form_psd_projection_matches_the_eigen_decomposition():
+    from orient_opt.optimize.osqp_backend import psd_project_2x2
+
+    rng = np.random.default_rng(0)
+    M = rng.standard_normal((500, 2, 2))
+    M = M + np.swapaxes(M, 1, 2)
+    M[:5] = np.diag([1.0, 2.0])                      # PSD: unchanged
+    M[5:10] = -np.eye(2)                             # NSD: zero
+    w, V = np.linalg.eigh(M)
+    ref = (V * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(V, 1, 2)
+    np.testing.assert_allclose(psd_project_2x2(M), ref, atol=1e-13)
+
+
 def test_coarse_poses_keep_segment_ends_and_halfspace_poses():
     from orient_opt.optimize.osqp_backend import coarse_poses
 

@@ -341,6 +341,38 @@ class Machine:
         dk_dp = self._sigma * np.stack([-k[:, 1], k[:, 0], np.zeros(len(k))], axis=1)
         return np.stack([dk_dt * self.rotary_sense[0], dk_dp * self.rotary_sense[1]], axis=2)
 
+    def axis_hessian(self, rotary) -> np.ndarray:
+        """Analytic second derivatives ``d2 axis / d rotary_i d rotary_j``.
+
+        With ``K = Rz(sigma p) w(t)`` and ``w'' = -w``: ``d2K/dt2 = -K``,
+        ``d2K/dt dp = sigma e_z x dK/dt`` and ``d2K/dp2 = -(K_x, K_y, 0)``; entry
+        ``(i, j)`` times the senses of axes i and j.
+
+        Parameters
+        ----------
+        rotary : (N, 2) float
+
+        Returns
+        -------
+        hess : (N, 3, 2, 2) float
+            Symmetric in the last two indices.
+        """
+        r = check_rotary(rotary)
+        t, p = self._geo(r)
+        k = self._geo_axis(t, p)
+        sp = self._sigma * p
+        c, s = np.cos(sp), np.sin(sp)
+        dw = np.stack([self._d[0] * np.cos(t), self._d[1] * np.cos(t), -np.sin(t)], axis=1)
+        dk_dt = _rot_z(dw, c, s)
+        zero = np.zeros(len(k))
+        s1, s2 = self.rotary_sense
+        out = np.empty((len(k), 3, 2, 2))
+        out[:, :, 0, 0] = -k
+        out[:, :, 0, 1] = out[:, :, 1, 0] = (s1 * s2 * self._sigma) * np.stack(
+            [-dk_dt[:, 1], dk_dt[:, 0], zero], axis=1)
+        out[:, :, 1, 1] = -np.stack([k[:, 0], k[:, 1], zero], axis=1)
+        return out
+
     def rotary_from_axis(self, axis) -> np.ndarray:
         """Both orientation solutions ``(N, 2, 2)`` (branch, (rotary1, rotary2)) for unit axes.
 

@@ -316,8 +316,11 @@ class QPAssembly:
 
     def axis_hessian(self, r: np.ndarray) -> np.ndarray:
         """``(N, 3, 2, 2)`` second derivatives ``d2 a / dr_i dr_j`` of the axis map at
-        ``r (N,2)``, by central differences (step 1e-6 rad) of the exact Jacobian."""
+        ``r (N,2)``: the machine's ``axis_hessian`` when it has one (analytic), else
+        central differences (step 1e-6 rad) of the exact Jacobian."""
         pb = self.problem
+        if callable(getattr(pb.machine, "axis_hessian", None)):
+            return np.asarray(pb.machine.axis_hessian(r), float)
         hstep = 1e-6
         H = np.empty((len(r), 3, 2, 2))
         for j in (0, 1):
@@ -392,9 +395,7 @@ class QPAssembly:
         Jd = self.J0 if self.linear_deviation else J
         JtJ = np.swapaxes(Jd, 1, 2) @ Jd
         base = (2.0 * pb.weights.deviation * self.scale) * self.omega[:, None, None] * JtJ
-        wv, V = np.linalg.eigh(base + extra)
-        Hp = (V * np.maximum(wv, 0.0)[:, None, :]) @ np.swapaxes(V, 1, 2)
-        return Hp - base
+        return psd_project_2x2(base + extra) - base
 
     def values(self, r: np.ndarray, a: np.ndarray, J: np.ndarray, trust: float | None = None,
                y: np.ndarray | None = None):
@@ -480,6 +481,32 @@ class QPAssembly:
 
     def row_families(self, rows: np.ndarray) -> list[str]:
         return [name for name, a, b in self.families if np.any((rows >= a) & (rows < b))]
+
+
+def psd_project_2x2(M: np.ndarray) -> np.ndarray:
+    """Nearest PSD matrices (Frobenius) of symmetric ``M (N, 2, 2)``: negative
+    eigenvalues set to zero.
+
+    Closed form (why by hand: ``numpy.linalg.eigh`` on 1e4 2x2 blocks cost 2 ms per SQP
+    iteration): eigenvalues ``m +- r`` with ``m = (a + c) / 2``,
+    ``r = hypot((a - c) / 2, b)``; a block with ``m - r >= 0`` is kept, one with
+    ``m + r <= 0`` becomes zero, otherwise ``(m + r) v v^T`` with ``v`` the unit
+    eigenvector of ``m + r``, ``v v^T = (M - (m - r) I) / (2 r)``.
+    """
+    a, b, c = M[:, 0, 0], M[:, 0, 1], M[:, 1, 1]
+    m = 0.5 * (a + c)
+    rad = np.hypot(0.5 * (a - c), b)
+    lo, hi = m - rad, m + rad
+    out = M.copy()
+    mixed = (lo < 0) & (hi > 0)
+    if np.any(mixed):
+        k = np.flatnonzero(mixed)
+        f = hi[k] / (2.0 * rad[k])
+        out[k, 0, 0] = f * (a[k] - lo[k])
+        out[k, 1, 1] = f * (c[k] - lo[k])
+        out[k, 0, 1] = out[k, 1, 0] = f * b[k]
+    out[hi <= 0] = 0.0
+    return out
 
 
 def banded_solve(asm: "QPAssembly", r: np.ndarray, a: np.ndarray, J: np.ndarray) -> np.ndarray:
