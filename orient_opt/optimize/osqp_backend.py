@@ -437,11 +437,15 @@ class QPAssembly:
         else:
             # fixed circumscribed polygon (bounds every step to within 1/cos(pi/m) of the
             # circle) + the exact SQP linearisation of |D| <= R at the current direction
-            phi = np.where(nd > 1e-9, np.arctan2(D[:, 1], D[:, 0]), 0.0)
-            psi = np.concatenate([np.broadcast_to((2 * np.pi / mf) * np.arange(mf), (n, mf)),
-                                  phi[:, None]], axis=1)
+            psi = (2 * np.pi / mf) * np.arange(mf)
+            fixed = np.stack([np.cos(psi), np.sin(psi)], axis=-1)       # (mf, 2)
+            big = nd > 1e-9
+            cut = np.where(big[:, None], D / np.where(big, nd, 1.0)[:, None], [1.0, 0.0])
             offs = np.broadcast_to(R[:, None], (n, mf + 1))
-        U = np.stack([np.cos(psi), np.sin(psi)], axis=-1)               # (n, m, 2)
+        if self.cone_model == "inner":
+            U = np.stack([np.cos(psi), np.sin(psi)], axis=-1)           # (n, m, 2)
+        else:
+            U = np.concatenate([np.broadcast_to(fixed, (n, mf, 2)), cut[:, None, :]], axis=1)
         cone_vals = U @ G                      # (n, m, 2)
         c = D - np.einsum("nik,nk->ni", G, dk)                           # constant part
         cone_u = offs - np.einsum("nmi,ni->nm", U, c)
