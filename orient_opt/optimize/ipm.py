@@ -185,7 +185,8 @@ class BandedQP:
         Returns
         -------
         IPMResult
-            ``status`` ('solved', 'max_iter', 'primal_infeasible', 'numerical_error'),
+            ``status`` ('solved'; 'solved_inaccurate': out of iterations within 1e3 times
+            the tolerances; 'max_iter', 'primal_infeasible', 'numerical_error'),
             ``x (nv,)``, ``iterations`` (all IPM iterations of the call), residuals,
             ``mu`` and ``z (m,)``: signed multipliers per row of A (positive at the
             upper bound, negative at the lower; zero for rows with both bounds
@@ -196,7 +197,7 @@ class BandedQP:
         # overflow on the way is expected, not a warning for the caller
         with single_thread_blas(), np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             res = self._solve(Px, q, Ax, l, u, x0, z0, **kw)
-            if res.status not in ("solved", "primal_infeasible") and self._excluded_rows:
+            if res.status not in ("solved", "solved_inaccurate", "primal_infeasible") and self._excluded_rows:
                 # insurance: a screened solve that failed is repeated on every row
                 # (iterations of both counted)
                 kw2 = dict(kw, screen=False)
