@@ -155,6 +155,22 @@ def test_coarse_problem_sums_the_rate_limits_of_the_steps_it_merges():
     np.testing.assert_array_equal(sub.s, s[idx])
 
 
+def test_pull_into_cone_moves_only_poses_outside_it_and_brings_them_inside():
+    from orient_opt.optimize.osqp_backend import pull_into_cone
+
+    r0, a0, s = noisy_pass(80, seed=6)
+    pb = SmoothingProblem(r0, a0, s, MACHINE, max_deviation_deg=2.0)
+    rng = np.random.default_rng(6)
+    r = r0 + np.radians(rng.uniform(-4.0, 4.0, r0.shape))
+    out = pull_into_cone(pb, r, 0.995)
+    before = np.degrees(angle_between(axis_formula(r), a0))
+    after = np.degrees(angle_between(axis_formula(out), a0))
+    inside = before <= 0.995 * 2.0
+    assert inside.any() and (~inside).any()
+    np.testing.assert_array_equal(out[inside], r[inside])
+    assert np.all(after <= 2.0 + 1e-9)
+
+
 def test_coarse_start_reaches_the_same_optimum_on_a_convex_pass():
     # far from the pole, small cone: a unique optimum whatever the start
     r0, a0, s = noisy_pass(2400, seed=7, a_mean_deg=35.0)

@@ -702,6 +702,32 @@ def interpolate_coarse(problem: SmoothingProblem, idx: np.ndarray, joints: np.nd
     return (1.0 - t) * joints[j] + t * joints[j + 1]
 
 
+def pull_into_cone(problem: SmoothingProblem, joints: np.ndarray, fraction: float = 0.995) -> np.ndarray:
+    """``joints (N,2)`` with every pose whose axis lies outside ``fraction`` of the cone
+    moved toward the nominal joints by the ratio of the angles.
+
+    Between two coarse poses on the cone boundary the interpolated axis can leave the
+    (curved) cone; at the pole (A ~ 0) the linearised axis then moves along a line that
+    can miss the cone, and the first QP is infeasible; from inside the cone that pose's
+    rows can be met.  The scaling is repeated until every pose is within the cone.
+    """
+    from .verify import axis_angles
+
+    pb = problem
+    lim = fraction * pb.max_deviation
+    out = np.array(joints, float)
+    # the angle is not exactly proportional to the joint offset: repeat the scaling
+    # (a few rounds bring every pose within the cone; each only shrinks the offset)
+    for _ in range(8):
+        ang = axis_angles(np.asarray(pb.machine.axis_from_rotary(out), float), pb.axis_nominal)
+        over = ang > lim
+        if not np.any(over):
+            break
+        t = np.where(over, lim / np.maximum(ang, 1e-300), 1.0)
+        out = pb.rotary_nominal + t[:, None] * (out - pb.rotary_nominal)
+    return out
+
+
 def coarse_start(problem: SmoothingProblem, opt: dict):
     """Starting joints from the optimum of the ``opt["coarse_start"]``-fold subsampled
     problem (solved recursively, so large problems get a pyramid); ``(None, info)``
@@ -722,7 +748,7 @@ def coarse_start(problem: SmoothingProblem, opt: dict):
     info["idx"] = idx
     if res.status != "optimal":
         return None, info, res
-    return interpolate_coarse(problem, idx, res.joints), info, res
+    return pull_into_cone(problem, interpolate_coarse(problem, idx, res.joints)), info, res
 
 
 def _fast_objective(asm: "QPAssembly", r: np.ndarray, a: np.ndarray) -> float:
