@@ -29,8 +29,8 @@ import time
 import numpy as np
 
 from ..errors import OptimizerError, UnknownBackendError
-from .problem import SmoothingProblem, SmoothingResult
-from .terms import deviation_weights, objective_terms, smoothness_matrix
+from .problem import SmoothingProblem, SmoothingResult, backend_options
+from .terms import deviation_weights, nominal_jacobian, objective_terms, smoothness_matrix
 from .verify import DEFAULT_TOL, verify
 
 __all__ = ["solve", "identify_axis_model", "AxisModel", "DEFAULT_OPTIONS"]
@@ -168,13 +168,7 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     except ImportError:  # pragma: no cover - casadi is a dependency
         raise UnknownBackendError("backend 'casadi' needs the package 'casadi' (pip install "
                                   "'casadi>=3.6'); available backends: ['osqp']") from None
-    opt = dict(DEFAULT_OPTIONS)
-    if options:
-        unknown = set(options) - set(DEFAULT_OPTIONS)
-        if unknown:
-            raise OptimizerError(f"options: unknown key(s) {sorted(unknown)} for the casadi backend; "
-                                 f"known: {sorted(DEFAULT_OPTIONS)}")
-        opt.update(options)
+    opt = backend_options(DEFAULT_OPTIONS, options, "casadi")
     pb = problem
     n = pb.n
     t0 = time.perf_counter()
@@ -210,8 +204,6 @@ def solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     Qd = ca.DM(ca.Sparsity(n, n, Q.indptr.tolist(), Q.indices.tolist()), Q.data.tolist())
     if pb.deviation_model == "linear":
         # |J0 (r - r0)|^2 per pose: omega (h00 dA^2 + 2 h01 dA dC + h11 dC^2), H = J0^T J0
-        from .terms import nominal_jacobian
-
         J0 = nominal_jacobian(pb)
         H = np.swapaxes(J0, 1, 2) @ J0
         dA, dC = q1 - ca.DM(pb.rotary_nominal[:, 0]), q2 - ca.DM(pb.rotary_nominal[:, 1])

@@ -80,9 +80,9 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from .problem import SmoothingProblem, SmoothingResult
-from .terms import deviation_weights, nominal_jacobian, objective_terms, smoothness_matrix
-from .verify import DEFAULT_TOL, verify
+from .problem import SmoothingProblem, SmoothingResult, backend_options
+from .terms import deviation_weights, nominal_jacobian, objective_terms, smoothness_matrix, squared_deviation
+from .verify import DEFAULT_TOL, axis_angles, verify
 
 __all__ = ["solve", "DEFAULT_OPTIONS", "QPAssembly", "tangent_basis"]
 
@@ -113,8 +113,6 @@ DEFAULT_OPTIONS = {
     "cone_model": "tangent",  # "tangent" (exact at convergence) or "inner" (fixed inscribed polygon)
     "qp_solver": "osqp",      # "osqp" (ADMM) or "ipm" (banded interior point, ipm.py)
     "newton": True,           # exact (PSD-projected) Hessian of the deviation term, else Gauss-Newton
-    "cone_curvature": False,  # add the cone cut's curvature through the axis map to the SQP Hessian
-                              # (measured on bench_optimize 1e4: no fewer SQP iterations, so off)
     "fallback_ipm": True,     # OSQP hits max_iter -> continue with the banded IPM (reported)
     "coarse_start": 8,        # start from the optimum of the 8x subsampled problem (0: off) ...
     "coarse_min_poses": 2000,  # ... when the problem has at least this many poses
@@ -179,7 +177,6 @@ class QPAssembly:
         self.n_facets = int(facets)
         self.cone_model = cone_model
         self.newton = True
-        self.cone_curvature = False
         if cone_model not in ("tangent", "inner"):
             raise ValueError("cone_model must be 'tangent' or 'inner'")
         # rows per pose: the polygon, plus the moving tangent cut for the "tangent" model
@@ -367,16 +364,8 @@ class QPAssembly:
             gt = np.einsum("ni,nik->nk", tdir, G)                         # (n, 2)
             coef = np.where(nd > 1e-9, lam / np.maximum(nd, 1e-300), 0.0)
             extra += coef[:, None, None] * (gt[:, :, None] * gt[:, None, :])
-        cone_act = np.flatnonzero(lam > 0) if cone and self.cone_curvature else np.zeros(0, np.int64)
-        if newton or lam_h is not None or cone_act.size:
+        if newton or lam_h is not None:
             H2 = self.axis_hessian(r)                                    # (n, 3, 2, 2)
-        if cone_act.size:
-            # the cut u . T a(r) <= R is curved in the joints through the axis map: its
-            # Lagrangian term lam (T^T u) . d2a/dr2 (without it a C turn of tenths of a
-            # radian at A ~ 10 deg overshoots the cone by ~1 deg and the next step corrects)
-            v = np.einsum("ni,nik->nk", uu[cone_act], self.T[cone_act])          # (k, 3)
-            Hc = (v[:, None, :] @ H2[cone_act].reshape(len(cone_act), 3, 4)).reshape(len(cone_act), 2, 2)
-            extra[cone_act] += lam[cone_act, None, None] * Hc
         if newton:
             # full Newton block of the deviation term: near the pole J^T J ~ sin^2 A
             # vanishes in C and the residual curvature dominates, so Gauss-Newton alone
@@ -389,7 +378,7 @@ class QPAssembly:
             p = hs.pose[act]
             Hn = (hs.normal[act][:, None, :] @ H2[p].reshape(len(p), 3, 4)).reshape(len(p), 2, 2)        # d2 (n . a) / dr2
             np.add.at(extra, p, -lam_h[act, None, None] * Hn)
-        if not newton and lam_h is None and not cone_act.size:
+        if not newton and lam_h is None:
             return extra        # Gauss-Newton + the cut's lam/|D| g g^T: PSD already
         # project the whole per-pose block onto PSD (the QP must stay convex)
         Jd = self.J0 if self.linear_deviation else J
@@ -533,14 +522,7 @@ def banded_start(asm: "QPAssembly", r: np.ndarray, a: np.ndarray, J: np.ndarray)
     back toward ``r`` so that its (linearised) deviation stays inside the cone, then
     clipped to the box and rate limits are left to the QP."""
     pb = asm.problem
-    ru = banded_solve(asm, r, a, J)
-    au = np.asarray(pb.machine.axis_from_rotary(ru), float)
-    from .verify import axis_angles
-
-    ang = axis_angles(au, pb.axis_nominal)
-    lim = 0.9 * pb.max_deviation
-    t = np.where(ang > lim, lim / np.maximum(ang, 1e-300), 1.0)
-    out = r + t[:, None] * (ru - r)
+    out = pull_into_cone(pb, banded_solve(asm, r, a, J), 0.9, anchor=r, rounds=1)
     return np.clip(out, pb.rotary_min, pb.rotary_max)
 
 
@@ -587,7 +569,6 @@ class _IPMEngine:
         self.warm = bool(warm)
         self.z_last = None
         self.tol = {}           # IPM tolerances of the next solve (inexact SQP: looser early on)
-        self.ipm_certificate = True
 
     def solve(self, x_ws):
         t = time.perf_counter()
@@ -607,7 +588,7 @@ class _IPMEngine:
             self.z_last = res.z
         out = {"status": res.status, "x": res.x, "iter": iters,
                "time": time.perf_counter() - t, "cert": None, "y": res.z}
-        if res.status == "primal_infeasible" and self.ipm_certificate:
+        if res.status == "primal_infeasible":
             # the diverging multipliers point along a Farkas certificate (their large rows
             # name the conflicting constraints); OSQP's ADMM took 20 s per certificate
             # on the bowl job's stiff QPs.  Accepted only when it checks out.
@@ -702,37 +683,39 @@ def interpolate_coarse(problem: SmoothingProblem, idx: np.ndarray, joints: np.nd
     return (1.0 - t) * joints[j] + t * joints[j + 1]
 
 
-def pull_into_cone(problem: SmoothingProblem, joints: np.ndarray, fraction: float = 0.995) -> np.ndarray:
+def pull_into_cone(problem: SmoothingProblem, joints: np.ndarray, fraction: float = 0.995, *,
+                   anchor: np.ndarray | None = None, rounds: int = 8) -> np.ndarray:
     """``joints (N,2)`` with every pose whose axis lies outside ``fraction`` of the cone
-    moved toward the nominal joints by the ratio of the angles.
+    moved toward ``anchor (N,2)`` (default the nominal joints) by the ratio of the angles,
+    for at most ``rounds`` rounds.
 
     Between two coarse poses on the cone boundary the interpolated axis can leave the
     (curved) cone; at the pole (A ~ 0) the linearised axis then moves along a line that
     can miss the cone, and the first QP is infeasible; from inside the cone that pose's
     rows can be met.  The scaling is repeated until every pose is within the cone.
     """
-    from .verify import axis_angles
-
     pb = problem
     lim = fraction * pb.max_deviation
+    base = pb.rotary_nominal if anchor is None else anchor
     out = np.array(joints, float)
     # the angle is not exactly proportional to the joint offset: repeat the scaling
     # (a few rounds bring every pose within the cone; each only shrinks the offset)
-    for _ in range(8):
+    for _ in range(rounds):
         ang = axis_angles(np.asarray(pb.machine.axis_from_rotary(out), float), pb.axis_nominal)
         over = ang > lim
         if not np.any(over):
             break
         t = np.where(over, lim / np.maximum(ang, 1e-300), 1.0)
-        out = pb.rotary_nominal + t[:, None] * (out - pb.rotary_nominal)
+        out = base + t[:, None] * (out - base)
     return out
 
 
 def coarse_start(problem: SmoothingProblem, opt: dict):
     """Starting joints from the optimum of the ``opt["coarse_start"]``-fold subsampled
-    problem (solved recursively, so large problems get a pyramid); ``(None, info)``
-    when the coarse problem is not solved to optimality.  Returns ``(joints, info,
-    coarse result)``."""
+    problem (solved recursively, so large problems get a pyramid).
+
+    Returns ``(joints, info, coarse result)``; ``joints`` is None when the coarse level
+    is skipped (result None too) or not solved to optimality."""
     t = time.perf_counter()
     idx = coarse_poses(problem, int(opt["coarse_start"]))
     info = {"poses": int(idx.size), "time_s": 0.0}
@@ -741,7 +724,7 @@ def coarse_start(problem: SmoothingProblem, opt: dict):
         info["status"] = "skipped"
         return None, info, None
     sub = coarse_problem(problem, idx)
-    res = _solve(sub, options={k: v for k, v in opt.items() if k in DEFAULT_OPTIONS})
+    res = _solve(sub, options=opt)
     info.update(status=res.status, iterations=res.iterations,
                 qp_iterations=res.solver_info.get("qp_iterations"), time_s=time.perf_counter() - t,
                 nested=res.solver_info.get("coarse_start"))
@@ -753,8 +736,6 @@ def coarse_start(problem: SmoothingProblem, opt: dict):
 
 def _fast_objective(asm: "QPAssembly", r: np.ndarray, a: np.ndarray) -> float:
     """The problem's objective at ``r`` (exact axis ``a``), cheaply (Q already built)."""
-    from .terms import squared_deviation
-
     pb = asm.problem
     dev = pb.weights.deviation * float(np.sum(asm.omega * squared_deviation(pb, r, a, asm.J0)))
     return dev + float(np.sum(r * (asm.Q @ r)))
@@ -806,14 +787,7 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     -------
     SmoothingResult
     """
-    opt = dict(DEFAULT_OPTIONS)
-    if options:
-        unknown = set(options) - set(DEFAULT_OPTIONS)
-        if unknown:
-            from ..errors import OptimizerError
-            raise OptimizerError(f"options: unknown key(s) {sorted(unknown)} for the osqp backend; "
-                                 f"known: {sorted(DEFAULT_OPTIONS)}")
-        opt.update(options)
+    opt = backend_options(DEFAULT_OPTIONS, options, "osqp")
     if opt["margin"] is None:
         opt["margin"] = 1e-8 if opt["qp_solver"] == "ipm" else 2e-6
     if opt["step_tol"] is None:
@@ -822,7 +796,6 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     asm = QPAssembly(problem, facets=opt["facets"], margin=opt["margin"],
                      objective_scale=opt["objective_scale"], cone_model=opt["cone_model"])
     asm.newton = bool(opt["newton"])
-    asm.cone_curvature = bool(opt["cone_curvature"])
     pb = problem
     coarse_info = None
     if initial is None and opt["coarse_start"] and pb.n >= opt["coarse_min_poses"]:

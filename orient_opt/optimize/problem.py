@@ -482,6 +482,19 @@ class SmoothingResult:
 # ----------------------------------------------------------------------------------
 # helpers for building problems
 # ----------------------------------------------------------------------------------
+def backend_options(defaults: dict, options: dict | None, backend: str) -> dict:
+    """``defaults`` updated with ``options``; an unknown key raises :class:`OptimizerError`
+    naming the backend and the known keys."""
+    opt = dict(defaults)
+    if options:
+        unknown = set(options) - set(defaults)
+        if unknown:
+            raise OptimizerError(f"options: unknown key(s) {sorted(unknown)} for the {backend} backend; "
+                                 f"known: {sorted(defaults)}")
+        opt.update(options)
+    return opt
+
+
 def rate_limits(velocity, s, feed_mm_min: float, breaks=None, *, safety: float = 1.0) -> np.ndarray:
     """Per-step rotary rate limits from axis velocity limits and the programmed feed.
 

@@ -149,7 +149,7 @@ def squared_deviation(problem, rotary: np.ndarray, axes: np.ndarray | None = Non
     ``"linear"``: ``|J0_i (r_i - r0_i)|^2`` with ``J0 (N,3,2)`` the nominal Jacobian
     (:func:`nominal_jacobian`, computed if not given).
     """
-    if getattr(problem, "deviation_model", "chord") == "linear":
+    if problem.deviation_model == "linear":
         if J0 is None:
             J0 = nominal_jacobian(problem)
         e = np.einsum("nij,nj->ni", J0, np.asarray(rotary, float) - problem.rotary_nominal)
