@@ -114,6 +114,73 @@ def test_qp_and_casadi_agree_through_the_pole(deviation_model):
     assert_qp_matches_casadi(pb, "banded-ipm", min_active=3)
 
 
+def wavy_zigzag(passes=10, per_pass=100):
+    """Zigzag passes (1 mm steps) over ``z = 5 sin(2 pi x / 100) cos(2 pi y / 100)``, nominal
+    axis = surface normal on the branch chosen by the kinematics stage: the pass at
+    y = 0 runs through the pole while the nominal tilt is up to 17 deg."""
+    from orient_opt.kinematics import select_branch
+
+    x = np.arange(per_pass, dtype=float)
+    X = np.concatenate([x if j % 2 == 0 else x[::-1] for j in range(passes)])
+    Y = np.repeat(np.arange(passes, dtype=float), per_pass)
+    k = 2 * np.pi / 100
+    K = np.stack([-5 * k * np.cos(k * X) * np.cos(k * Y), 5 * k * np.sin(k * X) * np.sin(k * Y),
+                  np.ones_like(X)], axis=1)
+    K /= np.linalg.norm(K, axis=1, keepdims=True)
+    P = np.stack([X, Y, 5 * np.sin(k * X) * np.cos(k * Y)], axis=1)
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))]
+    sel = select_branch(MACHINE, P + 3.0 * K, K, singular_cone_deg=2.0)
+    return np.asarray(sel.joints)[:, 3:5].copy(), K, s
+
+
+def test_exact_hessian_converges_in_fewer_sqp_iterations_to_as_low_an_objective():
+    # Projecting each pose's indefinite near-pole block onto PSD overstates the curvature
+    # along the flat C valley, and the SQP creeps; the exact blocks do not.
+    r0, K, s = wavy_zigzag()
+    pb = SmoothingProblem(r0, K, s, MACHINE, weights=W(velocity=10.0, jerk=10.0, length_scale=4.0),
+                          max_deviation_deg=15.0)
+    exact = smooth(pb, backend="banded-ipm", options={"hessian": "exact"})
+    proj = smooth(pb, backend="banded-ipm", options={"hessian": "projected"})
+    assert exact.status == proj.status == "optimal"
+    assert exact.iterations < proj.iterations
+    assert exact.objective["total"] <= proj.objective["total"] * (1 + 1e-9)
+
+
+def test_an_exact_hessian_qp_the_interior_point_method_fails_on_is_solved_with_projected_blocks(monkeypatch):
+    # an engine that fails on every QP whose second-order blocks were not projected onto
+    # PSD (as the factorisation does when P + A^T W A is indefinite): the SQP must still
+    # reach the optimum, each such QP solved again with the projected blocks
+    import orient_opt.optimize.ipm as ipm
+    from orient_opt.optimize.osqp_backend import QPAssembly
+
+    r0, K, s = wavy_zigzag()
+    pb = SmoothingProblem(r0, K, s, MACHINE, weights=W(velocity=10.0, jerk=10.0, length_scale=4.0),
+                          max_deviation_deg=15.0)
+    projected = []
+    values, solve = QPAssembly.values, ipm.BandedQP.solve
+
+    def recording_values(self, *args, **kw):
+        out = values(self, *args, **kw)
+        if kw.get("project") or self.hessian == "projected":
+            projected.append(out[0])
+        return out
+
+    def fails_unless_projected(self, Px, q, Ax, l, u, **kw):
+        if not any(p.shape == Px.shape and np.array_equal(p, Px) for p in projected[-2:]):
+            return ipm.IPMResult("numerical_error", np.zeros(self.nv), 1, np.inf, np.inf, np.inf,
+                                 np.zeros(self.m))
+        return solve(self, Px, q, Ax, l, u, **kw)
+
+    monkeypatch.setattr(QPAssembly, "values", recording_values)
+    monkeypatch.setattr(ipm.BandedQP, "solve", fails_unless_projected)
+    res = smooth(pb, backend="banded-ipm")
+    monkeypatch.undo()
+    ref = smooth(pb, backend="banded-ipm", options={"hessian": "projected"})
+    assert res.status == "optimal", res.reason
+    assert res.solver_info["convexified_qps"] >= 1
+    assert res.objective["total"] == pytest.approx(ref.objective["total"], rel=1e-6)
+
+
 def test_closed_form_psd_projection_matches_the_eigen_decomposition():
     from orient_opt.optimize.osqp_backend import psd_project_2x2
 

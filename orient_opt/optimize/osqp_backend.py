@@ -68,6 +68,19 @@ from the standard start (a QP linearised far from the nominal can be infeasible 
 the problem is not).  Early QPs, while the SQP step exceeds ``inexact_qp``, are solved
 to looser interior-point tolerances.
 
+Second-order terms (``newton``): the deviation term's residual curvature and the
+active half-spaces' curvature are added to the Gauss-Newton blocks of P.  Where the
+path passes the pole these per-pose blocks are indefinite (the deviation term is
+concave in A there); the smoothness terms that couple neighbouring poses usually make
+P + A^T W A positive definite all the same.  With the interior-point engine
+(``hessian="exact"``) the blocks are used as they are once the SQP step is below
+``exact_below`` (the local phase: without a line search, far from the solution, the
+non-convex model's steps can cycle), and a QP whose factorisation fails is solved again
+with each block projected onto PSD (counted in ``solver_info["convexified_qps"]``).
+OSQP, and the early iterations, get the projected blocks: convex by construction, but
+the projection overstates the curvature along the flat near-pole valley of C, and the
+SQP then creeps (28 instead of 11 fine-level iterations on the 1e4-pose benchmark).
+
 Objective scaling: the problem's objective (means of squares, ~ theta^2) is
 multiplied by ``N / sin^2 theta`` inside the QP so that OSQP's absolute tolerances are
 meaningful; reported objective values are unscaled.
@@ -112,7 +125,11 @@ DEFAULT_OPTIONS = {
     "objective_scale": 1e-3,  # extra factor on the internal N / sin^2(theta) scaling
     "cone_model": "tangent",  # "tangent" (exact at convergence) or "inner" (fixed inscribed polygon)
     "qp_solver": "osqp",      # "osqp" (ADMM) or "ipm" (banded interior point, ipm.py)
-    "newton": True,           # exact (PSD-projected) Hessian of the deviation term, else Gauss-Newton
+    "newton": True,           # second-order deviation (and half-space) terms, else Gauss-Newton
+    "hessian": "exact",       # with the IPM: those terms exact once the SQP step is below
+                              # exact_below (QP solved again with them projected onto PSD if
+                              # the IPM fails); "projected": always projected
+    "exact_below": 0.1,       # rad
     "fallback_ipm": True,     # OSQP hits max_iter -> continue with the banded IPM (reported)
     "coarse_start": 8,        # start from the optimum of the 8x subsampled problem (0: off) ...
     "coarse_min_poses": 2000,  # ... when the problem has at least this many poses
@@ -177,6 +194,7 @@ class QPAssembly:
         self.n_facets = int(facets)
         self.cone_model = cone_model
         self.newton = True
+        self.hessian = "exact"      # second-order blocks: "exact" or "projected" (values)
         if cone_model not in ("tangent", "inner"):
             raise ValueError("cone_model must be 'tangent' or 'inner'")
         # rows per pose: the polygon, plus the moving tangent cut for the "tangent" model
@@ -327,7 +345,7 @@ class QPAssembly:
                          np.asarray(pb.machine.axis_jacobian(r - dr))) / (2 * hstep)
         return 0.5 * (H + np.swapaxes(H, 2, 3))
 
-    def curvature(self, r, a, J, D, G, nd, y):
+    def curvature(self, r, a, J, D, G, nd, y, project=True):
         """Per-pose ``(N, 2, 2)`` second-order terms added (already scaled) to the
         Gauss-Newton blocks of P, or None: the SQP Lagrangian Hessian.
 
@@ -342,7 +360,8 @@ class QPAssembly:
           the tangent plane of the cap and the next one slides back (a 2-cycle of
           0.19 rad steps on the bowl job).
 
-        The total block (Gauss-Newton + all the above) is projected onto PSD per pose.
+        With ``project`` the total block (Gauss-Newton + all the above) is projected
+        onto PSD per pose (:meth:`project_blocks`); else it is returned as it is.
         """
         pb = self.problem
         n, m = self.n, self.m_facets
@@ -380,23 +399,36 @@ class QPAssembly:
             np.add.at(extra, p, -lam_h[act, None, None] * Hn)
         if not newton and lam_h is None:
             return extra        # Gauss-Newton + the cut's lam/|D| g g^T: PSD already
-        # project the whole per-pose block onto PSD (the QP must stay convex)
+        if project:
+            return self.project_blocks(J, extra)
+        return extra
+
+    def project_blocks(self, J: np.ndarray, extra: np.ndarray) -> np.ndarray:
+        """``extra (N,2,2)`` changed so that every per-pose block of P (Gauss-Newton +
+        ``extra``) is PSD (:func:`psd_project_2x2`): convex by construction, at the
+        price of the curvature the projection adds (see :meth:`values`)."""
+        pb = self.problem
         Jd = self.J0 if self.linear_deviation else J
         JtJ = np.swapaxes(Jd, 1, 2) @ Jd
         base = (2.0 * pb.weights.deviation * self.scale) * self.omega[:, None, None] * JtJ
         return psd_project_2x2(base + extra) - base
 
     def values(self, r: np.ndarray, a: np.ndarray, J: np.ndarray, trust: float | None = None,
-               y: np.ndarray | None = None):
+               y: np.ndarray | None = None, project: bool | None = None):
         """``(Px, q, Ax, l, u)`` of the QP linearised at ``r`` (A/C interleaved); ``Px`` and
-        ``Ax`` in raw pattern order (``P_pattern.data`` / ``A_pattern.data`` give CSC order)."""
+        ``Ax`` in raw pattern order (``P_pattern.data`` / ``A_pattern.data`` give CSC order).
+
+        ``project`` (default: unless :attr:`hessian` is ``"exact"``): the second-order
+        blocks projected onto PSD per pose (a convex QP), else exact (the QP can then be
+        non-convex where the path passes the pole; see :func:`_solve`)."""
         pb = self.problem
         n, m = self.n, self.m_facets
         dk = r - pb.rotary_nominal                                      # (n, 2)
         D = np.einsum("nij,nj->ni", self.T, a)                          # (n, 2) tangent deviation
         G = self.T @ J                        # (n, 2, 2)
         nd = np.hypot(D[:, 0], D[:, 1])
-        extra = self.curvature(r, a, J, D, G, nd, y)
+        exact = self.hessian == "exact" if project is None else not project
+        extra = self.curvature(r, a, J, D, G, nd, y, project=not exact)
         Px = self.P_values(J, extra)
         if extra is not None:
             # keep the model's gradient unchanged at the iterate (the curvature terms are
@@ -569,6 +601,8 @@ class _IPMEngine:
         self.warm = bool(warm)
         self.z_last = None
         self.tol = {}           # IPM tolerances of the next solve (inexact SQP: looser early on)
+        self.convexify = None   # () -> (Px, q, Ax, l, u) with PSD-projected blocks (set when Px may be non-convex)
+        self.convexified = 0    # QPs solved again with the projected blocks
 
     def solve(self, x_ws):
         t = time.perf_counter()
@@ -584,6 +618,14 @@ class _IPMEngine:
         else:
             res = self.qp.solve(Px, q, Ax, l, u, x0=x_ws, **self.tol)
         iters += res.iterations
+        if res.status not in _IPM_SOLVED and res.status != "primal_infeasible" and self.convexify is not None:
+            # the exact second-order blocks made this QP too non-convex for the
+            # factorisation: solve it with the PSD-projected blocks (a convex QP)
+            Px, q, Ax, l, u = self.convexify()   # (q too: it carries the blocks' centring term)
+            self.vals = (Px, q, Ax, l, u)
+            self.convexified += 1
+            res = self.qp.solve(Px, q, Ax, l, u, x0=x_ws, **self.tol)
+            iters += res.iterations
         if res.status in _IPM_SOLVED:
             self.z_last = res.z
         out = {"status": res.status, "x": res.x, "iter": iters,
@@ -796,6 +838,13 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     asm = QPAssembly(problem, facets=opt["facets"], margin=opt["margin"],
                      objective_scale=opt["objective_scale"], cone_model=opt["cone_model"])
     asm.newton = bool(opt["newton"])
+    if opt["hessian"] not in ("exact", "projected"):
+        from ..errors import OptimizerError
+        raise OptimizerError(f"options['hessian'] must be 'exact' or 'projected'; received {opt['hessian']!r}")
+    # exact (possibly non-convex) second-order blocks only for the interior-point engine,
+    # which factorises P + A^T W A and falls back to the projected blocks if that fails;
+    # OSQP needs a convex P
+    asm.hessian = opt["hessian"] if opt["qp_solver"] == "ipm" else "projected"
     pb = problem
     coarse_info = None
     if initial is None and opt["coarse_start"] and pb.n >= opt["coarse_min_poses"]:
@@ -814,7 +863,7 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         r = banded_start(asm, r, a, J)
         a, J = asm.linearise(r)
     trust = opt["trust_region"]
-    Px, q, Ax, l, u = asm.values(r, a, J, trust)
+    Px, q, Ax, l, u = asm.values(r, a, J, trust, project=True)
     settings = {k: opt[k] for k in _OSQP_KEYS}
     engine_name = opt["qp_solver"]
     if engine_name == "osqp":
@@ -934,8 +983,17 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
             status, reason = "max_iter", (f"SQP did not converge in {it} iterations "
                                           f"(last step {step:.3g} rad > step_tol {opt['step_tol']:g})")
             break
-        Px, q, Ax, l, u = asm.values(r, a, J, trust, y=res.get("y"))
+        y_qp = res.get("y")
+        # exact second-order blocks only in the local phase: far from the solution the
+        # SQP has no line search, and the non-convex model's steps can cycle (seen on
+        # a 64x subsampled coarse level); the projected blocks are a safe, slower model
+        exact = asm.hessian == "exact" and engine_name == "ipm" and step < opt["exact_below"]
+        Px, q, Ax, l, u = asm.values(r, a, J, trust, y=y_qp, project=not exact)
         solver.update(Px, q, Ax, l, u)
+        solver.convexify = None
+        if exact:
+            solver.convexify = (lambda r=r, a=a, J=J, y=y_qp:
+                                asm.values(r, a, J, trust, y=y, project=True))
         if engine_name == "ipm" and opt["inexact_qp"]:
             # inexact SQP: while the steps are large the QP's optimum moves anyway, so it
             # is solved to looser tolerances; full accuracy once the step is small
@@ -961,7 +1019,7 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         reason = f"{reason}; {note}" if reason else note
     info = {"sqp_iterations": it, "qp_solver": opt["qp_solver"], "qp_solver_final": engine_name,
             "ipm_fallback_at": fallback_at, "qp_iterations": inner_iters, "history": history,
-            "shrink_rounds": shrink_round, "facets": asm.m_facets, "n_variables": asm.nv,
+            "shrink_rounds": shrink_round, "convexified_qps": getattr(solver, "convexified", 0), "facets": asm.m_facets, "n_variables": asm.nv,
             "n_constraints": asm.m_rows, "settings": settings, "margin": opt["margin"],
             "coarse_start": coarse_info}
     started_elsewhere = coarse_res is not None and coarse_res.status == "optimal"
