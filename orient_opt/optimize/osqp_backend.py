@@ -133,6 +133,7 @@ DEFAULT_OPTIONS = {
     "fallback_ipm": True,     # OSQP hits max_iter -> continue with the banded IPM (reported)
     "coarse_start": 8,        # start from the optimum of the 8x subsampled problem (0: off) ...
     "coarse_min_poses": 2000,  # ... when the problem has at least this many poses
+    "coarse_max_step": 4.0,   # ... and its median step is at most this many length scales
     "inexact_qp": 1e-2,       # rad: looser IPM tolerances while the SQP step exceeds this (0: off)
     "ipm_warm_start": True,   # banded IPM: duals warm-started from the previous SQP iterate's QP
 }
@@ -756,6 +757,9 @@ def coarse_start(problem: SmoothingProblem, opt: dict):
     """Starting joints from the optimum of the ``opt["coarse_start"]``-fold subsampled
     problem (solved recursively, so large problems get a pyramid).
 
+    Skipped when it would keep more than half the poses, or when its median step is
+    above ``opt["coarse_max_step"]`` length scales of the smoothing weights.
+
     Returns ``(joints, info, coarse result)``; ``joints`` is None when the coarse level
     is skipped (result None too) or not solved to optimality."""
     t = time.perf_counter()
@@ -766,6 +770,15 @@ def coarse_start(problem: SmoothingProblem, opt: dict):
         info["status"] = "skipped"
         return None, info, None
     sub = coarse_problem(problem, idx)
+    ds = np.diff(sub.s)[sub.linked]
+    step = float(np.median(ds)) if ds.size else 0.0
+    info["median_step_mm"] = step
+    if step > opt["coarse_max_step"] * problem.weights.length_scale:
+        # much coarser than the smoothing's length scale the subsampled problem is a
+        # different problem: its optimum is no start (at 1e5 poses the 64x level took 39-80
+        # SQP iterations and did not save the 8x level any)
+        info["status"] = "skipped"
+        return None, info, None
     res = _solve(sub, options=opt)
     info.update(status=res.status, iterations=res.iterations,
                 qp_iterations=res.solver_info.get("qp_iterations"), time_s=time.perf_counter() - t,
