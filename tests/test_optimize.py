@@ -249,6 +249,18 @@ def test_coarse_start_reaches_the_same_optimum_on_a_convex_pass():
     assert np.degrees(np.max(np.abs(plain.joints - coarse.joints))) < 1e-4
 
 
+def test_coarse_level_much_coarser_than_the_length_scale_is_skipped():
+    # 8x subsampling of 1 mm steps: 8 mm coarse steps, 16 length scales of 0.5 mm
+    r0, a0, s = noisy_pass(2400, seed=7, a_mean_deg=35.0)
+    pb = SmoothingProblem(r0, a0, s, MACHINE, weights=W(velocity=1.0, length_scale=0.5),
+                          max_deviation_deg=0.5)
+    res = smooth(pb, backend="banded-ipm", options={"coarse_start": 8, "coarse_min_poses": 2000})
+    info = res.solver_info["coarse_start"]
+    assert res.status == "optimal", res.reason
+    assert info["status"] == "skipped"
+    assert info["median_step_mm"] > 8 * 0.5
+
+
 def test_linear_deviation_term_is_the_nominal_jacobian_quadratic():
     # oracle: J0 of the closed-form axis map K = (sin C sin A, cos C sin A, cos A)
     r0, a0, s = noisy_pass(60, seed=4)

@@ -133,7 +133,7 @@ DEFAULT_OPTIONS = {
     "fallback_ipm": True,     # OSQP hits max_iter -> continue with the banded IPM (reported)
     "coarse_start": 8,        # start from the optimum of the 8x subsampled problem (0: off) ...
     "coarse_min_poses": 2000,  # ... when the problem has at least this many poses
-    "coarse_max_step": 4.0,   # ... and its median step is at most this many length scales
+    "coarse_max_step": 8.0,   # ... and its median step is at most this many length scales
     "inexact_qp": 1e-2,       # rad: looser IPM tolerances while the SQP step exceeds this (0: off)
     "ipm_warm_start": True,   # banded IPM: duals warm-started from the previous SQP iterate's QP
 }
