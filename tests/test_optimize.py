@@ -146,6 +146,22 @@ def test_exact_hessian_converges_in_fewer_sqp_iterations_to_as_low_an_objective(
     assert exact.objective["total"] <= proj.objective["total"] * (1 + 1e-9)
 
 
+def test_cone_cut_curvature_through_the_axis_map_ends_the_sqp_superlinearly():
+    # the cone is active where the path passes the pole; its boundary is strongly curved
+    # in (A, C) there and, without that curvature in the model, the last steps creep
+    r0, K, s = wavy_zigzag(passes=20)
+    pb = SmoothingProblem(r0, K, s, MACHINE, weights=W(velocity=10.0, jerk=10.0, length_scale=4.0),
+                          max_deviation_deg=15.0)
+    full = smooth(pb, backend="banded-ipm")
+    flat = smooth(pb, backend="banded-ipm", options={"cone_curvature_below": 0.0})
+    assert full.status == flat.status == "optimal"
+    assert np.count_nonzero(full.deviation_deg > 15.0 - 1e-4) > 0
+    steps = [h["step"] for h in full.solver_info["history"]]
+    assert steps[-1] < 0.01 * steps[-2]
+    assert full.iterations < flat.iterations
+    assert full.objective["total"] <= flat.objective["total"] * (1 + 1e-9)
+
+
 def test_an_exact_hessian_qp_the_interior_point_method_fails_on_is_solved_with_projected_blocks(monkeypatch):
     # an engine that fails on every QP whose second-order blocks were not projected onto
     # PSD (as the factorisation does when P + A^T W A is indefinite): the SQP must still

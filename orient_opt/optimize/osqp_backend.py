@@ -44,9 +44,10 @@ pose whose exact cone (or half-space) is still violated (linearisation error) ge
 its bound tightened by the violation and the SQP continues.  Constraints carry a
 small ``margin`` (2e-6 with OSQP, 1e-8 with the interior-point engine) so that the
 QP solver's primal tolerance cannot produce a violation above the 1e-6
-verification tolerance.  The SQP stops when the step is below ``step_tol`` or the
-objective changes by less than ``objective_tol`` (relative), and the exact
-verification passes.
+verification tolerance.  The SQP stops when the step is below ``step_tol``, or below
+``superlinear_step`` and 100x shorter than the step before (superlinear convergence),
+or the objective changes by less than ``objective_tol`` (relative) over three small
+steps, and the exact verification passes.
 
 QP engine: OSQP (``qp_solver="osqp"``, the contract's solver).  OSQP's ADMM needs
 1e4-1e5 iterations once the jerk terms make the QP stiff (``w_k (2 l / h)^(2k)``
@@ -77,6 +78,9 @@ P + A^T W A positive definite all the same.  With the interior-point engine
 ``exact_below`` (the local phase: without a line search, far from the solution, the
 non-convex model's steps can cycle), and a QP whose factorisation fails is solved again
 with each block projected onto PSD (counted in ``solver_info["convexified_qps"]``).
+Below ``cone_curvature_below`` the blocks also carry the cone cut's curvature through
+the axis map (at the pole the cone's boundary is strongly curved in (A, C); without it
+the last iterations creep along the boundary at a linear rate of 0.7-0.9).
 OSQP, and the early iterations, get the projected blocks: convex by construction, but
 the projection overstates the curvature along the flat near-pole valley of C, and the
 SQP then creeps (28 instead of 11 fine-level iterations on the 1e4-pose benchmark).
@@ -105,6 +109,7 @@ DEFAULT_OPTIONS = {
     "objective_tol": 1e-7,   # or when the objective changes by less than this (relative)
     "objective_step": 1e-3,  # ... with steps below this (rad), 3 iterations in a row
     "step_tol": None,       # rad: SQP converged when max |r_{k+1} - r_k| below this
+    "superlinear_step": 1e-5,  # rad: ... or below this and 100x below the previous step
                             # (None: 1e-6 with OSQP, 1e-8 with the banded IPM)
     "margin": None,         # constraint tightening against the QP's primal tolerance
                             # (None: 2e-6 with OSQP, 1e-8 with the banded IPM)
@@ -130,6 +135,8 @@ DEFAULT_OPTIONS = {
                               # exact_below (QP solved again with them projected onto PSD if
                               # the IPM fails); "projected": always projected
     "exact_below": 0.1,       # rad
+    "cone_curvature_below": 0.03,  # rad: ... and the cut's curvature through the axis map
+                              # below this step (the last, local iterations)
     "fallback_ipm": True,     # OSQP hits max_iter -> continue with the banded IPM (reported)
     "coarse_start": 8,        # start from the optimum of the 8x subsampled problem (0: off) ...
     "coarse_min_poses": 2000,  # ... when the problem has at least this many poses
@@ -196,6 +203,7 @@ class QPAssembly:
         self.cone_model = cone_model
         self.newton = True
         self.hessian = "exact"      # second-order blocks: "exact" or "projected" (values)
+        self.cone_map = False       # cut curvature through the axis map in the exact blocks
         if cone_model not in ("tangent", "inner"):
             raise ValueError("cone_model must be 'tangent' or 'inner'")
         # rows per pose: the polygon, plus the moving tangent cut for the "tangent" model
@@ -351,7 +359,8 @@ class QPAssembly:
         Gauss-Newton blocks of P, or None: the SQP Lagrangian Hessian.
 
         * tangent cut of the cone: multiplier times the curvature of ``|D|``
-          (tangential, ``1/|D|``), ``lam/|D| G^T (I - u u^T) G``;
+          (tangential, ``1/|D|``), ``lam/|D| G^T (I - u u^T) G``, and (exact blocks
+          with :attr:`cone_map`) through the axis map, ``lam u . T d2a/dr2``;
         * deviation (``newton``): ``2 w omega_i sum_k e_k d2a_k/dr2``;
         * half-spaces: ``-lam_h sum_k n_k d2a_k/dr2`` with ``lam_h >= 0`` the QP
           multiplier of the row.  ``n . a(r)`` is strongly curved in the joints when the
@@ -384,8 +393,18 @@ class QPAssembly:
             gt = np.einsum("ni,nik->nk", tdir, G)                         # (n, 2)
             coef = np.where(nd > 1e-9, lam / np.maximum(nd, 1e-300), 0.0)
             extra += coef[:, None, None] * (gt[:, :, None] * gt[:, None, :])
-        if newton or lam_h is not None:
+        cone_map = cone and not project and self.cone_map
+        if newton or lam_h is not None or cone_map:
             H2 = self.axis_hessian(r)                                    # (n, 3, 2, 2)
+        if cone_map:
+            # ... and through the axis map, lam u . T d2a/dr2 (the cut is u . T a(r) <= R):
+            # near the pole the cone's boundary is strongly curved in (A, C), and without
+            # this term the SQP creeps along it (linear rate ~0.7-0.9 per iteration)
+            act = np.flatnonzero(lam > 0)
+            if act.size:
+                tu = np.einsum("ni,nik->nk", uu[act], self.T[act])          # (k, 3) = T^T u
+                Hc = (tu[:, None, :] @ H2[act].reshape(act.size, 3, 4)).reshape(act.size, 2, 2)
+                extra[act] += lam[act, None, None] * Hc
         if newton:
             # full Newton block of the deviation term: near the pole J^T J ~ sin^2 A
             # vanishes in C and the residual curvature dominates, so Gauss-Newton alone
@@ -900,6 +919,7 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     step = np.inf
     fallback_at = None
     f_prev = _fast_objective(asm, r, a)
+    step_prev = np.inf
     flat = 0
     # a half-space whose offset exceeds |n| (the largest n . a of a unit axis) by more
     # than the verification tolerance cannot be met by any joints: infeasible up front
@@ -974,7 +994,12 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         # objective test alone would stop while C still slides along a flat valley near
         # the pole)
         flat = flat + 1 if (f_change < opt["objective_tol"] and step < opt["objective_step"]) else 0
-        if step < opt["step_tol"] or flat >= 3:
+        # ... or a small step 100x shorter than the one before (superlinear convergence:
+        # the error left is ~ step^2 / previous step, far below the step itself; the QP
+        # solver's own accuracy, ~1e-8 rad at 1e5 poses, would keep step_tol from firing)
+        superlinear = step < opt["superlinear_step"] and step < 0.01 * step_prev
+        step_prev = step
+        if step < opt["step_tol"] or flat >= 3 or superlinear:
             ver = verify(pb, np.clip(r, pb.rotary_min, pb.rotary_max), tol=0.0)
             bad_cone = ver.offending["deviation_cone"]
             bad_hs = ver.residuals["halfspace"] > 0
@@ -1001,6 +1026,7 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         # SQP has no line search, and the non-convex model's steps can cycle (seen on
         # a 64x subsampled coarse level); the projected blocks are a safe, slower model
         exact = asm.hessian == "exact" and engine_name == "ipm" and step < opt["exact_below"]
+        asm.cone_map = exact and step < opt["cone_curvature_below"]
         Px, q, Ax, l, u = asm.values(r, a, J, trust, y=y_qp, project=not exact)
         solver.update(Px, q, Ax, l, u)
         solver.convexify = None
