@@ -162,6 +162,37 @@ def test_cone_cut_curvature_through_the_axis_map_ends_the_sqp_superlinearly():
     assert full.objective["total"] <= flat.objective["total"] * (1 + 1e-9)
 
 
+def test_a_step_jump_with_the_cut_curvature_is_rejected_and_the_qp_solved_without_it(monkeypatch):
+    # a model with the cut curvature that sends the step far away (here: a corrupted
+    # gradient) must not be followed: the step is rejected, the QP solved again with
+    # the exact blocks alone, and the SQP still reaches their optimum
+    import scipy.sparse as sps
+
+    import orient_opt.optimize.osqp_backend as ob
+
+    r0, K, s = wavy_zigzag(passes=20)
+    pb = SmoothingProblem(r0, K, s, MACHINE, weights=W(velocity=10.0, jerk=10.0, length_scale=4.0),
+                          max_deviation_deg=15.0)
+    ref = smooth(pb, backend="banded-ipm", options={"cone_curvature_below": 0.0})
+    honest = ob._model_values
+
+    def corrupted(asm, r, a, J, trust, y, model):
+        if model != 2:
+            return honest(asm, r, a, J, trust, y, model)
+        # a convex QP (projected blocks) whose unconstrained minimiser is moved 0.3 rad
+        Px, q, Ax, l, u = honest(asm, r, a, J, trust, y, 0)
+        P = asm.P_pattern.csc(Px)
+        P = P + sps.triu(P, 1).T
+        q = q - P @ np.full(q.size, 0.3)
+        return Px, q, Ax, l, u
+
+    monkeypatch.setattr(ob, "_model_values", corrupted)
+    res = smooth(pb, backend="banded-ipm")
+    assert res.status == "optimal", res.reason
+    assert [h.get("rejected") for h in res.solver_info["history"]].count("cone cut curvature") == 1
+    assert res.objective["total"] == pytest.approx(ref.objective["total"], rel=1e-9)
+
+
 def test_an_exact_hessian_qp_the_interior_point_method_fails_on_is_solved_with_projected_blocks(monkeypatch):
     # an engine that fails on every QP whose second-order blocks were not projected onto
     # PSD (as the factorisation does when P + A^T W A is indefinite): the SQP must still

@@ -137,6 +137,8 @@ DEFAULT_OPTIONS = {
     "exact_below": 0.1,       # rad
     "cone_curvature_below": 0.03,  # rad: ... and the cut's curvature through the axis map
                               # below this step (the last, local iterations)
+    "jump_factor": 10.0,      # a step with the cut curvature this much longer than the
+                              # previous is rejected; the QP is solved again without it
     "fallback_ipm": True,     # OSQP hits max_iter -> continue with the banded IPM (reported)
     "coarse_start": 8,        # start from the optimum of the 8x subsampled problem (0: off) ...
     "coarse_min_poses": 2000,  # ... when the problem has at least this many poses
@@ -808,6 +810,13 @@ def coarse_start(problem: SmoothingProblem, opt: dict):
     return pull_into_cone(problem, interpolate_coarse(problem, idx, res.joints)), info, res
 
 
+def _model_values(asm: "QPAssembly", r, a, J, trust, y, model: int):
+    """QP values at ``r`` with second-order ``model`` 0 (blocks projected onto PSD), 1
+    (exact blocks) or 2 (exact blocks and the cone cut's curvature through the axis map)."""
+    asm.cone_map = model == 2
+    return asm.values(r, a, J, trust, y=y, project=model == 0)
+
+
 def _fast_objective(asm: "QPAssembly", r: np.ndarray, a: np.ndarray) -> float:
     """The problem's objective at ``r`` (exact axis ``a``), cheaply (Q already built)."""
     pb = asm.problem
@@ -920,6 +929,9 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     fallback_at = None
     f_prev = _fast_objective(asm, r, a)
     step_prev = np.inf
+    # second-order model of the QP just solved (0 projected, 1 exact blocks, 2 exact
+    # blocks and cut curvature) and the most the step-jump guard still allows (2 or 1)
+    qp_model, model_cap, y_qp = 0, 2, None
     flat = 0
     # a half-space whose offset exceeds |n| (the largest n . a of a unit axis) by more
     # than the verification tolerance cannot be met by any joints: infeasible up front
@@ -981,6 +993,22 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         r_new = pb.rotary_nominal + x.reshape(pb.n, 2)
         step = float(np.max(np.abs(r_new - r)))
         history[-1]["step"] = step
+        if qp_model == 2 and step > max(opt["jump_factor"] * step_prev, 1e-3) and it < max_total:
+            # a local-phase step far longer than the one before: the cut curvature has
+            # left its region of validity (on the bowl job it sent C 0.44 rad away
+            # after a 0.006 rad step, six times over, each time followed by a dozen
+            # iterations back).  Reject the step and solve this QP again without it, and
+            # leave it out for the rest of the solve.  (The exact blocks alone are not
+            # guarded: their long steps were measured to pay off.)
+            history[-1]["rejected"] = "cone cut curvature"
+            model_cap = qp_model = 1
+            x_ws = (r - pb.rotary_nominal).reshape(-1)
+            step = step_prev
+            Px, q, Ax, l, u = _model_values(asm, r, a, J, trust, y_qp, qp_model)
+            solver.update(Px, q, Ax, l, u)
+            solver.convexify = (lambda r=r, a=a, J=J, y=y_qp:
+                                asm.values(r, a, J, trust, y=y, project=True))
+            continue
         r = r_new
         a, J = asm.linearise(r)
         if st in ("max_iter", "time_limit"):
@@ -1026,8 +1054,9 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         # SQP has no line search, and the non-convex model's steps can cycle (seen on
         # a 64x subsampled coarse level); the projected blocks are a safe, slower model
         exact = asm.hessian == "exact" and engine_name == "ipm" and step < opt["exact_below"]
-        asm.cone_map = exact and step < opt["cone_curvature_below"]
-        Px, q, Ax, l, u = asm.values(r, a, J, trust, y=y_qp, project=not exact)
+        qp_model = min(model_cap, 0 if not exact else (2 if step < opt["cone_curvature_below"] else 1))
+        exact = qp_model > 0
+        Px, q, Ax, l, u = _model_values(asm, r, a, J, trust, y_qp, qp_model)
         solver.update(Px, q, Ax, l, u)
         solver.convexify = None
         if exact:
