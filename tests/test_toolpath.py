@@ -373,3 +373,45 @@ def test_property_cylinder_chord_within_tol_and_step_near_analytic(radius, tol):
     # equidistribution rounds the segment count up: step >= analytic * n / (n + 1)
     assert np.all(L <= analytic * 1.0 + 1e-9)
     assert np.all(L >= analytic * n / (n + 1) * 0.999)
+
+
+# ----------------------------------------------------------------------------------
+# exact nearest-segment distance with a k-d tree (SegmentSet) vs brute force
+# ----------------------------------------------------------------------------------
+def _naive_segments_distance(P, A, B):
+    """Reference: every point against every segment, in plain numpy loops."""
+    out = np.full(len(P), np.inf)
+    for i, p in enumerate(P):
+        for a, b in zip(A, B):
+            d = b - a
+            dd = float(d @ d)
+            lam = 0.0 if dd == 0 else min(max(float((p - a) @ d) / dd, 0.0), 1.0)
+            out[i] = min(out[i], float(np.linalg.norm(p - a - lam * d)))
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_segment_set_distance_equals_brute_force_on_a_wiggly_polyline(seed):
+    from orient_opt.toolpath._geom import SegmentSet
+
+    rng = np.random.default_rng(seed)
+    # an uneven polyline (segment lengths 0.01-3 mm, one zero-length) and points around it
+    steps = rng.uniform(0.01, 3.0, 80)[:, None] * rng.normal(size=(80, 3))
+    C = np.cumsum(np.vstack([np.zeros((1, 3)), steps]), axis=0)
+    C[40] = C[39]
+    A, B = C[:-1], C[1:]
+    P = C[rng.integers(0, len(C), 200)] + rng.normal(scale=4.0, size=(200, 3))
+    ref = _naive_segments_distance(P, A, B)
+    tree = SegmentSet(A, B)
+    tree.brute_max = 0                 # the k-d tree path, with its brute-force fallback
+    brute = SegmentSet(A, B)
+    brute.brute_max = len(A)
+    for ss in (tree, brute):
+        np.testing.assert_allclose(ss.distance(P), ref, rtol=0, atol=1e-12)
+
+
+def test_segment_set_without_segments_gives_infinite_distance():
+    from orient_opt.toolpath._geom import SegmentSet
+
+    d = SegmentSet(np.zeros((0, 3)), np.zeros((0, 3))).distance(np.ones((3, 3)))
+    assert d.shape == (3,) and np.all(np.isinf(d))

@@ -192,6 +192,81 @@ def point_segments_distance(P: np.ndarray, A: np.ndarray, B: np.ndarray,
     return out
 
 
+class SegmentSet(tuple):
+    """Segments ``A[j] B[j]`` (the 2-tuple ``(A, B)``, ``(m, 3)`` each) with a k-d tree
+    of their midpoints, built once: :meth:`distance` is the exact nearest-segment
+    distance of :func:`point_segments_distance` without its ``(n, m)`` brute force.
+
+    Bound: a point ``X`` of segment ``j`` is within ``h_j`` (its half length) of the
+    midpoint ``M_j``, so ``dist(P, segment j) >= |P - M_j| - H`` with ``H = max h_j``.
+    The segments of the ``k`` nearest midpoints (``cKDTree.query``) are measured
+    exactly; their minimum is the answer wherever it is at most ``r_k - H`` (``r_k``
+    the k-th midpoint distance), and the brute force decides the other points.  (By
+    hand because scipy has no point-to-segment nearest query.)
+    """
+
+    def __new__(cls, A, B):
+        A = np.asarray(A, float).reshape(-1, 3)
+        B = np.asarray(B, float).reshape(-1, 3)
+        if A.shape != B.shape:
+            raise ValueError(f"A and B must have the same shape; received {A.shape} and {B.shape}")
+        self = super().__new__(cls, (A, B))
+        return self
+
+    #: up to this many segments :meth:`distance` is the brute force (measured faster)
+    brute_max = 64
+
+    def __init__(self, A, B):
+        from scipy.spatial import cKDTree
+
+        A, B = self[0], self[1]
+        self.mid = 0.5 * (A + B)
+        self.H = float(0.5 * np.max(np.linalg.norm(B - A, axis=1))) if len(A) else 0.0
+        self.tree = cKDTree(self.mid) if len(A) else None
+
+    def distance(self, P: np.ndarray, k: int = 8) -> np.ndarray:
+        """``(n,)`` exact distance from each of ``P (n, 3)`` to the nearest segment
+        (``inf`` without segments)."""
+        P = np.asarray(P, float).reshape(-1, 3)
+        n, m = len(P), len(self[0])
+        if m == 0 or n == 0:
+            return np.full(n, np.inf)
+        if m <= self.brute_max:
+            # few segments: the brute force is cheaper than the tree queries
+            return point_segments_distance(P, self[0], self[1])
+        kq = min(int(k), m)
+        r, j = self.tree.query(P, k=kq)
+        r, j = r.reshape(n, kq), j.reshape(n, kq)
+        out = _pair_distance(np.repeat(P, kq, axis=0), j.ravel(), self[0], self[1]).reshape(n, kq).min(axis=1)
+        if kq < m:
+            # every other midpoint is at least r[:, -1] away, its segment at least
+            # r[:, -1] - H: the minimum over the k nearest is exact where it is below
+            # that; elsewhere (rare: long segments, far points) the brute force
+            bad = np.flatnonzero(out > r[:, -1] - self.H)
+            if bad.size:
+                out[bad] = point_segments_distance(P[bad], self[0], self[1])
+        return out
+
+
+def _pair_distance(P, j, A, B):
+    """Distance from ``P[i]`` to segment ``A[j[i]] B[j[i]]``, pairwise."""
+    a = A[j]
+    d = B[j] - a
+    rel = P - a
+    dd = np.einsum("ij,ij->i", d, d)
+    lam = np.where(dd > 0, np.clip(np.einsum("ij,ij->i", rel, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0), 0.0)
+    diff = rel - lam[:, None] * d
+    return np.sqrt(np.einsum("ij,ij->i", diff, diff))
+
+
+def segments_distance(P: np.ndarray, seg) -> np.ndarray:
+    """Nearest-segment distance to ``seg``: a :class:`SegmentSet` (exact, k-d tree) or
+    an ``(A, B)`` tuple (exact, brute force)."""
+    if isinstance(seg, SegmentSet):
+        return seg.distance(P)
+    return point_segments_distance(P, seg[0], seg[1])
+
+
 def point_segments_distance_windowed(P: np.ndarray, tq: np.ndarray, A: np.ndarray, B: np.ndarray,
                                      seg_t: np.ndarray, k: int = 4) -> np.ndarray:
     """Distance from ``P[i]`` to the segments near its along-parameter ``tq[i]``.

@@ -11,8 +11,8 @@ import numpy as np
 from .._validate import positive
 from ..errors import ToleranceError, ToolError
 from ..tools import BallEnd, as_cutter
-from ._geom import (chord_deviation, evaluate_uv, point_segments_distance,
-                    point_segments_distance_windowed, to_uv)
+from ._geom import (SegmentSet, chord_deviation, evaluate_uv, point_segments_distance_windowed,
+                    segments_distance, to_uv)
 
 __all__ = ["measure_chord_error", "measure_scallop", "scallop_radius"]
 
@@ -93,9 +93,10 @@ def gap_scallop(surface, direction: str, wa: float, wb: float, seg_a, seg_b, R: 
 
     Parameters
     ----------
-    seg_a, seg_b : tuple
+    seg_a, seg_b : tuple or SegmentSet
         ``(A, B)`` segment ends ``(m, 3)`` of the two centre polylines (exact,
-        brute-force distance), or ``(A, B, seg_t)`` with each segment's ascending
+        brute-force distance), a :class:`~orient_opt.toolpath._geom.SegmentSet` of them
+        (exact, k-d tree), or ``(A, B, seg_t)`` with each segment's ascending
         along-parameter (windowed distance, a conservative upper bound; faster).
     t_cols : (M,) float
         Along-pass parameters of the columns.
@@ -111,7 +112,7 @@ def gap_scallop(surface, direction: str, wa: float, wb: float, seg_a, seg_b, R: 
     def dist(P, seg):
         if len(seg) == 3:
             return point_segments_distance_windowed(P, t_cols, seg[0], seg[1], seg[2])
-        return point_segments_distance(P, seg[0], seg[1])
+        return segments_distance(P, seg)
 
     M = len(t_cols)
     wl, wh = float(min(wa, wb)), float(max(wa, wb))
@@ -166,7 +167,7 @@ def uncovered_scallop(surface, direction: str, wa: float, wb: float, seg_a, seg_
     Samples ``rows`` parameter rows across ``[wa, wb]`` in the given columns, keeps
     the points inside ``region`` and returns the max of ``min(d_a, d_b) - R`` over
     them (``inf`` where neither centre polyline exists), or None when no sample is
-    inside.  Brute-force distances to all segments.
+    inside.  Exact distances to all segments.
     """
     if len(t_cols) == 0:
         return None
@@ -176,8 +177,8 @@ def uncovered_scallop(surface, direction: str, wa: float, wb: float, seg_a, seg_
     if not ins.any():
         return None
     P = evaluate_uv(surface, uv[ins])
-    da = point_segments_distance(P, seg_a[0], seg_a[1])
-    db = point_segments_distance(P, seg_b[0], seg_b[1])
+    da = segments_distance(P, seg_a)
+    db = segments_distance(P, seg_b)
     return float(np.max(np.minimum(da, db))) - R
 
 
@@ -240,7 +241,7 @@ def measure_scallop(surface, toolpath, tool, samples: int = 129, trim=None,
         s = idx[:-1][seg[idx[:-1]]] if len(idx) > 1 else idx[:0]
         pieces = [toolpath.uv[p, col] for p in toolpath.pieces() if toolpath.pass_index[p[0]] == k]
         w = float(np.median(toolpath.uv[idx, 1 - col]))
-        passes.append((w, (centres[s], centres[s + 1]), pieces))
+        passes.append((w, SegmentSet(centres[s], centres[s + 1]), pieces))
     passes.sort(key=lambda x: x[0])
     gaps = []
     for (wa, sa, pa), (wb, sb, pb) in zip(passes, passes[1:]):
