@@ -109,8 +109,8 @@ DEFAULT_OPTIONS = {
     "objective_tol": 1e-7,   # or when the objective changes by less than this (relative)
     "objective_step": 1e-3,  # ... with steps below this (rad), 3 iterations in a row
     "step_tol": None,       # rad: SQP converged when max |r_{k+1} - r_k| below this
-    "superlinear_step": 1e-5,  # rad: ... or below this and 100x below the previous step
                             # (None: 1e-6 with OSQP, 1e-8 with the banded IPM)
+    "superlinear_step": 1e-5,  # rad: ... or below this and 100x below the previous step
     "margin": None,         # constraint tightening against the QP's primal tolerance
                             # (None: 2e-6 with OSQP, 1e-8 with the banded IPM)
     "shrink_rounds": 4,     # extra rounds tightening poses that fail exact verification
@@ -932,6 +932,15 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     # second-order model of the QP just solved (0 projected, 1 exact blocks, 2 exact
     # blocks and cut curvature) and the most the step-jump guard still allows (2 or 1)
     qp_model, model_cap, y_qp = 0, 2, None
+
+    def load_qp(model, y):
+        """Give the solver the QP at the current iterate with second-order ``model``
+        (see :func:`_model_values`) and, for a non-convex one, its projected twin."""
+        Px, q, Ax, l, u = _model_values(asm, r, a, J, trust, y, model)
+        solver.update(Px, q, Ax, l, u)
+        if engine_name == "ipm":
+            solver.convexify = None if model == 0 else (
+                lambda r=r, a=a, J=J: _model_values(asm, r, a, J, trust, y, 0))
     flat = 0
     # a half-space whose offset exceeds |n| (the largest n . a of a unit axis) by more
     # than the verification tolerance cannot be met by any joints: infeasible up front
@@ -1004,10 +1013,7 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
             model_cap = qp_model = 1
             x_ws = (r - pb.rotary_nominal).reshape(-1)
             step = step_prev
-            Px, q, Ax, l, u = _model_values(asm, r, a, J, trust, y_qp, qp_model)
-            solver.update(Px, q, Ax, l, u)
-            solver.convexify = (lambda r=r, a=a, J=J, y=y_qp:
-                                asm.values(r, a, J, trust, y=y, project=True))
+            load_qp(qp_model, y_qp)
             continue
         r = r_new
         a, J = asm.linearise(r)
@@ -1055,13 +1061,7 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         # a 64x subsampled coarse level); the projected blocks are a safe, slower model
         exact = asm.hessian == "exact" and engine_name == "ipm" and step < opt["exact_below"]
         qp_model = min(model_cap, 0 if not exact else (2 if step < opt["cone_curvature_below"] else 1))
-        exact = qp_model > 0
-        Px, q, Ax, l, u = _model_values(asm, r, a, J, trust, y_qp, qp_model)
-        solver.update(Px, q, Ax, l, u)
-        solver.convexify = None
-        if exact:
-            solver.convexify = (lambda r=r, a=a, J=J, y=y_qp:
-                                asm.values(r, a, J, trust, y=y, project=True))
+        load_qp(qp_model, y_qp)
         if engine_name == "ipm" and opt["inexact_qp"]:
             # inexact SQP: while the steps are large the QP's optimum moves anyway, so it
             # is solved to looser tolerances; full accuracy once the step is small
@@ -1087,7 +1087,8 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         reason = f"{reason}; {note}" if reason else note
     info = {"sqp_iterations": it, "qp_solver": opt["qp_solver"], "qp_solver_final": engine_name,
             "ipm_fallback_at": fallback_at, "qp_iterations": inner_iters, "history": history,
-            "shrink_rounds": shrink_round, "convexified_qps": getattr(solver, "convexified", 0), "facets": asm.m_facets, "n_variables": asm.nv,
+            "shrink_rounds": shrink_round, "convexified_qps": getattr(solver, "convexified", 0),
+            "facets": asm.m_facets, "n_variables": asm.nv,
             "n_constraints": asm.m_rows, "settings": settings, "margin": opt["margin"],
             "coarse_start": coarse_info}
     started_elsewhere = coarse_res is not None and coarse_res.status == "optimal"

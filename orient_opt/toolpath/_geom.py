@@ -205,24 +205,27 @@ class SegmentSet(tuple):
     hand because scipy has no point-to-segment nearest query.)
     """
 
+    #: up to this many segments :meth:`distance` is the brute force (measured faster)
+    brute_max = 64
+
     def __new__(cls, A, B):
         A = np.asarray(A, float).reshape(-1, 3)
         B = np.asarray(B, float).reshape(-1, 3)
         if A.shape != B.shape:
             raise ValueError(f"A and B must have the same shape; received {A.shape} and {B.shape}")
-        self = super().__new__(cls, (A, B))
-        return self
-
-    #: up to this many segments :meth:`distance` is the brute force (measured faster)
-    brute_max = 64
+        return super().__new__(cls, (A, B))
 
     def __init__(self, A, B):
-        from scipy.spatial import cKDTree
+        self._tree = None       # built on the first query that needs it
 
-        A, B = self[0], self[1]
-        self.mid = 0.5 * (A + B)
-        self.H = float(0.5 * np.max(np.linalg.norm(B - A, axis=1))) if len(A) else 0.0
-        self.tree = cKDTree(self.mid) if len(A) else None
+    def _query_tree(self):
+        if self._tree is None:
+            from scipy.spatial import cKDTree
+
+            A, B = self
+            self._tree = cKDTree(0.5 * (A + B))
+            self._H = float(0.5 * np.max(np.linalg.norm(B - A, axis=1)))
+        return self._tree, self._H
 
     def distance(self, P: np.ndarray, k: int = 8) -> np.ndarray:
         """``(n,)`` exact distance from each of ``P (n, 3)`` to the nearest segment
@@ -234,29 +237,32 @@ class SegmentSet(tuple):
         if m <= self.brute_max:
             # few segments: the brute force is cheaper than the tree queries
             return point_segments_distance(P, self[0], self[1])
+        tree, H = self._query_tree()
         kq = min(int(k), m)
-        r, j = self.tree.query(P, k=kq)
+        r, j = tree.query(P, k=kq)
         r, j = r.reshape(n, kq), j.reshape(n, kq)
-        out = _pair_distance(np.repeat(P, kq, axis=0), j.ravel(), self[0], self[1]).reshape(n, kq).min(axis=1)
+        out = _nearest_of(P, j, self[0], self[1])
         if kq < m:
             # every other midpoint is at least r[:, -1] away, its segment at least
             # r[:, -1] - H: the minimum over the k nearest is exact where it is below
             # that; elsewhere (rare: long segments, far points) the brute force
-            bad = np.flatnonzero(out > r[:, -1] - self.H)
+            bad = np.flatnonzero(out > r[:, -1] - H)
             if bad.size:
                 out[bad] = point_segments_distance(P[bad], self[0], self[1])
         return out
 
 
-def _pair_distance(P, j, A, B):
-    """Distance from ``P[i]`` to segment ``A[j[i]] B[j[i]]``, pairwise."""
-    a = A[j]
-    d = B[j] - a
-    rel = P - a
-    dd = np.einsum("ij,ij->i", d, d)
-    lam = np.where(dd > 0, np.clip(np.einsum("ij,ij->i", rel, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0), 0.0)
-    diff = rel - lam[:, None] * d
-    return np.sqrt(np.einsum("ij,ij->i", diff, diff))
+def _nearest_of(P, idx, A, B):
+    """``(n,)`` distance from ``P[i] (n, 3)`` to the nearest of the segments
+    ``A[idx[i, :]] B[idx[i, :]]`` (``idx (n, k)`` int)."""
+    a = A[idx]
+    d = B[idx] - a
+    rel = P[:, None, :] - a
+    dd = np.einsum("ijk,ijk->ij", d, d)
+    lam = np.clip(np.einsum("ijk,ijk->ij", rel, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    lam = np.where(dd > 0, lam, 0.0)
+    diff = rel - lam[..., None] * d
+    return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff).min(axis=1))
 
 
 def segments_distance(P: np.ndarray, seg) -> np.ndarray:
@@ -290,11 +296,4 @@ def point_segments_distance_windowed(P: np.ndarray, tq: np.ndarray, A: np.ndarra
         return np.full(n, np.inf)
     i0 = np.clip(np.searchsorted(seg_t, tq) - 1, 0, m - 1)
     idx = np.clip(i0[:, None] + np.arange(-k, k + 1)[None, :], 0, m - 1)  # (n, 2k+1)
-    a = A[idx]
-    d = B[idx] - a
-    rel = P[:, None, :] - a
-    dd = np.einsum("ijk,ijk->ij", d, d)
-    lam = np.clip(np.einsum("ijk,ijk->ij", rel, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
-    lam = np.where(dd > 0, lam, 0.0)
-    diff = rel - lam[..., None] * d
-    return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff).min(axis=1))
+    return _nearest_of(P, idx, A, B)
