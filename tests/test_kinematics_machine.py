@@ -130,6 +130,18 @@ def test_axis_jacobian_matches_finite_differences(name, sense):
 
 @pytest.mark.parametrize("name", PRESETS)
 @pytest.mark.parametrize("sense", [(1, 1), (-1, -1), (1, -1)])
+def test_axis_derivatives_in_one_pass_equal_the_axis_map_and_its_derivatives(name, sense):
+    m = load_machine(name, rotary_sense=sense)
+    r = np.random.default_rng(6).uniform(-3, 3, (30, 2))
+    k, J, H = m.axis_derivatives(r, order=2)
+    np.testing.assert_allclose(k, m.axis_from_rotary(r), atol=1e-15)
+    np.testing.assert_array_equal(J, m.axis_jacobian(r))
+    np.testing.assert_array_equal(H, m.axis_hessian(r))
+    assert len(m.axis_derivatives(r, order=0)) == 1 and len(m.axis_derivatives(r, order=1)) == 2
+
+
+@pytest.mark.parametrize("name", PRESETS)
+@pytest.mark.parametrize("sense", [(1, 1), (-1, -1), (1, -1)])
 def test_axis_hessian_matches_finite_differences_of_the_jacobian(name, sense):
     m = load_machine(name, rotary_sense=sense)
     r = np.random.default_rng(5).uniform(-3, 3, (30, 2))

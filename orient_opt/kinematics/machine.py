@@ -330,16 +330,7 @@ class Machine:
         -------
         jac : (N, 3, 2) float
         """
-        r = check_rotary(rotary)
-        t, p = self._geo(r)
-        ct, st = np.cos(t), np.sin(t)
-        sp = self._sigma * p
-        c, s = np.cos(sp), np.sin(sp)
-        dw = np.stack([self._d[0] * ct, self._d[1] * ct, -st], axis=1)
-        dk_dt = _rot_z(dw, c, s)
-        k = self._geo_axis(t, p)
-        dk_dp = self._sigma * np.stack([-k[:, 1], k[:, 0], np.zeros(len(k))], axis=1)
-        return np.stack([dk_dt * self.rotary_sense[0], dk_dp * self.rotary_sense[1]], axis=2)
+        return self.axis_derivatives(rotary, order=1)[1]
 
     def axis_hessian(self, rotary) -> np.ndarray:
         """Analytic second derivatives ``d2 axis / d rotary_i d rotary_j``.
@@ -357,21 +348,50 @@ class Machine:
         hess : (N, 3, 2, 2) float
             Symmetric in the last two indices.
         """
+        return self.axis_derivatives(rotary, order=2)[2]
+
+    def axis_derivatives(self, rotary, order: int = 2):
+        """The axis and its first ``order`` derivatives (0, 1 or 2) in one pass over the
+        trigonometry (what :meth:`axis_from_rotary`, :meth:`axis_jacobian` and
+        :meth:`axis_hessian` return; the optimizer's SQP needs all three per iterate).
+
+        Parameters
+        ----------
+        rotary : (N, 2) float
+        order : int
+
+        Returns
+        -------
+        tuple
+            ``axis (N, 3)``, then ``jac (N, 3, 2)`` for ``order >= 1``, then
+            ``hess (N, 3, 2, 2)`` for ``order == 2``.
+        """
+        if order not in (0, 1, 2):
+            raise ValueError(f"order must be 0, 1 or 2; received {order!r}")
         r = check_rotary(rotary)
         t, p = self._geo(r)
-        k = self._geo_axis(t, p)
-        sp = self._sigma * p
-        c, s = np.cos(sp), np.sin(sp)
-        dw = np.stack([self._d[0] * np.cos(t), self._d[1] * np.cos(t), -np.sin(t)], axis=1)
-        dk_dt = _rot_z(dw, c, s)
-        zero = np.zeros(len(k))
+        ct, st, cp, sp = self._trig(t, p)
+        c, s = cp, self._sigma * sp                       # cos, sin of sigma p
+        k = _rot_z(np.stack([self._d[0] * st, self._d[1] * st, ct], axis=1), c, s)
+        if order == 0:
+            return (k,)
+        n = len(k)
+        zero = np.zeros(n)
         s1, s2 = self.rotary_sense
-        out = np.empty((len(k), 3, 2, 2))
-        out[:, :, 0, 0] = -k
-        out[:, :, 0, 1] = out[:, :, 1, 0] = (s1 * s2 * self._sigma) * np.stack(
+        dk_dt = _rot_z(np.stack([self._d[0] * ct, self._d[1] * ct, -st], axis=1), c, s)
+        jac = np.empty((n, 3, 2))
+        jac[:, :, 0] = dk_dt * s1
+        jac[:, 0, 1] = -self._sigma * s2 * k[:, 1]
+        jac[:, 1, 1] = self._sigma * s2 * k[:, 0]
+        jac[:, 2, 1] = 0.0
+        if order == 1:
+            return k, jac
+        hess = np.empty((n, 3, 2, 2))
+        hess[:, :, 0, 0] = -k
+        hess[:, :, 0, 1] = hess[:, :, 1, 0] = (s1 * s2 * self._sigma) * np.stack(
             [-dk_dt[:, 1], dk_dt[:, 0], zero], axis=1)
-        out[:, :, 1, 1] = -np.stack([k[:, 0], k[:, 1], zero], axis=1)
-        return out
+        hess[:, :, 1, 1] = -np.stack([k[:, 0], k[:, 1], zero], axis=1)
+        return k, jac, hess
 
     def rotary_from_axis(self, axis) -> np.ndarray:
         """Both orientation solutions ``(N, 2, 2)`` (branch, (rotary1, rotary2)) for unit axes.

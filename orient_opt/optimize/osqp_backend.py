@@ -317,6 +317,12 @@ class QPAssembly:
     def linearise(self, r: np.ndarray):
         """Axis, Jacobian and tangent quantities at iterate ``r (N,2)``."""
         pb = self.problem
+        deriv = getattr(pb.machine, "axis_derivatives", None)
+        if callable(deriv):
+            # one pass over the trigonometry; the Hessian is kept for curvature()
+            a, J, H = deriv(r, order=2)
+            self._hessian_at = (np.array(r, float), np.asarray(H, float))
+            return np.asarray(a, float), np.asarray(J, float)
         a = np.asarray(pb.machine.axis_from_rotary(r), float)
         J = np.asarray(pb.machine.axis_jacobian(r), float)
         return a, J
@@ -325,10 +331,7 @@ class QPAssembly:
         """Upper-triangle values of P at Jacobian ``J (N,3,2)`` (raw pattern order);
         ``extra (N,2,2)`` is added (already scaled) to the per-pose blocks."""
         w = self.problem.weights.deviation
-        if self.linear_deviation:
-            J = self.J0
-        JtJ = np.swapaxes(J, 1, 2) @ J                          # (n, 2, 2)
-        h = (2.0 * w) * self.omega[:, None, None] * JtJ
+        h = (2.0 * w) * self.omega[:, None, None] * self.gram(J)
         if extra is not None:
             h = h + extra / self.scale
         diag = np.empty(self.nv)
@@ -342,9 +345,13 @@ class QPAssembly:
 
     def axis_hessian(self, r: np.ndarray) -> np.ndarray:
         """``(N, 3, 2, 2)`` second derivatives ``d2 a / dr_i dr_j`` of the axis map at
-        ``r (N,2)``: the machine's ``axis_hessian`` when it has one (analytic), else
-        central differences (step 1e-6 rad) of the exact Jacobian."""
+        ``r (N,2)``: from the last :meth:`linearise` at this same array, else the
+        machine's ``axis_hessian`` when it has one (analytic), else central differences
+        (step 1e-6 rad) of the exact Jacobian."""
         pb = self.problem
+        cached = getattr(self, "_hessian_at", None)
+        if cached is not None and cached[0].shape == np.shape(r) and np.array_equal(cached[0], r):
+            return cached[1]
         if callable(getattr(pb.machine, "axis_hessian", None)):
             return np.asarray(pb.machine.axis_hessian(r), float)
         hstep = 1e-6
@@ -394,7 +401,11 @@ class QPAssembly:
             tdir = np.stack([-uu[:, 1], uu[:, 0]], axis=1)               # tangential unit
             gt = np.einsum("ni,nik->nk", tdir, G)                         # (n, 2)
             coef = np.where(nd > 1e-9, lam / np.maximum(nd, 1e-300), 0.0)
-            extra += coef[:, None, None] * (gt[:, :, None] * gt[:, None, :])
+            cg0, cg1 = coef * gt[:, 0], coef * gt[:, 1]
+            extra[:, 0, 0] += cg0 * gt[:, 0]
+            extra[:, 1, 1] += cg1 * gt[:, 1]
+            extra[:, 0, 1] += cg0 * gt[:, 1]
+            extra[:, 1, 0] += cg0 * gt[:, 1]
         cone_map = cone and not project and self.cone_map
         if newton or lam_h is not None or cone_map:
             H2 = self.axis_hessian(r)                                    # (n, 3, 2, 2)
@@ -412,7 +423,7 @@ class QPAssembly:
             # vanishes in C and the residual curvature dominates, so Gauss-Newton alone
             # converges slowly there
             e = a - pb.axis_nominal
-            M = (e[:, None, :] @ H2.reshape(len(e), 3, 4)).reshape(len(e), 2, 2)
+            M = e[:, 0, None, None] * H2[:, 0] + e[:, 1, None, None] * H2[:, 1] + e[:, 2, None, None] * H2[:, 2]
             extra += (2.0 * pb.weights.deviation * self.scale) * self.omega[:, None, None] * M
         if lam_h is not None:
             act = np.flatnonzero(lam_h > 0)
@@ -430,10 +441,18 @@ class QPAssembly:
         ``extra``) is PSD (:func:`psd_project_2x2`): convex by construction, at the
         price of the curvature the projection adds (see :meth:`values`)."""
         pb = self.problem
-        Jd = self.J0 if self.linear_deviation else J
-        JtJ = np.swapaxes(Jd, 1, 2) @ Jd
-        base = (2.0 * pb.weights.deviation * self.scale) * self.omega[:, None, None] * JtJ
+        base = (2.0 * pb.weights.deviation * self.scale) * self.omega[:, None, None] * self.gram(J)
         return psd_project_2x2(base + extra) - base
+
+    def gram(self, J: np.ndarray) -> np.ndarray:
+        """``(N, 2, 2)`` Gauss-Newton blocks ``J^T J`` of the deviation term at Jacobian
+        ``J (N, 3, 2)`` (the constant ``J0^T J0`` with the linear model, computed once);
+        written out because numpy's batched matmul of 3x2 blocks was 8x slower."""
+        if self.linear_deviation:
+            if getattr(self, "_gram0", None) is None:
+                self._gram0 = _gram(self.J0)
+            return self._gram0
+        return _gram(J)
 
     def values(self, r: np.ndarray, a: np.ndarray, J: np.ndarray, trust: float | None = None,
                y: np.ndarray | None = None, project: bool | None = None):
@@ -447,7 +466,9 @@ class QPAssembly:
         n, m = self.n, self.m_facets
         dk = r - pb.rotary_nominal                                      # (n, 2)
         D = np.einsum("nij,nj->ni", self.T, a)                          # (n, 2) tangent deviation
-        G = self.T @ J                        # (n, 2, 2)
+        T = self.T                                                       # (n, 2, 3)
+        G = T[:, :, 0, None] * J[:, None, 0, :] + T[:, :, 1, None] * J[:, None, 1, :] \
+            + T[:, :, 2, None] * J[:, None, 2, :]                        # (n, 2, 2) = T J
         nd = np.hypot(D[:, 0], D[:, 1])
         exact = self.hessian == "exact" if project is None else not project
         extra = self.curvature(r, a, J, D, G, nd, y, project=not exact)
@@ -489,7 +510,7 @@ class QPAssembly:
             U = np.stack([np.cos(psi), np.sin(psi)], axis=-1)           # (n, m, 2)
         else:
             U = np.concatenate([np.broadcast_to(fixed, (n, mf, 2)), cut[:, None, :]], axis=1)
-        cone_vals = U @ G                      # (n, m, 2)
+        cone_vals = U[..., 0, None] * G[:, None, 0, :] + U[..., 1, None] * G[:, None, 1, :]   # (n, m, 2) = U G
         c = D - np.einsum("nik,nk->ni", G, dk)                           # constant part
         cone_u = offs - np.einsum("nmi,ni->nm", U, c)
         # half-spaces
@@ -528,6 +549,17 @@ class QPAssembly:
 
     def row_families(self, rows: np.ndarray) -> list[str]:
         return [name for name, a, b in self.families if np.any((rows >= a) & (rows < b))]
+
+
+def _gram(J: np.ndarray) -> np.ndarray:
+    """``J^T J`` per block of ``J (N, 3, 2)`` -> ``(N, 2, 2)``."""
+    x0, y0, z0 = J[:, 0, 0], J[:, 1, 0], J[:, 2, 0]
+    x1, y1, z1 = J[:, 0, 1], J[:, 1, 1], J[:, 2, 1]
+    g = np.empty((len(J), 2, 2))
+    g[:, 0, 0] = x0 * x0 + y0 * y0 + z0 * z0
+    g[:, 1, 1] = x1 * x1 + y1 * y1 + z1 * z1
+    g[:, 0, 1] = g[:, 1, 0] = x0 * x1 + y0 * y1 + z0 * z1
+    return g
 
 
 def psd_project_2x2(M: np.ndarray) -> np.ndarray:
