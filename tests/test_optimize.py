@@ -193,6 +193,29 @@ def test_a_step_jump_with_the_cut_curvature_is_rejected_and_the_qp_solved_withou
     assert res.objective["total"] == pytest.approx(ref.objective["total"], rel=1e-9)
 
 
+def test_osqp_is_only_given_convex_qps(monkeypatch):
+    # OSQP needs P positive semidefinite: the exact (possibly indefinite) blocks are for
+    # the interior-point backend only (not even after the fallback to the IPM, which
+    # then continues the projected model OSQP started)
+    import orient_opt.optimize.osqp_backend as ob
+
+    r0, K, s = wavy_zigzag(passes=3)
+    pb = SmoothingProblem(r0, K, s, MACHINE, weights=W(velocity=10.0, jerk=10.0, length_scale=4.0),
+                          max_deviation_deg=15.0)
+    models = []
+    honest = ob._model_values
+
+    def recording(asm, r, a, J, trust, y, model):
+        models.append(model)
+        return honest(asm, r, a, J, trust, y, model)
+
+    monkeypatch.setattr(ob, "_model_values", recording)
+    res = smooth(pb, backend="osqp")
+    assert res.status == "optimal", res.reason
+    assert res.iterations > 2 and models
+    assert set(models) == {0}
+
+
 def test_an_exact_hessian_qp_the_interior_point_method_fails_on_is_solved_with_projected_blocks(monkeypatch):
     # an engine that fails on every QP whose second-order blocks were not projected onto
     # PSD (as the factorisation does when P + A^T W A is indefinite): the SQP must still
