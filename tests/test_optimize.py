@@ -702,6 +702,21 @@ def test_osqp_stalling_on_a_stiff_qp_falls_back_to_the_banded_ipm_and_says_so():
     assert np.degrees(np.max(np.abs(res.joints - ref.joints))) < 1e-3
 
 
+def test_osqp_stall_is_detected_before_its_iteration_budget_is_spent():
+    # the same stiff QP: OSQP left alone spends all 20000 iterations without converging;
+    # the stall check sees the residuals' decrease project past that budget and hands
+    # over to the IPM much earlier, reaching the same optimum
+    pb = problem(n=120, weights=W(jerk=10.0, length_scale=4.0))
+    full = smooth(pb, backend="osqp", options={"osqp_stall_chunk": 0})
+    quick = smooth(pb, backend="osqp", options={"osqp_stall_chunk": 200})
+    assert full.status == quick.status == "optimal"
+    # qp_iterations: OSQP's ADMM iterations, then the IPM's
+    assert full.solver_info["qp_iterations"] > 20000 and "reached max_iter" in full.reason
+    assert "stalled" in quick.reason and quick.solver_info["ipm_fallback_at"] == 1
+    assert quick.solver_info["qp_iterations"] < 5000
+    assert np.degrees(np.max(np.abs(quick.joints - full.joints))) < 1e-3
+
+
 def test_osqp_without_fallback_reports_max_iter_and_still_verifies():
     pb = problem(n=120, weights=W(jerk=10.0, length_scale=4.0))
     res = smooth(pb, backend="osqp", options={"max_iter": 50, "fallback_ipm": False})

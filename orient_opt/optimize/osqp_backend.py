@@ -51,9 +51,11 @@ steps, and the exact verification passes.
 
 QP engine: OSQP (``qp_solver="osqp"``, the contract's solver).  OSQP's ADMM needs
 1e4-1e5 iterations once the jerk terms make the QP stiff (``w_k (2 l / h)^(2k)``
-above ~1e6); when it reaches ``max_iter`` the remaining QPs are solved by the banded
-interior-point method of :mod:`orient_opt.optimize.ipm` (``fallback_ipm``, reported in
-``reason`` and ``solver_info``).  The ``banded-ipm`` backend uses that engine from
+above ~1e6); when it reaches ``max_iter``, or earlier when the decrease of its
+residuals over the last ``osqp_stall_chunk`` iterations projects past ``max_iter``,
+the remaining QPs are solved by the banded interior-point method of
+:mod:`orient_opt.optimize.ipm` (``fallback_ipm``, reported in ``reason`` and
+``solver_info``).  The ``banded-ipm`` backend uses that engine from
 the start.  Infeasibility: a primal infeasibility certificate names the constraint
 rows, hence the poses, that cannot be satisfied together -- the interior-point
 method's diverging multipliers once they pass a Farkas check
@@ -140,6 +142,8 @@ DEFAULT_OPTIONS = {
     "jump_factor": 10.0,      # a step with the cut curvature this much longer than the
                               # previous is rejected; the QP is solved again without it
     "fallback_ipm": True,     # OSQP hits max_iter -> continue with the banded IPM (reported)
+    "osqp_stall_chunk": 1000,  # ... checking every this many ADMM iterations whether the
+                              # residuals' decrease projects past max_iter (0: no check)
     "coarse_start": 8,        # start from the optimum of the 8x subsampled problem (0: off) ...
     "coarse_min_poses": 2000,  # ... when the problem has at least this many poses
     "coarse_max_step": 8.0,   # ... and its median step is at most this many length scales
@@ -613,24 +617,65 @@ def banded_start(asm: "QPAssembly", r: np.ndarray, a: np.ndarray, J: np.ndarray)
 
 
 class _OSQPEngine:
-    """OSQP with a fixed sparsity pattern; ``update`` changes values only."""
+    """OSQP with a fixed sparsity pattern; ``update`` changes values only.
 
-    def __init__(self, asm, settings, Px, q, Ax, l, u):
+    With ``stall_chunk`` (iterations) each solve runs in chunks of that many ADMM
+    iterations (OSQP warm-starts each chunk from the last) and stops early, reporting
+    ``max_iter``, once the residuals' decrease over the last chunk projects past the
+    ``max_iter`` budget: on the 1e4-pose benchmark's first QP the dual residual falls
+    ~13 % per 1000 iterations from 1e-2 against a 1e-6 target, so the 20000-iteration
+    budget (29 s) was spent before the IPM took over anyway.
+    """
+
+    def __init__(self, asm, settings, Px, q, Ax, l, u, stall_chunk: int = 0):
         import osqp
 
         self.asm = asm
+        self.settings = dict(settings)
         self.solver = osqp.OSQP()
         P, A = asm.matrices(Px, Ax)
         self.solver.setup(P, q, A, l, u, warm_starting=True, **settings)
         self.first = True
+        self.stall_chunk = int(stall_chunk)
 
     def solve(self, x_ws):
         if self.first:
             self.solver.warm_start(x=x_ws)
             self.first = False
-        res = self.solver.solve(raise_error=False)
-        return {"status": _status_name(res.info.status_val), "x": res.x, "iter": res.info.iter,
-                "time": res.info.run_time, "cert": res.prim_inf_cert, "y": res.y}
+        if self.stall_chunk <= 0:
+            res = self.solver.solve(raise_error=False)
+            return self._out(res, res.info.iter, res.info.run_time)
+        budget = int(self.settings.get("max_iter", 4000))
+        t_budget = float(self.settings.get("time_limit", 1e10))
+        eps = max(float(self.settings.get("eps_abs", 1e-6)), 1e-300)
+        done, t_used, prev, stalled = 0, 0.0, None, False
+        while True:
+            chunk = min(self.stall_chunk, budget - done)
+            self.solver.update_settings(max_iter=chunk, time_limit=max(t_budget - t_used, 1e-3))
+            res = self.solver.solve(raise_error=False)
+            done += res.info.iter
+            t_used += res.info.run_time
+            st = _status_name(res.info.status_val)
+            if st != "max_iter" or done >= budget:
+                break
+            e = max(res.info.prim_res, res.info.dual_res) / eps       # > 1: not converged
+            if prev is not None:
+                ratio = e / prev
+                need = np.inf if ratio >= 1.0 else np.log(e) / -np.log(ratio) * self.stall_chunk
+                if done + need > budget:
+                    stalled = True
+                    break
+            prev = e
+        self.solver.update_settings(max_iter=budget, time_limit=t_budget)
+        out = self._out(res, done, t_used)
+        if stalled:
+            out["stalled"] = True
+        return out
+
+    @staticmethod
+    def _out(res, iters, run_time):
+        return {"status": _status_name(res.info.status_val), "x": res.x, "iter": iters,
+                "time": run_time, "cert": res.prim_inf_cert, "y": res.y}
 
     def update(self, Px, q, Ax, l, u):
         self.solver.update(Px=self.asm.P_pattern.data(Px), q=q, Ax=self.asm.A_pattern.data(Ax), l=l, u=u)
@@ -940,7 +985,8 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     settings = {k: opt[k] for k in _OSQP_KEYS}
     engine_name = opt["qp_solver"]
     if engine_name == "osqp":
-        solver = _OSQPEngine(asm, settings, Px, q, Ax, l, u)
+        solver = _OSQPEngine(asm, settings, Px, q, Ax, l, u,
+                             stall_chunk=opt["osqp_stall_chunk"] if opt["fallback_ipm"] else 0)
     elif engine_name == "ipm":
         solver = _IPMEngine(asm, settings, Px, q, Ax, l, u, warm=opt["ipm_warm_start"])
     else:
@@ -958,7 +1004,7 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     converged = False
     max_total = opt["max_sqp"] + opt["shrink_rounds"] * max(opt["max_sqp"] // 4, 2)
     step = np.inf
-    fallback_at = None
+    fallback_at, fallback_why = None, ""
     f_prev = _fast_objective(asm, r, a)
     step_prev = np.inf
     # second-order model of the QP just solved (0 projected, 1 exact blocks, 2 exact
@@ -1004,6 +1050,10 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         if st in ("max_iter", "time_limit") and engine_name == "osqp" and opt["fallback_ipm"]:
             # OSQP's ADMM stalls on stiff (jerk-dominated) QPs: finish with the banded IPM
             fallback_at = it
+            fallback_why = (f"OSQP stalled at SQP iteration {it} (after {int(res['iter'])} ADMM "
+                            f"iterations its residuals' decrease projected past max_iter "
+                            f"{opt['max_iter']})" if res.get("stalled") else
+                            f"OSQP reached {st} at SQP iteration {it}")
             inner_iters += int(res["iter"])
             engine_name = "ipm"
             solver = _IPMEngine(asm, settings, Px, q, Ax, l, u, warm=opt["ipm_warm_start"])
@@ -1114,8 +1164,7 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         offending = ver.offending_poses
     terms = objective_terms(pb, r, axes=ver.axes, Q=asm.Q, omega=asm.omega)
     if fallback_at is not None:
-        note = (f"OSQP reached max_iter at SQP iteration {fallback_at}; the remaining QPs were "
-                "solved by the banded interior-point method")
+        note = f"{fallback_why}; the remaining QPs were solved by the banded interior-point method"
         reason = f"{reason}; {note}" if reason else note
     info = {"sqp_iterations": it, "qp_solver": opt["qp_solver"], "qp_solver_final": engine_name,
             "ipm_fallback_at": fallback_at, "qp_iterations": inner_iters, "history": history,
