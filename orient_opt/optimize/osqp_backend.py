@@ -61,7 +61,7 @@ rows, hence the poses, that cannot be satisfied together -- the interior-point
 method's diverging multipliers once they pass a Farkas check
 (:func:`farkas_certificate_ok`), else OSQP's (at most ``OSQP_RESCUE_TIME_S``).
 
-Coarse-to-fine start (``coarse_start``, problems of ``coarse_min_poses`` or more): the
+Coarse-to-fine start (``coarse_start``, problems of ``coarse_min_poses`` (500) or more): the
 SQP first solves the problem restricted to every 8th pose of each segment (segment
 ends and half-space poses kept, rate limits summed; recursively), interpolates its
 optimum in arc length and starts there, so the large early steps are taken on the
@@ -145,7 +145,7 @@ DEFAULT_OPTIONS = {
     "osqp_stall_chunk": 1000,  # ... checking every this many ADMM iterations whether the
                               # residuals' decrease projects past max_iter (0: no check)
     "coarse_start": 8,        # start from the optimum of the 8x subsampled problem (0: off) ...
-    "coarse_min_poses": 2000,  # ... when the problem has at least this many poses
+    "coarse_min_poses": 500,  # ... when the problem has at least this many poses
     "coarse_max_step": 8.0,   # ... and its median step is at most this many length scales
     "inexact_qp": 1e-2,       # rad: looser IPM tolerances while the SQP step exceeds this (0: off)
     "ipm_warm_start": True,   # banded IPM: duals warm-started from the previous SQP iterate's QP
