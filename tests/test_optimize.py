@@ -357,6 +357,12 @@ def test_unknown_deviation_model_is_rejected_with_the_choices():
         SmoothingProblem(r0, a0, s, MACHINE, deviation_model="exact")
 
 
+def test_unknown_hessian_option_is_rejected_with_the_choices():
+    pb = problem(n=30)
+    with pytest.raises(errors.OptimizerError, match="hessian.*'exact' or 'projected'.*'newton'"):
+        smooth(pb, backend="banded-ipm", options={"hessian": "newton"})
+
+
 def test_casadi_warm_started_from_the_qp_reaches_the_same_optimum():
     pb = problem(n=100, weights=W(acceleration=0.1), max_deviation_deg=0.8)
     nlp = smooth(pb, backend="casadi", options={"osqp_options": {"qp_solver": "ipm"}})
