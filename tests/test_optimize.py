@@ -473,6 +473,22 @@ def test_infeasibility_found_on_the_coarse_level_names_fine_poses():
     assert np.all(r0[res.offending_poses, 0] > a_max - np.radians(1.0))
 
 
+def test_an_infeasible_linearisation_away_from_the_start_is_restored_not_reported():
+    # with a triangle for the cone's step polygon the SQP reaches an iterate near the
+    # pole whose linearised cone misses the rate-limited motion (Farkas-checked, but
+    # only for that QP); pulling the poses back into the cone and solving again must
+    # reach the optimum the problem has (verified exactly), not report infeasibility
+    r0, K, s = wavy_zigzag(passes=3)
+    pb = SmoothingProblem(r0, K, s, MACHINE, weights=W(velocity=10.0, jerk=10.0, length_scale=4.0),
+                          max_deviation_deg=10.0, rate_max=rate_limits(np.radians([180.0, 360.0]), s, 1000.0))
+    plain = smooth(pb, backend="banded-ipm", options={"facets": 3, "restorations": 0})
+    res = smooth(pb, backend="banded-ipm", options={"facets": 3})
+    assert plain.status == "infeasible" and "SQP iteration 1)" not in plain.reason
+    assert res.status == "optimal", res.reason
+    assert res.solver_info["restorations"] >= 1
+    assert max(res.residuals.values()) <= 1e-6
+
+
 def test_interior_point_infeasibility_certificate_is_farkas_checked():
     from orient_opt.optimize.osqp_backend import QPAssembly, farkas_certificate_ok
 

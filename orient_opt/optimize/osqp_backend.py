@@ -57,7 +57,9 @@ the remaining QPs are solved by the banded interior-point method of
 :mod:`orient_opt.optimize.ipm` (``fallback_ipm``, reported in ``reason`` and
 ``solver_info``).  The ``banded-ipm`` backend uses that engine from
 the start.  Infeasibility: a primal infeasibility certificate names the constraint
-rows, hence the poses, that cannot be satisfied together -- the interior-point
+rows, hence the poses, that cannot be satisfied together (after SQP iteration 1, a
+certificate that needs linearised cone or half-space rows first gets up to
+``restorations`` retries with the iterate pulled into 0.9 of the cone) -- the interior-point
 method's diverging multipliers once they pass a Farkas check
 (:func:`farkas_certificate_ok`), else OSQP's (at most ``OSQP_RESCUE_TIME_S``).
 
@@ -142,6 +144,7 @@ DEFAULT_OPTIONS = {
     "jump_factor": 10.0,      # a step with the cut curvature this much longer than the
                               # previous is rejected; the QP is solved again without it
     "fallback_ipm": True,     # OSQP hits max_iter -> continue with the banded IPM (reported)
+    "restorations": 3,        # infeasible QPs after the first met by pulling into the cone
     "osqp_stall_chunk": 1000,  # ... checking every this many ADMM iterations whether the
                               # residuals' decrease projects past max_iter (0: no check)
     "coarse_start": 8,        # start from the optimum of the 8x subsampled problem (0: off) ...
@@ -1010,6 +1013,7 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     # second-order model of the QP just solved (0 projected, 1 exact blocks, 2 exact
     # blocks and cut curvature) and the most the step-jump guard still allows (2 or 1)
     qp_model, model_cap, y_qp = 0, 2, None
+    restorations = 0
 
     def load_qp(model, y):
         """Give the solver the QP at the current iterate with second-order ``model``
@@ -1066,6 +1070,24 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
             big = np.flatnonzero(np.abs(cert) > 1e-4 * max(np.max(np.abs(cert)), 1e-300))
             offending = asm.rows_to_poses(big)
             fams = asm.row_families(big)
+            linearised = {"deviation_cone", "halfspace"} & set(fams)
+            if linearised and it > 1 and restorations < opt["restorations"]:
+                # Restoration: an infeasible QP whose certificate needs linearised rows,
+                # away from the start, may only say that the linearisation at this
+                # iterate is poor (at the pole the linearised axis moves along one line,
+                # which can miss the cone; seen with facets=3 on the benchmark's coarse
+                # level).  Pull the poses back inside 0.9 of their cone (toward the
+                # nominal) and solve again; a certificate that survives every
+                # restoration is reported.
+                restorations += 1
+                history[-1]["restoration"] = offending[:20].tolist()
+                r = np.clip(pull_into_cone(pb, r, 0.9, rounds=8), pb.rotary_min, pb.rotary_max)
+                a, J = asm.linearise(r)
+                x_ws = (r - pb.rotary_nominal).reshape(-1)
+                step = np.inf
+                qp_model = 0
+                load_qp(0, None)
+                continue
             status = "infeasible"
             reason = (f"no joints satisfy the constraints ({', '.join(fams)}) at "
                       f"{offending.size} pose(s) {offending[:20].tolist()}"
@@ -1169,6 +1191,7 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     info = {"sqp_iterations": it, "qp_solver": opt["qp_solver"], "qp_solver_final": engine_name,
             "ipm_fallback_at": fallback_at, "qp_iterations": inner_iters, "history": history,
             "shrink_rounds": shrink_round, "convexified_qps": getattr(solver, "convexified", 0),
+            "restorations": restorations,
             "facets": asm.m_facets, "n_variables": asm.nv,
             "n_constraints": asm.m_rows, "settings": settings, "margin": opt["margin"],
             "coarse_start": coarse_info}
