@@ -212,7 +212,6 @@ class QPAssembly:
         self.cone_model = cone_model
         self.newton = True
         self.hessian = "exact"      # second-order blocks: "exact" or "projected" (values)
-        self.cone_map = False       # cut curvature through the axis map in the exact blocks
         if cone_model not in ("tangent", "inner"):
             raise ValueError("cone_model must be 'tangent' or 'inner'")
         # rows per pose: the polygon, plus the moving tangent cut for the "tangent" model
@@ -231,6 +230,7 @@ class QPAssembly:
         # |J0 (r - r0)|^2 (no Newton term, no linear term); "chord": Gauss-Newton at r_k
         self.linear_deviation = pb.deviation_model == "linear"
         self.J0 = nominal_jacobian(pb) if self.linear_deviation else None
+        self.gram0 = _gram(self.J0) if self.linear_deviation else None
 
         # ---- P (upper triangle): diagonal, A-C coupling, same-channel bands ----
         idx = np.arange(n)
@@ -370,13 +370,13 @@ class QPAssembly:
                          np.asarray(pb.machine.axis_jacobian(r - dr))) / (2 * hstep)
         return 0.5 * (H + np.swapaxes(H, 2, 3))
 
-    def curvature(self, r, a, J, D, G, nd, y, project=True):
+    def curvature(self, r, a, J, D, G, nd, y, project=True, cone_curvature=False):
         """Per-pose ``(N, 2, 2)`` second-order terms added (already scaled) to the
         Gauss-Newton blocks of P, or None: the SQP Lagrangian Hessian.
 
         * tangent cut of the cone: multiplier times the curvature of ``|D|``
           (tangential, ``1/|D|``), ``lam/|D| G^T (I - u u^T) G``, and (exact blocks
-          with :attr:`cone_map`) through the axis map, ``lam u . T d2a/dr2``;
+          with ``cone_curvature``) through the axis map, ``lam u . T d2a/dr2``;
         * deviation (``newton``): ``2 w omega_i sum_k e_k d2a_k/dr2``;
         * half-spaces: ``-lam_h sum_k n_k d2a_k/dr2`` with ``lam_h >= 0`` the QP
           multiplier of the row.  ``n . a(r)`` is strongly curved in the joints when the
@@ -413,7 +413,7 @@ class QPAssembly:
             extra[:, 1, 1] += cg1 * gt[:, 1]
             extra[:, 0, 1] += cg0 * gt[:, 1]
             extra[:, 1, 0] += cg0 * gt[:, 1]
-        cone_map = cone and not project and self.cone_map
+        cone_map = cone and not project and cone_curvature
         if newton or lam_h is not None or cone_map:
             H2 = self.axis_hessian(r)                                    # (n, 3, 2, 2)
         if cone_map:
@@ -455,20 +455,19 @@ class QPAssembly:
         """``(N, 2, 2)`` Gauss-Newton blocks ``J^T J`` of the deviation term at Jacobian
         ``J (N, 3, 2)`` (the constant ``J0^T J0`` with the linear model, computed once);
         written out because numpy's batched matmul of 3x2 blocks was 8x slower."""
-        if self.linear_deviation:
-            if getattr(self, "_gram0", None) is None:
-                self._gram0 = _gram(self.J0)
-            return self._gram0
-        return _gram(J)
+        return self.gram0 if self.linear_deviation else _gram(J)
 
     def values(self, r: np.ndarray, a: np.ndarray, J: np.ndarray, trust: float | None = None,
-               y: np.ndarray | None = None, project: bool | None = None):
+               y: np.ndarray | None = None, project: bool | None = None,
+               cone_curvature: bool = False):
         """``(Px, q, Ax, l, u)`` of the QP linearised at ``r`` (A/C interleaved); ``Px`` and
         ``Ax`` in raw pattern order (``P_pattern.data`` / ``A_pattern.data`` give CSC order).
 
         ``project`` (default: unless :attr:`hessian` is ``"exact"``): the second-order
         blocks projected onto PSD per pose (a convex QP), else exact (the QP can then be
-        non-convex where the path passes the pole; see :func:`_solve`)."""
+        non-convex where the path passes the pole; see :func:`_solve`); with
+        ``cone_curvature`` the exact blocks also carry the cone cut's curvature through
+        the axis map (:meth:`curvature`)."""
         pb = self.problem
         n, m = self.n, self.m_facets
         dk = r - pb.rotary_nominal                                      # (n, 2)
@@ -478,7 +477,7 @@ class QPAssembly:
             + T[:, :, 2, None] * J[:, None, 2, :]                        # (n, 2, 2) = T J
         nd = np.hypot(D[:, 0], D[:, 1])
         exact = self.hessian == "exact" if project is None else not project
-        extra = self.curvature(r, a, J, D, G, nd, y, project=not exact)
+        extra = self.curvature(r, a, J, D, G, nd, y, project=not exact, cone_curvature=cone_curvature)
         Px = self.P_values(J, extra)
         if extra is not None:
             # keep the model's gradient unchanged at the iterate (the curvature terms are
@@ -893,8 +892,7 @@ def coarse_start(problem: SmoothingProblem, opt: dict):
 def _model_values(asm: "QPAssembly", r, a, J, trust, y, model: int):
     """QP values at ``r`` with second-order ``model`` 0 (blocks projected onto PSD), 1
     (exact blocks) or 2 (exact blocks and the cone cut's curvature through the axis map)."""
-    asm.cone_map = model == 2
-    return asm.values(r, a, J, trust, y=y, project=model == 0)
+    return asm.values(r, a, J, trust, y=y, project=model == 0, cone_curvature=model == 2)
 
 
 def _fast_objective(asm: "QPAssembly", r: np.ndarray, a: np.ndarray) -> float:
@@ -1084,7 +1082,6 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
                 r = np.clip(pull_into_cone(pb, r, 0.9, rounds=8), pb.rotary_min, pb.rotary_max)
                 a, J = asm.linearise(r)
                 x_ws = (r - pb.rotary_nominal).reshape(-1)
-                step = np.inf
                 qp_model = 0
                 load_qp(0, None)
                 continue
