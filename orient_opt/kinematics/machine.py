@@ -370,9 +370,10 @@ class Machine:
             raise ValueError(f"order must be 0, 1 or 2; received {order!r}")
         r = check_rotary(rotary)
         t, p = self._geo(r)
-        ct, st, cp, sp = self._trig(t, p)
+        tr = self._trig(t, p)
+        k = self._axis_tr(tr)
+        ct, st, cp, sp = tr
         c, s = cp, self._sigma * sp                       # cos, sin of sigma p
-        k = _rot_z(np.stack([self._d[0] * st, self._d[1] * st, ct], axis=1), c, s)
         if order == 0:
             return (k,)
         n = len(k)
