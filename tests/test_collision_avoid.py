@@ -8,8 +8,8 @@ import pytest
 trimesh = pytest.importorskip("trimesh")
 pytest.importorskip("fcl")
 
-from orient_opt.collision import (CollisionChecker, avoid, find_admissible,  # noqa: E402
-                                  halfspace_class, lead_tilt_grid)
+from orient_opt.collision import (CollisionChecker, avoid, cap_halfspace,  # noqa: E402
+                                  find_admissible, halfspace_class, lead_tilt_grid)
 from orient_opt.tools import BallEnd, HolderSegment, ToolAssembly  # noqa: E402
 
 R = 3.0
@@ -77,16 +77,46 @@ def test_cap_constraint_region_is_clean(wall_checker):
     tips = np.array([[9.5, 0.0, 0.0]])
     adm = find_admissible(wall_checker, tips, up(1), cone_deg=10.0, steps=8, mode="cap")
     (hs,) = adm.halfspaces
-    np.testing.assert_allclose(hs.normal, adm.axes[0])
     beta = np.arccos(hs.offset)
     assert 0 < beta <= np.radians(10.0 / 16) + 1e-12
     rng = np.random.default_rng(1)
-    a = adm.axes[0] + rng.normal(size=(64, 3)) * beta / 4
+    a = hs.normal + rng.normal(size=(64, 3)) * beta / 2
     a /= np.linalg.norm(a, axis=1, keepdims=True)
     a = a[a @ hs.normal >= hs.offset]
     assert len(a) > 10
     rep = wall_checker.check(tips + [0, 0, R] - R * a, a)
     assert not rep.in_collision.any()
+
+
+def test_cap_has_clean_axis_on_rim_and_reaches_away_from_nominal(wall_checker):
+    tips = np.array([[9.5, 0.0, 0.0]])
+    adm = find_admissible(wall_checker, tips, up(1), cone_deg=10.0, steps=8, mode="cap")
+    (hs,) = adm.halfspaces
+    a_star = adm.axes[0]
+    np.testing.assert_allclose(hs.normal @ a_star, hs.offset, atol=1e-12)   # a* on the rim
+    beta = np.arccos(hs.offset)
+    # the centre lies beyond a* on the great circle from the nominal: farther from it by beta
+    dev_star = np.arccos(a_star @ up(1)[0])
+    np.testing.assert_allclose(np.arccos(hs.normal @ up(1)[0]), dev_star + beta, atol=1e-9)
+    np.testing.assert_allclose(np.cross(up(1)[0], a_star) @ hs.normal, 0.0, atol=1e-12)
+
+
+def test_cap_halfspace_geometry():
+    rng = np.random.default_rng(3)
+    a0 = rng.normal(size=(20, 3))
+    a0 /= np.linalg.norm(a0, axis=1, keepdims=True)
+    a_star = a0 + 0.2 * rng.normal(size=(20, 3))
+    a_star /= np.linalg.norm(a_star, axis=1, keepdims=True)
+    a_star[0] = a0[0]                                     # no direction away: centred cap
+    beta = rng.uniform(1e-4, 0.05, 20)
+    centre, offset = cap_halfspace(a_star, a0, beta)
+    np.testing.assert_allclose(np.linalg.norm(centre, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(offset, np.cos(beta))
+    np.testing.assert_allclose(centre[0], a_star[0], atol=1e-12)
+    ang = lambda u, v: np.arccos(np.clip(np.sum(u * v, axis=1), -1, 1))  # noqa: E731
+    # (arccos near 1 resolves ~1e-8 rad)
+    np.testing.assert_allclose(ang(centre[1:], a_star[1:]), beta[1:], atol=1e-7)
+    np.testing.assert_allclose(ang(centre[1:], a0[1:]), ang(a_star[1:], a0[1:]) + beta[1:], atol=1e-7)
 
 
 def project_plan(nominal):

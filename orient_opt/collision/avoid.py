@@ -11,9 +11,15 @@ the optimizer (:class:`orient_opt.optimize.AxisHalfSpace`: ``normal . axis >= of
     at least as far as ``a*`` in the direction that cleared the collision.  Loose (it
     leaves the optimizer freedom to smooth) but not guaranteed clean.
 ``mode="cap"``
-    ``normal = a*``, ``offset = cos(beta)``: the axis stays in a cap of radius
-    ``beta`` around ``a*`` whose rim (8 samples) and centre were checked clean
-    (``beta`` = half the grid step, halved until the rim is clean, down to 1e-3°).
+    ``normal = c``, ``offset = cos(beta)``: the axis stays in a cap of radius ``beta``
+    around a centre ``c`` whose rim (8 samples) and centre were checked clean.  ``a*``
+    (the clean axis nearest the nominal) lies on the rim: ``c`` is ``a*`` turned by
+    ``beta`` further away from the nominal ``a0`` (:func:`cap_halfspace`), so the cap
+    reaches into the clean region beyond ``a*`` instead of straddling the boundary of
+    the collision zone that ``a*``, being nearest the nominal, sits on (a cap centred
+    at ``a*`` had to shrink to ~1e-3° there, which pinned the axis and left the
+    smoothing no room).  ``beta`` = half the grid step, halved until the rim is
+    clean, down to 1e-3°; with ``a* = a0`` the cap is centred at ``a*``.
 
 :func:`avoid` iterates: call ``plan_fn(halfspaces) -> axes`` (any optimizer), check,
 add an escape constraint for each newly colliding pose and tighten a pose that
@@ -39,7 +45,7 @@ from .._validate import as_float_array, positive
 from ..errors import ShapeError
 
 __all__ = ["AxisHalfSpace", "Unreachable", "AdmissibleResult", "AvoidResult",
-           "lead_tilt_grid", "find_admissible", "avoid", "halfspace_class"]
+           "lead_tilt_grid", "find_admissible", "cap_halfspace", "avoid", "halfspace_class"]
 
 
 @dataclass(frozen=True)
@@ -196,6 +202,38 @@ def lead_tilt_grid(cone_deg: float, steps: int) -> np.ndarray:
     return np.stack([L[order], T[order]], axis=1)
 
 
+def cap_halfspace(a_star, a0, beta):
+    """Centre and offset of the caps of radius ``beta`` with ``a_star`` on the rim, on the
+    side away from ``a0`` (see the module docstring, ``mode="cap"``).
+
+    Parameters
+    ----------
+    a_star, a0 : (M, 3) float
+        Unit clean axes and unit nominal axes.
+    beta : (M,) float
+        Cap radii (rad).
+
+    Returns
+    -------
+    centre : (M, 3) float
+        ``cos(beta) a* + sin(beta) d`` with ``d`` the unit tangent at ``a*`` of the great
+        circle from ``a0`` through ``a*`` (pointing away from ``a0``); ``a*`` itself where
+        ``a* = a0`` (no direction away).
+    offset : (M,) float
+        ``cos(beta)``: the cap is ``centre . axis >= offset``.
+    """
+    a_star = np.asarray(a_star, float).reshape(-1, 3)
+    a0 = np.asarray(a0, float).reshape(-1, 3)
+    beta = np.broadcast_to(np.asarray(beta, float), (len(a_star),))
+    d = np.einsum("ij,ij->i", a0, a_star)[:, None] * a_star - a0   # -(a0 normal to a*)
+    dn = np.linalg.norm(d, axis=1)
+    away = dn > 1e-9
+    d = np.where(away[:, None], d / np.where(away, dn, 1.0)[:, None], 0.0)
+    centre = np.cos(beta)[:, None] * a_star + np.where(away, np.sin(beta), 0.0)[:, None] * d
+    centre /= np.linalg.norm(centre, axis=1, keepdims=True)
+    return centre, np.cos(beta)
+
+
 def _grid_axes(a0, f, s, lt):
     """Candidate axes ``(M, C, 3)`` for lead/tilt pairs ``lt (C, 2)``."""
     v = (a0[:, None, :] + np.tan(lt[None, :, 0, None]) * f[:, None, :]
@@ -343,7 +381,8 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
             halfspaces.append(HS(pose=pose, normal=n, offset=float(np.dot(n, a_star))))
         else:
             cap_rows.append(m)
-    # caps: verify a clean rim around a*, shrinking beta until it is
+    # caps: a* on the rim, the centre beyond it (away from the nominal); verify the
+    # centre and a clean rim, shrinking beta (the centre moves toward a*) until they are
     if cap_rows:
         rows = np.array(cap_rows)
         beta = np.full(len(rows), 0.5 * step)
@@ -354,21 +393,23 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
             if not len(todo):
                 break
             r = rows[todo]
-            fa, sa = _frames(out_axes[r], None)
-            ring = (np.cos(beta[todo])[:, None, None] * out_axes[r][:, None, :]
+            centre, _ = cap_halfspace(out_axes[r], a0[r], beta[todo])
+            fa, sa = _frames(centre, None)
+            ring = (np.cos(beta[todo])[:, None, None] * centre[:, None, :]
                     + np.sin(beta[todo])[:, None, None]
                     * (np.cos(ang)[None, :, None] * fa[:, None, :]
                        + np.sin(ang)[None, :, None] * sa[:, None, :]))
+            ring = np.concatenate([centre[:, None, :], ring], axis=1)     # (k, 9, 3)
             rt = pivots[poses[r]][:, None, :] - h * ring
             rr = checker.check(rt.reshape(-1, 3), ring.reshape(-1, 3), components=components,
                                contacts=False, first_hit=True)
-            clean = ~rr.pose_in_collision.reshape(len(r), 8).any(axis=1)
+            clean = ~rr.pose_in_collision.reshape(len(r), 9).any(axis=1)
             done[todo[clean]] = True
             beta[todo[~clean]] *= 0.5
             beta = np.maximum(beta, np.radians(1e-3))
+        centre, offset = cap_halfspace(out_axes[rows], a0[rows], beta)
         for j, m in enumerate(rows):
-            halfspaces.append(HS(pose=int(poses[m]), normal=out_axes[m].copy(),
-                                 offset=float(np.cos(beta[j]))))
+            halfspaces.append(HS(pose=int(poses[m]), normal=centre[j], offset=float(offset[j])))
     halfspaces.sort(key=lambda hs: hs.pose)
     return AdmissibleResult(poses, out_axes, out_tips, dev, ltd, halfspaces, unreachable)
 
@@ -453,13 +494,17 @@ def avoid(plan_fn, checker, nominal_axes, *, tips=None, pivots=None, pivot_z=Non
             lost[int(u.pose)] = u
         if not adm.halfspaces:  # nothing left to tighten
             return finish(hs, it + 1)
+        where = {int(p): k for k, p in enumerate(adm.poses)}
         for hsp in adm.halfspaces:
             p = int(hsp.pose)
             lv = level.get(p, 0)
             if lv >= 2:  # already capped and still colliding: shrink the cap
                 old = constraints[p]
-                beta = np.arccos(np.clip(old.offset, -1, 1)) * 0.5 ** (lv - 1)
-                hsp = type(hsp)(pose=p, normal=hsp.normal, offset=float(np.cos(beta)))
+                beta = min(np.arccos(np.clip(old.offset, -1, 1)) * 0.5 ** (lv - 1),
+                           np.arccos(np.clip(hsp.offset, -1, 1)))
+                # the smaller cap keeps this round's clean axis on its rim
+                centre, off = cap_halfspace(adm.axes[where[p]], nominal_axes[p], beta)
+                hsp = type(hsp)(pose=p, normal=centre[0], offset=float(off[0]))
             constraints[p] = hsp
             level[p] = lv + 1
     still = [int(p) for p in rep.colliding_poses if int(p) not in lost]
