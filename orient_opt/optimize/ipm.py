@@ -281,6 +281,10 @@ class BandedQP:
             inW = keep
         else:
             W = np.arange(mf)
+        # working rows in column order: the scatters of G_W^T v and of the band then
+        # write (nearly) sequentially instead of jumping between the row families (box,
+        # rate, cone facets), which at 1e5 poses no longer fit in cache
+        W = W[np.argsort(C1[W], kind="stable")]
         ws = _WorkSet((Ax, sg, e1, e2, m2, C1, C2, h), W, diag_f, ub, ld, nv)
 
         s = s0[W]
