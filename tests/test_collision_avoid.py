@@ -60,7 +60,7 @@ def test_lead_tilt_grid_sorted_by_deviation_and_inside_cone():
 def test_tilt_away_from_wall_is_found_nearest_first(wall_checker):
     tips = np.array([[9.5, 0.0, 0.0]])
     assert wall_checker.check(tips, up(1)).in_collision[0, 2]       # holder hits the wall
-    adm = find_admissible(wall_checker, tips, up(1), cone_deg=10.0, steps=8)
+    adm = find_admissible(wall_checker, tips, up(1), cone_deg=10.0, steps=8, refine=0)
     assert adm.poses.tolist() == [0] and not adm.unreachable
     a = adm.axes[0]
     assert a[0] < 0 and abs(a[1]) < 1e-12                         # leans away from the wall
@@ -71,6 +71,23 @@ def test_tilt_away_from_wall_is_found_nearest_first(wall_checker):
     (hs,) = adm.halfspaces
     assert isinstance(hs, halfspace_class()) and hs.pose == 0
     assert np.dot(hs.normal, a) >= hs.offset - 1e-12 and np.dot(hs.normal, up(1)[0]) < hs.offset
+
+
+def test_refined_axis_lies_on_the_clean_boundary_of_its_ray(wall_checker):
+    tips = np.array([[9.5, 0.0, 0.0]])
+    grid = find_admissible(wall_checker, tips, up(1), cone_deg=10.0, steps=8, refine=0)
+    adm = find_admissible(wall_checker, tips, up(1), cone_deg=10.0, steps=8, refine=6)
+    a = adm.axes[0]
+    assert a[0] < 0 and abs(a[1]) < 1e-12                         # same ray, away from the wall
+    assert 0 < adm.deviation_deg[0] < grid.deviation_deg[0]
+    centre = tips[0] + [0, 0, R]
+    assert not wall_checker.check(adm.tips, adm.axes).in_collision.any()
+    # a tilt one bisection step (grid tangent / 2**6) less along the ray collides
+    t = np.tan(np.radians(adm.deviation_deg[0])) - np.tan(np.radians(10.0 / 8)) / 2 ** 6
+    b = np.array([[-t, 0.0, 1.0]]) / np.hypot(t, 1.0)
+    assert wall_checker.check(centre - R * b, b).in_collision.any()
+    (hs,) = adm.halfspaces
+    np.testing.assert_allclose(np.dot(hs.normal, a), hs.offset, atol=1e-12)
 
 
 def test_cap_constraint_region_is_clean(wall_checker):

@@ -244,7 +244,7 @@ def _grid_axes(a0, f, s, lt):
 def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=None,
                     pivot_z: float | None = None, feed_dirs=None, cone_deg: float = 10.0,
                     steps: int = 8, mode: str = "escape", components=None,
-                    modes=None) -> AdmissibleResult:
+                    modes=None, refine: int = 4) -> AdmissibleResult:
     """Search admissible orientations for the colliding poses.
 
     Parameters
@@ -270,6 +270,10 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
         Constraint type (module docstring); ``modes`` (per searched pose) overrides.
     components : sequence of str, optional
         Components to check.
+    refine : int
+        Bisection steps refining each clean grid axis toward the nominal along its ray
+        (the boundary of the clean region within ``step / 2**refine``); 0 keeps the
+        grid point.
 
     Returns
     -------
@@ -338,8 +342,35 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
     idx = np.flatnonzero(ok_any)
     out_axes[idx] = cand[idx, first[idx]]
     out_tips[idx] = ctips[idx, first[idx]]
+    lt_first = lt[first]                                              # (M, 2)
+    # refine a* by bisection on the ray from the nominal: the axis normalize(a0 + t (tan l
+    # f + tan t s)) with t in (0, 1] (t = 1 the grid point, t = 0 the colliding nominal).
+    # The grid quantises a* to its step, so neighbouring poses' constraints jumped by a
+    # whole step (a staircase the smoothing had to follow); the refined a* follows the
+    # clean boundary within step / 2**refine.  Only clean points are kept.
+    ref = idx[first[idx] > 0]
+    if refine and len(ref):
+        lo = np.zeros(len(ref))
+        hi = np.ones(len(ref))
+        tl = np.tan(lt_first[ref])                                    # (k, 2)
+        def axis_at(t):
+            v = a0[ref] + (t * tl[:, 0])[:, None] * f[ref] + (t * tl[:, 1])[:, None] * s[ref]
+            return v / np.linalg.norm(v, axis=1, keepdims=True)
+        for _ in range(int(refine)):
+            mid = 0.5 * (lo + hi)
+            ax = axis_at(mid)
+            rep = checker.check(pivots[poses[ref]] - h * ax, ax, components=components,
+                                contacts=False, first_hit=True)
+            clean = ~rep.pose_in_collision
+            hi = np.where(clean, mid, hi)
+            lo = np.where(clean, lo, mid)
+        ax = axis_at(hi)
+        out_axes[ref] = ax
+        out_tips[ref] = pivots[poses[ref]] - h * ax
+        lt_first = lt_first.copy()
+        lt_first[ref] = np.arctan(hi[:, None] * tl)
     dev[idx] = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", out_axes[idx], a0[idx]), -1, 1)))
-    ltd[idx] = np.degrees(lt[first[idx]])
+    ltd[idx] = np.degrees(lt_first[idx])
 
     HS = halfspace_class()
     halfspaces, unreachable = [], []
@@ -416,7 +447,7 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
 
 def avoid(plan_fn, checker, nominal_axes, *, tips=None, pivots=None, pivot_z=None,
           feed_dirs=None, cone_deg: float = 10.0, steps: int = 8, max_iter: int = 6,
-          components=None) -> AvoidResult:
+          components=None, refine: int = 4) -> AvoidResult:
     """Optimise -> check -> tighten until the plan is clean or provably infeasible.
 
     Parameters
@@ -434,7 +465,7 @@ def avoid(plan_fn, checker, nominal_axes, *, tips=None, pivots=None, pivot_z=Non
     pivots : (N, 3) float, optional
         Fixed points (ball centres); tips of a plan are ``pivots - pivot_z * axes``
         when ``plan_fn`` returns axes only.
-    cone_deg, steps, feed_dirs, components
+    cone_deg, steps, feed_dirs, components, refine
         As in :func:`find_admissible`.
     max_iter : int
         Maximum tightening rounds (``plan_fn`` is called at most ``max_iter + 1`` times).
@@ -489,7 +520,7 @@ def avoid(plan_fn, checker, nominal_axes, *, tips=None, pivots=None, pivot_z=Non
         modes = ["cap" if level.get(int(p), 0) >= 1 else "escape" for p in bad]
         adm = find_admissible(checker, cur_tips, cur_axes, poses=bad, nominal=nominal_axes,
                               pivots=pivots, pivot_z=h, feed_dirs=feed_dirs, cone_deg=cone_deg,
-                              steps=steps, components=components, modes=modes)
+                              steps=steps, components=components, modes=modes, refine=refine)
         for u in adm.unreachable:
             lost[int(u.pose)] = u
         if not adm.halfspaces:  # nothing left to tighten
