@@ -95,7 +95,8 @@ def max_jerk(r, s):
     return np.max(np.abs(rotary_derivative(r, s, 3)), axis=0)       # (2,) rad/mm^3
 
 
-def run_size(n, machine, weights, cone, feed, with_casadi, casadi_cap, full_max, model="linear"):
+def run_size(n, machine, weights, cone, feed, with_casadi, casadi_cap, full_max, model="linear",
+             repeats=3):
     r0, K, s = make_job(n)
     rate = rate_limits(machine.velocity[3:5], s, feed)
     pb = SmoothingProblem(r0, K, s, machine, weights=weights, max_deviation_deg=cone, rate_max=rate,
@@ -114,7 +115,20 @@ def run_size(n, machine, weights, cone, feed, with_casadi, casadi_cap, full_max,
     t_band = min(times)
     out["banded_unconstrained_solve_s"] = t_band
 
-    def record(name, res, wall):
+    def repeated(fn):
+        """Run ``fn() -> SmoothingResult`` ``repeats`` times; the run with the median solve
+        time and every run's solve time (this machine is a shared VM: single runs at 1e5
+        poses varied by +-15 %)."""
+        runs = []
+        for _ in range(max(int(repeats), 1)):
+            t = time.perf_counter()
+            res = fn()
+            runs.append((res.solve_time_s, time.perf_counter() - t, res))
+        order = sorted(range(len(runs)), key=lambda i: runs[i][0])
+        _, wall, res = runs[order[len(runs) // 2]]
+        return res, wall, [r[0] for r in runs]
+
+    def record(name, res, wall, solve_runs=None):
         j = max_jerk(res.joints, s)
         out[name] = {
             "status": res.status, "reason": res.reason[:200], "build_s": res.build_time_s,
@@ -125,6 +139,9 @@ def run_size(n, machine, weights, cone, feed, with_casadi, casadi_cap, full_max,
             "a_jerk_reduction": float(1 - j[0] / j_nom[0]), "c_jerk_reduction": float(1 - j[1] / j_nom[1]),
             "objective": res.objective["total"],
         }
+        if solve_runs is not None:
+            out[name]["solve_s_runs"] = [float(x) for x in solve_runs]
+            out[name]["solve_s_is"] = f"median of {len(solve_runs)} runs"
         info = res.solver_info
         for k in ("qp_iterations", "ipm_fallback_at", "qp_solver_final", "ipopt_iterations", "return_status"):
             if k in info:
@@ -142,19 +159,23 @@ def run_size(n, machine, weights, cone, feed, with_casadi, casadi_cap, full_max,
         record("osqp_only(4 SQP)", r_pure, time.perf_counter() - t)
         out["osqp_only(4 SQP)"]["note"] = "OSQP alone, no IPM fallback, 4 SQP iterations, 60 s cap per QP"
     # the default backend to convergence at every size (coarse-to-fine start included)
-    t = time.perf_counter()
-    r_ipm = smooth(pb, backend="banded-ipm")
-    record("banded-ipm", r_ipm, time.perf_counter() - t)
+    r_ipm, wall, runs = repeated(lambda: smooth(pb, backend="banded-ipm"))
+    record("banded-ipm", r_ipm, wall, runs)
     # ... and with the other deviation model, for comparison
     t = time.perf_counter()
     record(f"banded-ipm[{other}]", smooth(pb.replace(deviation_model=other), backend="banded-ipm"),
            time.perf_counter() - t)
     # the same fixed amount of work at every size (4 SQP iterations, no coarse level)
     for b in ("osqp", "banded-ipm"):
-        t = time.perf_counter()
-        rc = smooth(pb, backend=b, options={"max_sqp": 4, "shrink_rounds": 0, "coarse_start": 0,
-                                            **({"time_limit": 20.0} if b == "osqp" else {})})
-        record(f"{b}(4 SQP)", rc, time.perf_counter() - t)
+        opts = {"max_sqp": 4, "shrink_rounds": 0, "coarse_start": 0,
+                **({"time_limit": 20.0} if b == "osqp" else {})}
+        if b == "banded-ipm":
+            rc, wall, runs = repeated(lambda: smooth(pb, backend=b, options=opts))
+            record(f"{b}(4 SQP)", rc, wall, runs)
+        else:
+            t = time.perf_counter()
+            rc = smooth(pb, backend=b, options=opts)
+            record(f"{b}(4 SQP)", rc, time.perf_counter() - t)
     if with_casadi:
         t = time.perf_counter()
         r_cas = smooth(pb, backend="casadi", initial=r_ipm.joints,
@@ -181,6 +202,8 @@ def main(argv=None):
     ap.add_argument("--casadi-cap", type=float, default=120.0, help="IPOPT wall-time cap (s)")
     ap.add_argument("--full-max", type=int, default=10000,
                     help="largest size solved to convergence (larger: the fixed 4-SQP runs only)")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="runs of the banded-ipm timings (median reported, all recorded)")
     ap.add_argument("--deviation-model", choices=("chord", "linear"), default=None,
                     help="deviation term (default: the job-file default)")
     args = ap.parse_args(argv)
@@ -199,7 +222,7 @@ def main(argv=None):
     for n in sizes:
         print(f"... {n} poses", flush=True)
         results["sizes"].append(run_size(n, machine, weights, cone, feed, n in cas_sizes, args.casadi_cap,
-                                         args.full_max, args.deviation_model))
+                                         args.full_max, args.deviation_model, args.repeats))
 
     rows = results["sizes"]
     print()
@@ -221,6 +244,11 @@ def main(argv=None):
         print(f"{r['poses']:>7} {'mov-avg(9)':>21} {'':>10} {'':>8} {'':>8} {'':>8} "
               f"{100 * m['a_jerk_reduction']:9.1f} {100 * m['c_jerk_reduction']:9.1f}")
         print(f"{r['poses']:>7} {'banded':>21} {'(uncons.)':>10} {'':>8} {r['banded_unconstrained_solve_s']:8.4f}")
+        for b in ("banded-ipm", "banded-ipm(4 SQP)"):
+            if "solve_s_runs" in r.get(b, {}):
+                runs = r[b]["solve_s_runs"]
+                print(f"{r['poses']:>7} {b:>21} solve s over {len(runs)} runs: "
+                      + ", ".join(f"{x:.3f}" for x in runs) + " (median in the table)")
     by_n = {r["poses"]: r for r in rows}
     summary = {}
     if 10000 in by_n and 100000 in by_n:
