@@ -234,6 +234,14 @@ def cap_halfspace(a_star, a0, beta):
     return centre, np.cos(beta)
 
 
+def _ray_axes(a0, f, s, tan_lt, t):
+    """``normalize(a0 + t (tan(l) f + tan(t) s))`` per row: ``(k, 3)`` axes at fraction
+    ``t (k,)`` of the lead/tilt tangents ``tan_lt (k, 2)`` (the bisection of
+    :func:`find_admissible`)."""
+    v = a0 + (t * tan_lt[:, 0])[:, None] * f + (t * tan_lt[:, 1])[:, None] * s
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
 def _grid_axes(a0, f, s, lt):
     """Candidate axes ``(M, C, 3)`` for lead/tilt pairs ``lt (C, 2)``."""
     v = (a0[:, None, :] + np.tan(lt[None, :, 0, None]) * f[:, None, :]
@@ -353,18 +361,15 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
         lo = np.zeros(len(ref))
         hi = np.ones(len(ref))
         tl = np.tan(lt_first[ref])                                    # (k, 2)
-        def axis_at(t):
-            v = a0[ref] + (t * tl[:, 0])[:, None] * f[ref] + (t * tl[:, 1])[:, None] * s[ref]
-            return v / np.linalg.norm(v, axis=1, keepdims=True)
         for _ in range(int(refine)):
             mid = 0.5 * (lo + hi)
-            ax = axis_at(mid)
+            ax = _ray_axes(a0[ref], f[ref], s[ref], tl, mid)
             rep = checker.check(pivots[poses[ref]] - h * ax, ax, components=components,
                                 contacts=False, first_hit=True)
             clean = ~rep.pose_in_collision
             hi = np.where(clean, mid, hi)
             lo = np.where(clean, lo, mid)
-        ax = axis_at(hi)
+        ax = _ray_axes(a0[ref], f[ref], s[ref], tl, hi)
         out_axes[ref] = ax
         out_tips[ref] = pivots[poses[ref]] - h * ax
         lt_first = lt_first.copy()
