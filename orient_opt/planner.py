@@ -318,6 +318,11 @@ def _feed_series(tips, sched, max_points: int = 2000) -> dict:
     return {"s_mm": s_mid[::k].tolist(), "feed_mm_min": feed[::k].tolist()}
 
 
+# Re-plans after the first: when densified poses or moves between poses still collide,
+# the plan is made again with those poses (or move midpoints) as poses of their own.
+_REPLANS = 4
+
+
 def _resample_toolpath(tp, idx):
     """The toolpath at fractional pose indices ``idx (M,)`` (CC points and feed
     directions interpolated linearly, normals normalised; a retract stays before the
@@ -434,11 +439,19 @@ class _Pipeline:
 
     def _colliding_moves(self, joints, retract_before) -> int:
         """Number of engaged moves whose sub-sampled joint interpolation collides."""
+        done = getattr(self, "_moves_checked", None)
+        if done is not None and done[0] is joints:      # checked in the planning loop
+            return done[1]
+        return int(self._colliding_blocks(joints, retract_before).size)
+
+    def _colliding_blocks(self, joints, retract_before) -> np.ndarray:
+        """Indices ``i`` of the engaged moves ``i -> i+1`` whose sub-sampled joint
+        interpolation collides."""
         mt, ma, blk = self._motion_poses(joints, retract_before)
         if mt is None or not len(mt):
-            return 0
-        rep = self.checker.check(mt, ma, distances=False)
-        return int(np.unique(blk[rep.pose_in_collision]).size)
+            return np.zeros(0, np.int64)
+        rep = self.checker.check(mt, ma, distances=False, contacts=False)
+        return np.unique(blk[rep.pose_in_collision]).astype(np.int64)
 
     def _motion_poses(self, joints, retract_before):
         """Sub-sample the linear joint interpolation between poses (engaged blocks only)."""
@@ -509,7 +522,7 @@ class _Pipeline:
         f = spec.feed
         tp_work, breaks_work, idx_base = tp, breaks, np.arange(n_cc, dtype=float)
         joints_work, axes_work, s_work = joints_nom, axes_tab, s
-        for refine_round in range(3):
+        for refine_round in range(_REPLANS + 1):
             with stage("smoothing"):
                 round_reasons: list[str] = []
                 rotary, axes_opt_tab, smoothing_info, halfspaces = self._smooth(
@@ -536,9 +549,24 @@ class _Pipeline:
             # rotary spline leaves an avoidance cap between its knots). Then plan again on
             # the densified poses, so that avoidance sees every pose of the program.
             clean = True
-            if self.checker is not None and f.densify and refine_round < 2:
+            self._moves_checked = None
+            if self.checker is not None and f.densify and refine_round < _REPLANS:
                 tp_d, ax_d = self._to_part(pts=tip_tab_d, vecs=ax_tab_d)
                 clean = not self._check(tp_d, ax_d).pose_in_collision.any()
+            if clean and self.checker is not None and refine_round < _REPLANS:
+                # A move between two clean poses can still collide (the joint
+                # interpolation swings the holder into the part). Plan again with the
+                # middle of each such move as a pose of its own, so that avoidance
+                # constrains it (same mechanism as for the densified poses above).
+                ex = np.abs(local_map - np.round(local_map)) < 1e-12
+                retract_l = np.zeros(len(joints_d), bool)
+                retract_l[ex] = breaks_work[np.round(local_map[ex]).astype(int)]
+                bad = self._colliding_blocks(joints_d, retract_l)
+                self._moves_checked = (joints_d, int(bad.size))
+                if bad.size:
+                    clean = False
+                    local_map = np.sort(np.concatenate(
+                        [local_map, 0.5 * (local_map[bad] + local_map[bad + 1])]))
             if clean or len(local_map) == len(idx_base):
                 reasons.extend(round_reasons)
                 idx_map = np.interp(local_map, np.arange(len(idx_base)), idx_base)

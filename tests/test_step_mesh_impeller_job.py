@@ -49,3 +49,20 @@ def test_impeller_ball_centres_stay_off_the_fused_part(impeller_plan):
     dist = -trimesh.proximity.signed_distance(mesh, centres)     # > 0 outside
     # ball radius 0.5 minus the job's gouge allowance (gouge_tol 0.02 + mesh_tol 0.05)
     assert np.all(dist > 0.5 - 0.07 - 1e-6), dist.min()
+
+
+def test_moves_colliding_between_clean_poses_are_planned_again():
+    # Without the velocity term the quick impeller plan had 2 moves whose joint
+    # interpolation swung the holder into the part between two clean poses (status
+    # infeasible); the planner now re-plans with each such move's midpoint as a pose.
+    import orient_opt
+    from orient_opt.suite import load_case_job, load_suite
+
+    case = next(c for c in load_suite() if "impeller" in c["job"])
+    job = load_case_job(case, quick=True, overrides={"smoothing": {"weights": {"velocity": 0.0}}})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        p = orient_opt.plan(job)
+    assert p.status == "ok", p.reasons
+    assert p.metrics["collision_moves"] == 0 and p.metrics["collisions"] == 0
+    assert p.smoothing["refinement_rounds"] >= 2
