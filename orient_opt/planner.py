@@ -440,8 +440,8 @@ class _Pipeline:
     def _colliding_moves(self, joints, retract_before) -> int:
         """Number of engaged moves whose sub-sampled joint interpolation collides."""
         done = getattr(self, "_moves_checked", None)
-        if done is not None and done[0] is joints:      # checked in the planning loop
-            return done[1]
+        if done is not None and done[0] is joints and np.array_equal(done[1], retract_before):
+            return done[2]                              # checked in the planning loop
         return int(self._colliding_blocks(joints, retract_before).size)
 
     def _colliding_blocks(self, joints, retract_before) -> np.ndarray:
@@ -562,7 +562,7 @@ class _Pipeline:
                 retract_l = np.zeros(len(joints_d), bool)
                 retract_l[ex] = breaks_work[np.round(local_map[ex]).astype(int)]
                 bad = self._colliding_blocks(joints_d, retract_l)
-                self._moves_checked = (joints_d, int(bad.size))
+                self._moves_checked = (joints_d, retract_l, int(bad.size))
                 if bad.size:
                     clean = False
                     local_map = np.sort(np.concatenate(
