@@ -549,10 +549,12 @@ class _Pipeline:
             # rotary spline leaves an avoidance cap between its knots). Then plan again on
             # the densified poses, so that avoidance sees every pose of the program.
             clean = True
-            self._moves_checked = None
+            self._moves_checked = self._poses_checked = None
             if self.checker is not None and f.densify and refine_round < _REPLANS:
                 tp_d, ax_d = self._to_part(pts=tip_tab_d, vecs=ax_tab_d)
-                clean = not self._check(tp_d, ax_d).pose_in_collision.any()
+                rep_d = self._check(tp_d, ax_d)
+                self._poses_checked = (tp_d, ax_d, rep_d)     # reused by the final check
+                clean = not rep_d.pose_in_collision.any()
             if clean and self.checker is not None and refine_round < _REPLANS:
                 # A move between two clean poses can still collide (the joint
                 # interpolation swings the holder into the part). Plan again with the
@@ -748,7 +750,11 @@ class _Pipeline:
         out = {"collisions": 0, "collision_moves": 0, "min_clearance_mm": None}
         if self.checker is None:
             return out
-        rep = self.checker.check(tips, axes, distances=False)
+        done = getattr(self, "_poses_checked", None)
+        if done is not None and np.array_equal(done[0], tips) and np.array_equal(done[1], axes):
+            rep = done[2]                       # these poses were checked in the planning loop
+        else:
+            rep = self.checker.check(tips, axes, distances=False)
         coll = rep.pose_in_collision
         out["collisions"] = int(np.count_nonzero(coll))
         info["after"] = rep.counts()
