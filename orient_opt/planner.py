@@ -323,6 +323,17 @@ def _feed_series(tips, sched, max_points: int = 2000) -> dict:
 _REPLANS = 4
 
 
+def _flags_at(idx, flags):
+    """``flags`` (per pose) at fractional pose indices ``idx (M,)``: the flag of the pose
+    at an integer index, False between poses (a retract stays before its pass's first
+    pose)."""
+    idx = np.asarray(idx, float)
+    exact = np.abs(idx - np.round(idx)) < 1e-12
+    out = np.zeros(len(idx), bool)
+    out[exact] = np.asarray(flags, bool)[np.round(idx[exact]).astype(int)]
+    return out
+
+
 def _resample_toolpath(tp, idx):
     """The toolpath at fractional pose indices ``idx (M,)`` (CC points and feed
     directions interpolated linearly, normals normalised; a retract stays before the
@@ -339,12 +350,10 @@ def _resample_toolpath(tp, idx):
         v = np.asarray(a, float)[lo] * (1 - w) + np.asarray(a, float)[hi] * w
         return v / np.linalg.norm(v, axis=1, keepdims=True) if unit else v
 
-    exact = np.abs(idx - np.round(idx)) < 1e-12
-    brk = np.zeros(len(idx), bool)
-    brk[exact] = np.asarray(tp.engaged_break, bool)[np.round(idx[exact]).astype(int)]
     return dataclasses.replace(tp, cc_points=lerp(tp.cc_points), uv=lerp(tp.uv),
                                normals=lerp(tp.normals, True), feed_dirs=lerp(tp.feed_dirs, True),
-                               pass_index=np.asarray(tp.pass_index)[lo], engaged_break=brk)
+                               pass_index=np.asarray(tp.pass_index)[lo],
+                               engaged_break=_flags_at(idx, tp.engaged_break))
 
 
 def _tool_description(tool) -> str:
@@ -439,9 +448,6 @@ class _Pipeline:
 
     def _colliding_moves(self, joints, retract_before) -> int:
         """Number of engaged moves whose sub-sampled joint interpolation collides."""
-        done = getattr(self, "_moves_checked", None)
-        if done is not None and done[0] is joints and np.array_equal(done[1], retract_before):
-            return done[2]                              # checked in the planning loop
         return int(self._colliding_blocks(joints, retract_before).size)
 
     def _colliding_blocks(self, joints, retract_before) -> np.ndarray:
@@ -549,22 +555,20 @@ class _Pipeline:
             # rotary spline leaves an avoidance cap between its knots). Then plan again on
             # the densified poses, so that avoidance sees every pose of the program.
             clean = True
-            self._moves_checked = self._poses_checked = None
+            # this round's checks of the final poses and moves (kept for the verify stage)
+            checked = {"poses": None, "moves": None}
             if self.checker is not None and f.densify and refine_round < _REPLANS:
                 tp_d, ax_d = self._to_part(pts=tip_tab_d, vecs=ax_tab_d)
-                rep_d = self._check(tp_d, ax_d)
-                self._poses_checked = (tp_d, ax_d, rep_d)     # reused by the final check
-                clean = not rep_d.pose_in_collision.any()
+                checked["poses"] = self._check(tp_d, ax_d)
+                clean = not checked["poses"].pose_in_collision.any()
             if clean and self.checker is not None and refine_round < _REPLANS:
                 # A move between two clean poses can still collide (the joint
                 # interpolation swings the holder into the part). Plan again with the
                 # middle of each such move as a pose of its own, so that avoidance
                 # constrains it (same mechanism as for the densified poses above).
-                ex = np.abs(local_map - np.round(local_map)) < 1e-12
-                retract_l = np.zeros(len(joints_d), bool)
-                retract_l[ex] = breaks_work[np.round(local_map[ex]).astype(int)]
+                retract_l = _flags_at(np.interp(local_map, np.arange(len(idx_base)), idx_base), breaks)
                 bad = self._colliding_blocks(joints_d, retract_l)
-                self._moves_checked = (joints_d, retract_l, int(bad.size))
+                checked["moves"] = int(bad.size)
                 if bad.size:
                     clean = False
                     local_map = np.sort(np.concatenate(
@@ -596,8 +600,7 @@ class _Pipeline:
             w = (idx_map - lo)[:, None]
             cc_d = tp.cc_points[lo] * (1 - w) + tp.cc_points[hi] * w
             pass_d = np.asarray(tp.pass_index)[lo]
-            retract_d = np.zeros(len(joints_d), bool)
-            retract_d[~inserted] = breaks[np.round(idx_map[~inserted]).astype(int)]
+            retract_d = _flags_at(idx_map, breaks)
 
         with stage("feed"):
             from .metrics import schedule_with_breaks
@@ -605,7 +608,8 @@ class _Pipeline:
             self._final_tip_tab, self._final_schedule = tip_tab_d, sched
 
         with stage("verify"):
-            coll = self._final_collisions(tips_d, axes_d, joints_d, retract_d, inserted, collision_info)
+            coll = self._final_collisions(tips_d, axes_d, joints_d, retract_d, inserted, collision_info,
+                                          pose_report=checked["poses"], moves=checked["moves"])
             if coll["collisions"]:
                 reasons.append(f"{coll['collisions']} poses still collide after avoidance")
             if coll["collision_moves"]:
@@ -746,15 +750,14 @@ class _Pipeline:
         axes_part = self._to_part(vecs=axes_tab)
         return tp.cl_points(self.tool, axes_part), axes_part
 
-    def _final_collisions(self, tips, axes, joints, retract, inserted, info):
+    def _final_collisions(self, tips, axes, joints, retract, inserted, info, pose_report=None,
+                          moves=None):
+        """Collision metrics of the final plan; ``pose_report`` (its poses' check) and
+        ``moves`` (its colliding-move count), when the planning loop already has them."""
         out = {"collisions": 0, "collision_moves": 0, "min_clearance_mm": None}
         if self.checker is None:
             return out
-        done = getattr(self, "_poses_checked", None)
-        if done is not None and np.array_equal(done[0], tips) and np.array_equal(done[1], axes):
-            rep = done[2]                       # these poses were checked in the planning loop
-        else:
-            rep = self.checker.check(tips, axes, distances=False)
+        rep = pose_report if pose_report is not None else self.checker.check(tips, axes, distances=False)
         coll = rep.pose_in_collision
         out["collisions"] = int(np.count_nonzero(coll))
         info["after"] = rep.counts()
@@ -773,7 +776,7 @@ class _Pipeline:
                 if rep.in_collision[i, ci]:
                     info["poses"].append({"index": int(i), "pass": None, "component": name,
                                           "clearance_mm": None, "resolved": False})
-        out["collision_moves"] = self._colliding_moves(joints, retract)
+        out["collision_moves"] = moves if moves is not None else self._colliding_moves(joints, retract)
         return out
 
     def _baselines(self, surface, trim, tp, joints_nom, tips_tab, axes_tab, breaks, s, rotary_opt,
