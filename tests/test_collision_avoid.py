@@ -90,6 +90,38 @@ def test_refined_axis_lies_on_the_clean_boundary_of_its_ray(wall_checker):
     np.testing.assert_allclose(np.dot(hs.normal, a), hs.offset, atol=1e-12)
 
 
+def test_cached_search_gives_the_same_constraints_without_searching_again(wall_checker):
+    tips = np.array([[9.5, 0.0, 0.0], [10.0, 0.0, 0.0]])        # both collide upright
+    fresh = find_admissible(wall_checker, tips, up(2), poses=[0, 1], cone_deg=10.0, steps=8)
+    cache = {}
+    first = find_admissible(wall_checker, tips, up(2), poses=[0, 1], cone_deg=10.0, steps=8,
+                            cache=cache)
+    assert sorted(cache) == [0, 1]
+    calls = []
+
+    class Counting:
+        def __getattr__(self, name):
+            return getattr(wall_checker, name)
+
+        def check(self, *a, **k):
+            calls.append(len(a[0]))
+            return wall_checker.check(*a, **k)
+
+    again = find_admissible(Counting(), tips, up(2), poses=[0, 1], cone_deg=10.0, steps=8,
+                            cache=cache)
+    assert calls == []                     # escape constraints from the cache alone
+    for res in (first, again):
+        np.testing.assert_array_equal(res.axes, fresh.axes)
+        assert [(h.pose, h.offset) for h in res.halfspaces] == \
+            [(h.pose, h.offset) for h in fresh.halfspaces]
+    capped = find_admissible(Counting(), tips, up(2), poses=[0, 1], cone_deg=10.0, steps=8,
+                             cache=cache, mode="cap")
+    ref = find_admissible(wall_checker, tips, up(2), poses=[0, 1], cone_deg=10.0, steps=8,
+                          mode="cap")
+    assert [(h.pose, h.offset) for h in capped.halfspaces] == [(h.pose, h.offset) for h in ref.halfspaces]
+    assert sum(calls) <= 2 * 9 * 12        # only the caps' rim checks
+
+
 def test_cap_constraint_region_is_clean(wall_checker):
     tips = np.array([[9.5, 0.0, 0.0]])
     adm = find_admissible(wall_checker, tips, up(1), cone_deg=10.0, steps=8, mode="cap")

@@ -252,7 +252,7 @@ def _grid_axes(a0, f, s, lt):
 def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=None,
                     pivot_z: float | None = None, feed_dirs=None, cone_deg: float = 10.0,
                     steps: int = 8, mode: str = "escape", components=None,
-                    modes=None, refine: int = 4) -> AdmissibleResult:
+                    modes=None, refine: int = 4, cache: dict | None = None) -> AdmissibleResult:
     """Search admissible orientations for the colliding poses.
 
     Parameters
@@ -282,6 +282,12 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
         Bisection steps refining each clean grid axis toward the nominal along its ray
         (the boundary of the clean region within ``step / 2**refine``); 0 keeps the
         grid point.
+    cache : dict, optional
+        ``pose -> (axis, tip, deviation_deg, lead_tilt_deg)`` of clean axes found by
+        earlier calls with the same pivots, nominal, feed directions, cone, grid,
+        ``refine`` and components (the search depends on nothing else): those poses
+        are not searched again, and the poses found now are added.  :func:`avoid`
+        keeps one across its rounds.
 
     Returns
     -------
@@ -310,11 +316,13 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
         return empty
     lt = lead_tilt_grid(cone_deg, steps)
     C = len(lt)
+    cached = np.array([cache is not None and int(p) in cache for p in poses], dtype=bool)
     # exact shortcut: a ball end turning about its centre cannot clear a ball that
     # already touches (or lies inside) the part
     ball_blocked = np.zeros(M, dtype=bool)
-    if h > 0 and abs(h - checker.ball_radius) < 1e-12 and hasattr(checker, "ball_blocked"):
-        ball_blocked = checker.ball_blocked(pivots[poses])
+    if (h > 0 and abs(h - checker.ball_radius) < 1e-12 and hasattr(checker, "ball_blocked")
+            and not cached.all()):
+        ball_blocked[~cached] = checker.ball_blocked(pivots[poses[~cached]])
     a0 = nominal[poses]
     fd = None if feed_dirs is None else as_float_array("feed_dirs", feed_dirs, shape=(N, 3))[poses]
     f, s = _frames(a0, fd)
@@ -326,7 +334,7 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
     K = len(checker.components)
     col = np.zeros((M, C, K), dtype=bool)
     evaluated = np.zeros((M, C), dtype=bool)
-    found = np.zeros(M, dtype=bool)
+    found = cached.copy()               # cached poses: clean axis known, not searched
     col[ball_blocked, :, checker.components.index("cutter") if ball_blocked.any() else 0] = True
     evaluated[ball_blocked] = True
     edges = np.unique(np.r_[0, np.ceil(C * np.linspace(0.0, 1.0, 9)[1:] ** 2).astype(int), C])
@@ -347,7 +355,7 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
     out_tips = np.full((M, 3), np.nan)
     dev = np.full(M, np.nan)
     ltd = np.full((M, 2), np.nan)
-    idx = np.flatnonzero(ok_any)
+    idx = np.flatnonzero(ok_any & ~cached)          # found by this call's search
     out_axes[idx] = cand[idx, first[idx]]
     out_tips[idx] = ctips[idx, first[idx]]
     lt_first = lt[first]                                              # (M, 2)
@@ -376,6 +384,12 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
         lt_first[ref] = np.arctan(hi[:, None] * tl)
     dev[idx] = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", out_axes[idx], a0[idx]), -1, 1)))
     ltd[idx] = np.degrees(lt_first[idx])
+    if cache is not None:
+        for m in np.flatnonzero(cached):
+            out_axes[m], out_tips[m], dev[m], ltd[m] = cache[int(poses[m])]
+        for m in idx:
+            cache[int(poses[m])] = (out_axes[m].copy(), out_tips[m].copy(), float(dev[m]),
+                                    ltd[m].copy())
 
     HS = halfspace_class()
     halfspaces, unreachable = [], []
@@ -491,6 +505,7 @@ def avoid(plan_fn, checker, nominal_axes, *, tips=None, pivots=None, pivot_z=Non
 
     constraints: dict[int, object] = {}
     level: dict[int, int] = {}
+    clean_axes: dict = {}   # find_admissible's cache (same search inputs every round)
     lost: dict[int, Unreachable] = {}   # proven unreachable: not searched again
     history = []
     rep = None
@@ -525,7 +540,8 @@ def avoid(plan_fn, checker, nominal_axes, *, tips=None, pivots=None, pivot_z=Non
         modes = ["cap" if level.get(int(p), 0) >= 1 else "escape" for p in bad]
         adm = find_admissible(checker, cur_tips, cur_axes, poses=bad, nominal=nominal_axes,
                               pivots=pivots, pivot_z=h, feed_dirs=feed_dirs, cone_deg=cone_deg,
-                              steps=steps, components=components, modes=modes, refine=refine)
+                              steps=steps, components=components, modes=modes, refine=refine,
+                              cache=clean_axes)
         for u in adm.unreachable:
             lost[int(u.pose)] = u
         if not adm.halfspaces:  # nothing left to tighten
