@@ -380,7 +380,6 @@ def find_admissible(checker, tips, axes, *, poses=None, nominal=None, pivots=Non
         ax = _ray_axes(a0[ref], f[ref], s[ref], tl, hi)
         out_axes[ref] = ax
         out_tips[ref] = pivots[poses[ref]] - h * ax
-        lt_first = lt_first.copy()
         lt_first[ref] = np.arctan(hi[:, None] * tl)
     dev[idx] = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", out_axes[idx], a0[idx]), -1, 1)))
     ltd[idx] = np.degrees(lt_first[idx])
