@@ -6,8 +6,8 @@ box rows, rate rows, cone facets and half-spaces touch one pose, or two
 neighbouring values of one axis).  Mehrotra's predictor-corrector method (Nocedal &
 Wright, *Numerical Optimization*, 2nd ed., Alg. 16.4 adapted to inequality QPs);
 each iteration forms the reduced normal matrix ``P + G_W^T diag(z/s) G_W`` directly in
-banded storage (one scatter into the column-major band) and factors it once with
-LAPACK ``dpbtrf`` (called directly on the Fortran-ordered band, as
+banded storage (one scatter into the column-major lower band) and factors it once
+with LAPACK ``dpbtrf`` (called directly on the Fortran-ordered band, as
 :func:`scipy.linalg.cholesky_banded` would after a copy) for both the predictor and
 the corrector solve (``dpbtrs``) -- O(N) per iteration.
 
@@ -146,9 +146,10 @@ class BandedQP:
         if np.any(np.abs(self.c2 - self.c1) > self.u):
             raise ValueError("a row of A spans more than the bandwidth")
         ld = self.u + 1
-        # P's entries in the column-major band (see _solve) and the band's diagonal
-        self.p_band_f = (self.u + p_rows - p_cols) + p_cols * ld
-        self.diag_f = self.u + np.arange(self.nv) * ld
+        # P's entries in the column-major lower band (see _solve) and the band's diagonal:
+        # upper-triangle entry (i, j), i <= j, stored as its mirror (j, i) at band row j - i
+        self.p_band_f = (p_cols - p_rows) + p_rows * ld
+        self.diag_f = np.arange(self.nv) * ld
         off = ~self.p_diag
         self._psym = _CSRPattern(np.concatenate([p_rows, p_cols[off]]), np.concatenate([p_cols, p_rows[off]]),
                                  (self.nv, self.nv), src=np.concatenate([np.arange(p_rows.size), np.flatnonzero(off)]))
@@ -227,9 +228,13 @@ class BandedQP:
 
         ld = ub + 1
         size = ld * nv
-        # banded storage in Fortran (column-major) order: entry (band row k, column j)
-        # at flat index k + j * ld, so ``flat.reshape(nv, ld).T`` is the F-contiguous
-        # (ld, nv) array LAPACK's dpbtrf wants (no copy inside the f2py wrapper)
+        # lower banded storage in Fortran (column-major) order: entry (i, j), i >= j, at
+        # band row k = i - j of column j, flat index k + j * ld, so
+        # ``flat.reshape(nv, ld).T`` is the F-contiguous (ld, nv) array LAPACK's dpbtrf
+        # wants (no copy inside the f2py wrapper).  Lower rather than upper storage:
+        # LAPACK's unblocked band Cholesky (dpbtf2, used for bandwidths below its block
+        # size) then updates with unit-stride vectors, 1.1 instead of 1.5-1.7 ms at
+        # 2e4 variables and bandwidth 6 (the solves get ~0.05 ms slower)
         band0 = np.bincount(self.p_band_f, Px, minlength=size)
         diag_f = self.diag_f
         dscale = max(float(np.max(np.abs(band0[diag_f]))), 1.0)
@@ -307,7 +312,7 @@ class BandedQP:
                 ab = band0 + ws.band(wv, size)
                 if reg:
                     ab[diag_f] += reg * float(np.max(ab[diag_f]))
-                c, info = dpbtrf(ab.reshape(nv, ld).T, lower=0, overwrite_ab=1)
+                c, info = dpbtrf(ab.reshape(nv, ld).T, lower=1, overwrite_ab=1)
                 if info == 0:
                     return c
             raise LinAlgError(f"dpbtrf info {info}")
@@ -374,7 +379,7 @@ class BandedQP:
                     np.negative(rhs, out=rhs)
                 else:
                     rhs = ws.gt(rcs)
-                dx, info = dpbtrs(L, rhs, lower=0, overwrite_b=1)
+                dx, info = dpbtrs(L, rhs, lower=1, overwrite_b=1)
                 if info != 0:
                     raise LinAlgError(f"dpbtrs info {info}")
                 dz = ws.g(dx)
@@ -496,14 +501,14 @@ class BandedQP:
         regularised); ``None`` if ``P`` cannot be factored."""
         nv = x.size
         ab = band0.copy()
-        ab[ld - 1::ld] += 1e-9 * dscale
-        c, info = dpbtrf(ab.reshape(nv, ld).T, lower=0, overwrite_ab=1)
+        ab[0::ld] += 1e-9 * dscale
+        c, info = dpbtrf(ab.reshape(nv, ld).T, lower=1, overwrite_ab=1)
         if info != 0:
             return None
         g = Psym @ x + q
         if zsig is not None:
             g += Gfull.T @ zsig
-        dx, info = dpbtrs(c, g, lower=0)
+        dx, info = dpbtrs(c, g, lower=1)
         if info != 0 or not np.all(np.isfinite(dx)):
             return None
         return x - dx
@@ -530,7 +535,7 @@ class _WorkSet:
         self.cc = np.concatenate([self.c1, self.c2])
         self.gg = np.concatenate([self.g1, self.g2])
         self.bidx = np.concatenate([self.diag_f[self.c1], self.diag_f[self.c2],
-                                    (self.ub + self.c1 - self.c2) + self.c2 * self.ld])
+                                    (self.c2 - self.c1) + self.c1 * self.ld])
         self.bval = np.concatenate([self.g1 * self.g1, self.g2 * self.g2, self.g1 * self.g2])
         self.m = idx.size
 
