@@ -497,28 +497,34 @@ class QPAssembly:
         if qx is not None:
             q = q - qx.reshape(-1)
 
-        # cone: tangent deviation D = T a, G = T J
+        # cone: tangent deviation D = T a, G = T J; the linearised D = c + G x
         R = np.sin(self.cone_angle)
         mf = self.n_facets
+        c = D - (G[:, :, 0] * dk[:, 0, None] + G[:, :, 1] * dk[:, 1, None])   # (n, 2) constant part
         if self.cone_model == "inner":
             # fixed regular polygon inscribed in the circle |D| <= R (conservative)
-            psi = np.broadcast_to(np.pi / mf + (2 * np.pi / mf) * np.arange(mf), (n, mf))
-            offs = np.broadcast_to((np.cos(np.pi / mf) * R)[:, None], (n, mf))
+            psi = np.pi / mf + (2 * np.pi / mf) * np.arange(mf)
+            rad = np.cos(np.pi / mf) * R
         else:
             # fixed circumscribed polygon (bounds every step to within 1/cos(pi/m) of the
             # circle) + the exact SQP linearisation of |D| <= R at the current direction
             psi = (2 * np.pi / mf) * np.arange(mf)
-            fixed = np.stack([np.cos(psi), np.sin(psi)], axis=-1)       # (mf, 2)
+            rad = R
+        fixed_t = np.stack([np.cos(psi), np.sin(psi)])                   # (2, mf): facet normals
+        # rows U . D <= rad per pose: A/C coefficients (U G)[:, 0], (U G)[:, 1] and bound,
+        # the fixed facets as (n, 2) @ (2, mf) products (one BLAS call each, not (n, m, 2)
+        # broadcast temporaries)
+        V0, V1, cone_u = np.empty((n, m)), np.empty((n, m)), np.empty((n, m))
+        np.matmul(G[:, :, 0], fixed_t, out=V0[:, :mf])
+        np.matmul(G[:, :, 1], fixed_t, out=V1[:, :mf])
+        np.matmul(c, -fixed_t, out=cone_u[:, :mf])
+        cone_u[:, :mf] += rad[:, None]
+        if self.cone_model != "inner":
             big = nd > 1e-9
             cut = np.where(big[:, None], D / np.where(big, nd, 1.0)[:, None], [1.0, 0.0])
-            offs = np.broadcast_to(R[:, None], (n, mf + 1))
-        if self.cone_model == "inner":
-            U = np.stack([np.cos(psi), np.sin(psi)], axis=-1)           # (n, m, 2)
-        else:
-            U = np.concatenate([np.broadcast_to(fixed, (n, mf, 2)), cut[:, None, :]], axis=1)
-        cone_vals = U[..., 0, None] * G[:, None, 0, :] + U[..., 1, None] * G[:, None, 1, :]   # (n, m, 2) = U G
-        c = D - np.einsum("nik,nk->ni", G, dk)                           # constant part
-        cone_u = offs - np.einsum("nmi,ni->nm", U, c)
+            V0[:, mf] = cut[:, 0] * G[:, 0, 0] + cut[:, 1] * G[:, 1, 0]
+            V1[:, mf] = cut[:, 0] * G[:, 0, 1] + cut[:, 1] * G[:, 1, 1]
+            cone_u[:, mf] = R - (cut[:, 0] * c[:, 0] + cut[:, 1] * c[:, 1])
         # half-spaces
         hs = pb.halfspaces
         if len(hs):
@@ -533,7 +539,7 @@ class QPAssembly:
         Ax = np.concatenate([
             np.ones(self.nv),
             -np.ones(self.rate_step.size), np.ones(self.rate_step.size),
-            cone_vals[..., 0].reshape(-1), cone_vals[..., 1].reshape(-1),
+            V0.reshape(-1), V1.reshape(-1),
             hv[:, 0], hv[:, 1],
         ])
         box_l, box_u = self.box_l, self.box_u
