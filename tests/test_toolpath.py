@@ -415,3 +415,80 @@ def test_segment_set_without_segments_gives_infinite_distance():
 
     d = SegmentSet(np.zeros((0, 3)), np.zeros((0, 3))).distance(np.ones((3, 3)))
     assert d.shape == (3,) and np.all(np.isinf(d))
+
+
+def _wiggly_polyline(rng, n_seg, offset):
+    steps = rng.uniform(0.01, 3.0, n_seg)[:, None] * rng.normal(size=(n_seg, 3))
+    C = offset + np.cumsum(np.vstack([np.zeros((1, 3)), steps]), axis=0)
+    return C[:-1], C[1:]
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_pass_segments_distance_is_to_the_asked_pass_only(seed):
+    """One k-d tree over many passes gives, per point, the exact distance to the nearest
+    segment of the pass it asks for: passes that cross each other, a pass shorter than
+    the k nearest queried (3 segments), an empty pass, and far points (the brute-force
+    fallback) -- against the plain reference per pass."""
+    from orient_opt.toolpath._geom import PassSegments
+
+    rng = np.random.default_rng(seed)
+    sets = [_wiggly_polyline(rng, 60, np.zeros(3)), _wiggly_polyline(rng, 3, np.ones(3)),
+            (np.zeros((0, 3)), np.zeros((0, 3))), _wiggly_polyline(rng, 40, np.zeros(3))]
+    ps = PassSegments(sets)
+    P = rng.normal(scale=6.0, size=(300, 3))
+    P[:10] *= 50.0                                      # far away
+    which = rng.integers(0, len(sets), len(P))
+    got = ps.distance(P, which)
+    for k, (A, B) in enumerate(sets):
+        sel = which == k
+        ref = _naive_segments_distance(P[sel], A, B)
+        np.testing.assert_allclose(got[sel], ref, rtol=0, atol=1e-12)
+    assert np.all(np.isinf(got[which == 2])) and np.any(which == 2)
+
+
+@pytest.mark.parametrize("name", ["saddle", "sphere"])
+def test_measure_scallop_of_all_gaps_at_once_equals_one_gap_at_a_time(name):
+    """measure_scallop solves every gap's columns together (one surface evaluation and
+    one distance query per iteration); each gap's worst scallop equals gap_scallop on
+    that gap alone with the per-pass SegmentSet."""
+    from orient_opt.toolpath._geom import SegmentSet
+    from orient_opt.toolpath.measure import _gap_columns_valid, gap_scallop
+
+    if name == "saddle":
+        surf = saddle(size=40.0, height=6.0)
+    else:
+        surf = sphere_patch(radius=25.0, lon=(0.0, 1.0), lat=(-0.6, 0.6))
+    tp = isoparametric(surf, BALL, chord_tol=0.01, scallop_height=0.05)
+    _, gaps = measure_scallop(surf, tp, BALL, per_gap=True)
+    R = BALL.radius
+    centres = tp.cc_points + R * tp.normals
+    seg = tp.segment_mask()
+    passes = []
+    for k in range(tp.n_passes):
+        idx = np.flatnonzero(tp.pass_index == k)
+        s = idx[:-1][seg[idx[:-1]]]
+        passes.append((float(np.median(tp.uv[idx, 1])), SegmentSet(centres[s], centres[s + 1]),
+                       [tp.uv[idx, 0]]))
+    passes.sort(key=lambda x: x[0])
+    ref = []
+    for (wa, sa, pa), (wb, sb, pb) in zip(passes, passes[1:]):
+        allt = np.concatenate(pa + pb)
+        t_cols = np.linspace(allt.min(), allt.max(), 129)
+        h = gap_scallop(surf, "u", wa, wb, sa, sb, R, t_cols, _gap_columns_valid(t_cols, pa, pb))
+        ref.append(np.nanmax(h))
+    assert len(gaps) == len(ref) > 10
+    np.testing.assert_allclose(gaps, ref, rtol=0, atol=1e-8)
+
+
+def test_measure_scallop_boundary_adds_the_slivers_of_a_slanted_trim():
+    """With a slanted trim edge consecutive passes end at different columns: the
+    slivers there (covered by one pass only) count with ``boundary=True`` and only
+    raise a gap's value; the gaps that have none are unchanged."""
+    surf = plane()
+    tri = np.array([[0, 0], [1, 0], [0.2, 1]], float)
+    tp = isoparametric(surf, BALL, chord_tol=0.01, scallop_height=0.05, trim=[tri])
+    h0, g0 = measure_scallop(surf, tp, BALL, trim=[tri], per_gap=True)
+    h1, g1 = measure_scallop(surf, tp, BALL, trim=[tri], boundary=True, per_gap=True)
+    assert h0 <= 0.05 + 1e-9
+    assert np.all(g1 >= g0 - 1e-12)
+    assert h1 > h0                      # the slivers along the slanted edge are deeper

@@ -252,9 +252,72 @@ class SegmentSet(tuple):
         return out
 
 
-def _nearest_of(P, idx, A, B):
+class PassSegments:
+    """The segments of many polylines (one :class:`SegmentSet` per pass) in one k-d
+    tree: :meth:`distance` is the exact distance from each point to the nearest segment
+    of *its own* pass, for points of many passes in one query.
+
+    The tree holds each segment's midpoint with its pass number as a fourth
+    coordinate, scaled by ``label_scale`` (far more than any distance between points):
+    a query point carries the label of the pass it asks for, so its nearest midpoints
+    are that pass's (4-d distance = 3-d distance, the labels being equal exactly), and
+    another pass's midpoint is at least ``label_scale`` away.  The bound of
+    :class:`SegmentSet` (``dist >= |P - M_j| - H``) then holds as it is; segments of
+    other passes among the ``k`` nearest (a pass with fewer than ``k`` segments) are
+    masked.  One tree instead of a tree per pass: the measurement of every gap of a
+    toolpath at once (``measure_scallop``) made 2 queries per gap and iteration, of
+    ~130 points each, whose per-call overhead was most of the time.
+    """
+
+    def __init__(self, sets):
+        As = [np.asarray(s[0], float).reshape(-1, 3) for s in sets]
+        Bs = [np.asarray(s[1], float).reshape(-1, 3) for s in sets]
+        self.n_passes = len(As)
+        sizes = np.array([len(a) for a in As], np.int64)
+        self.offsets = np.concatenate([[0], np.cumsum(sizes)])
+        self.A = np.concatenate(As) if As else np.zeros((0, 3))
+        self.B = np.concatenate(Bs) if Bs else np.zeros((0, 3))
+        self.label = np.repeat(np.arange(self.n_passes), sizes)
+        self._tree = None
+
+    def _query_tree(self):
+        if self._tree is None:
+            from scipy.spatial import cKDTree
+
+            mid = 0.5 * (self.A + self.B)
+            ext = float(np.ptp(np.vstack([self.A, self.B]), axis=0).max()) if len(self.A) else 0.0
+            self._H = float(0.5 * np.max(np.linalg.norm(self.B - self.A, axis=1)))
+            self.label_scale = 1e3 * (ext + 1.0)
+            self._tree = cKDTree(np.column_stack([mid, self.label * self.label_scale]))
+        return self._tree, self._H
+
+    def distance(self, P: np.ndarray, passes: np.ndarray, k: int = 8) -> np.ndarray:
+        """``(n,)`` exact distance from ``P[i] (n, 3)`` to the nearest segment of pass
+        ``passes[i]`` (``inf`` for a pass without segments)."""
+        P = np.asarray(P, float).reshape(-1, 3)
+        passes = np.asarray(passes, np.int64).reshape(-1)
+        n = len(P)
+        if n == 0 or len(self.A) == 0:
+            return np.full(n, np.inf)
+        tree, H = self._query_tree()
+        kq = min(int(k), len(self.A))
+        r, j = tree.query(np.column_stack([P, passes * self.label_scale]), k=kq)
+        r, j = r.reshape(n, kq), j.reshape(n, kq)
+        out = _nearest_of(P, j, self.A, self.B, mask=self.label[j] == passes[:, None])
+        # the pass's other segments are at least r[:, -1] - H away (see SegmentSet);
+        # where that does not settle it, the brute force over the pass's segments
+        bad = np.flatnonzero(out > r[:, -1] - H)
+        for p in np.unique(passes[bad]):
+            sel = bad[passes[bad] == p]
+            a, b = self.offsets[p], self.offsets[p + 1]
+            out[sel] = point_segments_distance(P[sel], self.A[a:b], self.B[a:b]) if b > a else np.inf
+        return out
+
+
+def _nearest_of(P, idx, A, B, mask=None):
     """``(n,)`` distance from ``P[i] (n, 3)`` to the nearest of the segments
-    ``A[idx[i, :]] B[idx[i, :]]`` (``idx (n, k)`` int)."""
+    ``A[idx[i, :]] B[idx[i, :]]`` (``idx (n, k)`` int); with ``mask (n, k)`` bool only
+    the segments where it is True count (``inf`` where none does)."""
     a = A[idx]
     d = B[idx] - a
     rel = P[:, None, :] - a
@@ -262,7 +325,10 @@ def _nearest_of(P, idx, A, B):
     lam = np.clip(np.einsum("ijk,ijk->ij", rel, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
     lam = np.where(dd > 0, lam, 0.0)
     diff = rel - lam[..., None] * d
-    return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff).min(axis=1))
+    d2 = np.einsum("ijk,ijk->ij", diff, diff)
+    if mask is not None:
+        d2 = np.where(mask, d2, np.inf)
+    return np.sqrt(d2.min(axis=1))
 
 
 def segments_distance(P: np.ndarray, seg) -> np.ndarray:

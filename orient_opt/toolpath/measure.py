@@ -11,7 +11,7 @@ import numpy as np
 from .._validate import positive
 from ..errors import ToleranceError, ToolError
 from ..tools import BallEnd, as_cutter
-from ._geom import (SegmentSet, chord_deviation, evaluate_uv, point_segments_distance_windowed,
+from ._geom import (PassSegments, SegmentSet, chord_deviation, evaluate_uv, point_segments_distance_windowed,
                     segments_distance, to_uv)
 
 __all__ = ["measure_chord_error", "measure_scallop", "scallop_radius"]
@@ -80,6 +80,57 @@ def _gap_columns_valid(t_cols, pieces_a, pieces_b):
     return cover(pieces_a) & cover(pieces_b)
 
 
+def _equidistant_w(surface, direction: str, t: np.ndarray, wl: np.ndarray, wh: np.ndarray,
+                   dist_lh, R: float, iters: int = 40) -> np.ndarray:
+    """``(M,)`` cross parameter ``w`` in ``[wl, wh]`` of each column ``t (M,)`` where the
+    surface point is equidistant from the column's low and high centre polylines.
+
+    ``dist_lh(P (k, 3), cols (k,) int) -> (d_l, d_h)`` gives the two distances of
+    points of the columns ``cols``.  Vectorised safeguarded regula falsi (Illinois) on
+    ``g(w) = d_l - d_h`` (continuous, close to linear across a gap, so a few
+    evaluations); a column stops once ``|g| <= 1e-10 R`` or its bracket is below
+    ``1e-12`` of its gap, and only the columns still going are evaluated.
+    """
+    M = len(t)
+
+    def g(cols, w):  # > 0 where the point is nearer the high pass
+        P = evaluate_uv(surface, to_uv(direction, t[cols], w))
+        d_l, d_h = dist_lh(P, cols)
+        return d_l - d_h
+
+    every = np.arange(M)
+    lo, hi = np.array(wl, float), np.array(wh, float)
+    glo, ghi = g(every, lo), g(every, hi)
+    tol = 1e-12 * np.maximum(np.abs(hi - lo), 1e-300) + 1e-15
+    side = np.zeros(M, int)
+    w = 0.5 * (lo + hi)
+    act = every
+    for _ in range(iters):
+        if act.size == 0:
+            break
+        la, ha, gl, gh = lo[act], hi[act], glo[act], ghi[act]
+        denom = gh - gl
+        with np.errstate(invalid="ignore", divide="ignore"):
+            x = np.where((gl < 0) & (gh > 0) & (denom > 0), (la * gh - ha * gl) / denom, 0.5 * (la + ha))
+        span = ha - la
+        x = np.clip(x, la + 0.005 * span, ha - 0.005 * span)
+        gx = g(act, x)
+        right = gx > 0  # root in [lo, x]
+        hi[act] = np.where(right, x, ha)
+        lo[act] = np.where(right, la, x)
+        gh_new = np.where(right, gx, gh)
+        gl_new = np.where(right, gl, gx)
+        # Illinois: halve the retained end's value when the same end is kept twice
+        sd = side[act]
+        glo[act] = np.where(right & (sd == 1), 0.5 * gl_new, gl_new)
+        ghi[act] = np.where(~right & (sd == -1), 0.5 * gh_new, gh_new)
+        side[act] = np.where(right, 1, -1)
+        w[act] = x
+        done = (np.abs(gx) <= 1e-10 * R) | (hi[act] - lo[act] <= tol[act])
+        act = act[~done]
+    return w
+
+
 def gap_scallop(surface, direction: str, wa: float, wb: float, seg_a, seg_b, R: float,
                 t_cols: np.ndarray, valid: np.ndarray | None = None, region=None,
                 iters: int = 40) -> np.ndarray:
@@ -109,50 +160,20 @@ def gap_scallop(surface, direction: str, wa: float, wb: float, seg_a, seg_b, R: 
     -------
     h : (M,) float
     """
-    def dist(P, seg):
+    def dist(P, seg, cols):
         if len(seg) == 3:
-            return point_segments_distance_windowed(P, t_cols, seg[0], seg[1], seg[2])
+            return point_segments_distance_windowed(P, t_cols[cols], seg[0], seg[1], seg[2])
         return segments_distance(P, seg)
 
     M = len(t_cols)
     wl, wh = float(min(wa, wb)), float(max(wa, wb))
     seg_l, seg_h = (seg_a, seg_b) if wa <= wb else (seg_b, seg_a)
-
-    def g(w):  # > 0 where the point is nearer the high pass
-        P = evaluate_uv(surface, to_uv(direction, t_cols, w))
-        return dist(P, seg_l) - dist(P, seg_h)
-
-    # Illinois (safeguarded regula falsi), vectorised over the columns: g is continuous
-    # and close to linear across a gap, so this converges in a few evaluations.
-    lo = np.full(M, wl)
-    hi = np.full(M, wh)
-    glo, ghi = g(lo), g(hi)
-    tol = 1e-12 * max(abs(wh - wl), 1e-300) + 1e-15
-    side = np.zeros(M, int)
-    w = 0.5 * (lo + hi)
-    for _ in range(iters):
-        denom = ghi - glo
-        with np.errstate(invalid="ignore", divide="ignore"):
-            x = np.where((glo < 0) & (ghi > 0) & (denom > 0), (lo * ghi - hi * glo) / denom, 0.5 * (lo + hi))
-        span = hi - lo
-        x = np.clip(x, lo + 0.005 * span, hi - 0.005 * span)
-        gx = g(x)
-        right = gx > 0  # root in [lo, x]
-        hi = np.where(right, x, hi)
-        lo = np.where(right, lo, x)
-        ghi_new = np.where(right, gx, ghi)
-        glo_new = np.where(right, glo, gx)
-        # Illinois: halve the retained end's value when the same end is kept twice
-        glo_new = np.where(right & (side == 1), 0.5 * glo_new, glo_new)
-        ghi_new = np.where(~right & (side == -1), 0.5 * ghi_new, ghi_new)
-        side = np.where(right, 1, -1)
-        glo, ghi = glo_new, ghi_new
-        w = x
-        if np.all((np.abs(gx) <= 1e-10 * R) | (hi - lo <= tol)):
-            break
+    w = _equidistant_w(surface, direction, t_cols, np.full(M, wl), np.full(M, wh),
+                       lambda P, cols: (dist(P, seg_l, cols), dist(P, seg_h, cols)), R, iters)
     uv = to_uv(direction, t_cols, w)
     P = evaluate_uv(surface, uv)
-    h = np.minimum(dist(P, seg_a), dist(P, seg_b)) - R
+    every = np.arange(M)
+    h = np.minimum(dist(P, seg_a, every), dist(P, seg_b, every)) - R
     if valid is not None:
         h = np.where(valid, h, np.nan)
     if region is not None:
@@ -233,25 +254,69 @@ def measure_scallop(surface, toolpath, tool, samples: int = 129, trim=None,
     col = 0 if direction == "u" else 1
     centres = toolpath.cc_points + R * toolpath.normals
     seg = toolpath.segment_mask()
+    pieces_all = toolpath.pieces()          # once: (one call per pass was O(passes^2))
+    pieces_of = {}
+    for p in pieces_all:
+        pieces_of.setdefault(int(toolpath.pass_index[p[0]]), []).append(toolpath.uv[p, col])
     passes = []
     for k in range(toolpath.n_passes):
         idx = np.flatnonzero(toolpath.pass_index == k)
         if len(idx) == 0:
             continue
         s = idx[:-1][seg[idx[:-1]]] if len(idx) > 1 else idx[:0]
-        pieces = [toolpath.uv[p, col] for p in toolpath.pieces() if toolpath.pass_index[p[0]] == k]
         w = float(np.median(toolpath.uv[idx, 1 - col]))
-        passes.append((w, SegmentSet(centres[s], centres[s + 1]), pieces))
+        passes.append((w, (centres[s], centres[s + 1]), pieces_of.get(k, [])))
     passes.sort(key=lambda x: x[0])
+    if len(passes) < 2:
+        return (0.0, np.zeros(0)) if per_gap else 0.0
+    # every gap's columns at once: one surface evaluation and one k-d tree query per
+    # regula falsi iteration for the whole toolpath (gap_scallop's algorithm, with the
+    # exact distances of PassSegments)
+    segs = PassSegments([p[1] for p in passes])
+    t_list, wl_list, wh_list, lo_list, ok_list = [], [], [], [], []
+    for i, ((wa, _, pa), (wb, _, pb)) in enumerate(zip(passes, passes[1:])):
+        allt = np.concatenate(pa + pb) if (pa or pb) else np.zeros(0)
+        if allt.size == 0:
+            t_cols = np.zeros(int(samples))
+            valid = np.zeros(int(samples), bool)
+        else:
+            t_cols = np.linspace(allt.min(), allt.max(), int(samples))
+            valid = _gap_columns_valid(t_cols, pa, pb)
+        t_list.append(t_cols)
+        ok_list.append(valid)
+        wl_list.append(np.full(t_cols.size, min(wa, wb)))
+        wh_list.append(np.full(t_cols.size, max(wa, wb)))
+        lo_list.append(np.full(t_cols.size, i))
+    t_all, ok_all = np.concatenate(t_list), np.concatenate(ok_list)
+    gap_of = np.concatenate(lo_list)
+    use = np.flatnonzero(ok_all)                # columns both passes cover
+    low = gap_of[use]                           # the gap's low pass (sorted by w), high = low + 1
+    n_use = use.size
+
+    def dist_lh(P, cols):
+        d = segs.distance(np.vstack([P, P]), np.concatenate([low[cols], low[cols] + 1]))
+        return d[:cols.size], d[cols.size:]
+
+    h_all = np.full(t_all.size, np.nan)
+    if n_use:
+        tu = t_all[use]
+        w = _equidistant_w(surface, direction, tu, np.concatenate(wl_list)[use],
+                           np.concatenate(wh_list)[use], dist_lh, R)
+        uv = to_uv(direction, tu, w)
+        d_l, d_h = dist_lh(evaluate_uv(surface, uv), np.arange(n_use))
+        h = np.minimum(d_l, d_h) - R
+        if region is not None:
+            h = np.where(region.contains(uv), h, np.nan)
+        h_all[use] = h
     gaps = []
-    for (wa, sa, pa), (wb, sb, pb) in zip(passes, passes[1:]):
-        allt = np.concatenate(pa + pb)
-        t_cols = np.linspace(allt.min(), allt.max(), int(samples))
-        valid = _gap_columns_valid(t_cols, pa, pb)
-        h = gap_scallop(surface, direction, wa, wb, sa, sb, R, t_cols, valid, region)
+    h_gaps = h_all.reshape(len(passes) - 1, int(samples))     # every gap has `samples` columns
+    for i, ((wa, sa, pa), (wb, sb, pb)) in enumerate(zip(passes, passes[1:])):
+        h = h_gaps[i]
         vals = [float(np.nanmax(h))] if np.any(np.isfinite(h)) else []
+        valid = ok_list[i]
         if boundary and region is not None and not valid.all():
-            hu = uncovered_scallop(surface, direction, wa, wb, sa, sb, R, t_cols[~valid], region)
+            hu = uncovered_scallop(surface, direction, wa, wb, SegmentSet(*sa), SegmentSet(*sb), R,
+                                   t_list[i][~valid], region)
             if hu is not None:
                 vals.append(hu)
         gaps.append(max(vals) if vals else np.nan)
