@@ -782,3 +782,33 @@ def test_banded_qp_warm_started_at_its_solution_returns_it_in_fewer_iterations()
     assert np.sum(np.abs(cold.z) > 1e-6) > 0                  # some constraint binds
     np.testing.assert_allclose(warm.x, cold.x, atol=1e-7)
     assert warm.iterations < cold.iterations
+
+
+def test_a_nearly_exact_certificate_is_polished_into_an_exact_one():
+    """The interior-point multipliers of an infeasible QP can stop short of A^T y = 0
+    (1e-4 of max |y| on the bowl job); polish_certificate moves them to the nearest
+    vector on their support that passes the Farkas check, and cannot make a
+    certificate out of a vector that is none."""
+    from orient_opt.optimize.ipm import BandedQP
+    from orient_opt.optimize.osqp_backend import QPAssembly, farkas_certificate_ok, polish_certificate
+
+    pb, _, _ = a_limit_below_the_cone(100)
+    asm = QPAssembly(pb, margin=1e-8)
+    a, J = asm.linearise(pb.rotary_nominal)
+    Px, q, Ax, l, u = asm.values(pb.rotary_nominal, a, J, project=True)
+    qp = BandedQP(asm.nv, asm.band, asm.p_rows, asm.p_cols, asm.a_rows, asm.a_cols, asm.m_rows)
+    res = qp.solve(Px, q, Ax, l, u)
+    assert res.status == "primal_infeasible"
+    y = res.z / np.max(np.abs(res.z))
+    sup = np.abs(y) > 1e-4
+    rng = np.random.default_rng(3)
+    y_off = y + np.where(sup, 1e-3 * rng.standard_normal(y.size), 0.0)
+    assert not farkas_certificate_ok(asm, Ax, l, u, y_off)
+    yp = polish_certificate(asm, Ax, y_off)
+    assert yp is not None and farkas_certificate_ok(asm, Ax, l, u, yp)
+    # the feasible relaxation (no A limit): no vector is a certificate, polished or not
+    free = pb.replace(rotary_max=np.array([100.0, 100.0]))
+    asm2 = QPAssembly(free, margin=1e-8)
+    _, _, Ax2, l2, u2 = asm2.values(free.rotary_nominal, a, J, project=True)
+    yp2 = polish_certificate(asm2, Ax2, y_off)
+    assert yp2 is None or not farkas_certificate_ok(asm2, Ax2, l2, u2, yp2)

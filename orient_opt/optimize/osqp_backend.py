@@ -61,7 +61,10 @@ rows, hence the poses, that cannot be satisfied together (after SQP iteration 1,
 certificate that needs linearised cone or half-space rows first gets up to
 ``restorations`` retries with the iterate pulled into 0.9 of the cone) -- the interior-point
 method's diverging multipliers once they pass a Farkas check
-(:func:`farkas_certificate_ok`), else OSQP's (at most ``OSQP_RESCUE_TIME_S``).
+(:func:`farkas_certificate_ok`; multipliers that stop just short of an exact certificate
+are first polished onto it, :func:`polish_certificate`), else OSQP's (at most
+``OSQP_RESCUE_TIME_S``; not on the coarse levels, whose failure only means the
+standard start).
 
 Coarse-to-fine start (``coarse_start``, problems of ``coarse_min_poses`` (500) or more): the
 SQP first solves the problem restricted to every 8th pose of each segment (segment
@@ -152,6 +155,8 @@ DEFAULT_OPTIONS = {
     "coarse_max_step": 8.0,   # ... and its median step is at most this many length scales
     "inexact_qp": 1e-2,       # rad: looser IPM tolerances while the SQP step exceeds this (0: off)
     "ipm_warm_start": True,   # banded IPM: duals warm-started from the previous SQP iterate's QP
+    "osqp_rescue": True,      # banded IPM: a QP it fails on goes to OSQP (capped at
+                              # OSQP_RESCUE_TIME_S); off on the coarse levels
 }
 #: IPM tolerances of the early (large-step) QPs of the inexact SQP
 LOOSE_IPM_TOL = {"tol_p": 1e-6, "tol_d": 1e-4, "tol_mu": 1e-7}
@@ -699,7 +704,7 @@ class _IPMEngine:
     OSQP for an infeasibility certificate when the interior point method fails.  With
     ``warm`` each solve after the first starts from the previous solve's multipliers."""
 
-    def __init__(self, asm, settings, Px, q, Ax, l, u, warm=True):
+    def __init__(self, asm, settings, Px, q, Ax, l, u, warm=True, rescue=True):
         from .ipm import BandedQP
 
         self.asm, self.settings = asm, settings
@@ -710,6 +715,7 @@ class _IPMEngine:
         self.tol = {}           # IPM tolerances of the next solve (inexact SQP: looser early on)
         self.convexify = None   # () -> (Px, q, Ax, l, u) with PSD-projected blocks (set when Px may be non-convex)
         self.convexified = 0    # QPs solved again with the projected blocks
+        self.rescue = bool(rescue)  # a failed QP is handed to OSQP (certificate or solution)
 
     def solve(self, x_ws):
         t = time.perf_counter()
@@ -746,6 +752,21 @@ class _IPMEngine:
                 out["cert"] = y
                 out["certificate"] = "interior-point multipliers, Farkas-checked"
                 return out
+            # the multipliers stopped short of an exact certificate (|A^T y| ~1e-4 of
+            # max |y| on the bowl job, where OSQP then took 5 s to confirm): the nearest
+            # y on their support with A^T y = 0, checked the same way
+            yp = polish_certificate(self.asm, Ax, y)
+            if yp is not None and farkas_certificate_ok(self.asm, Ax, l, u, yp):
+                out["cert"] = yp
+                out["certificate"] = "interior-point multipliers, polished, Farkas-checked"
+                return out
+        if res.status not in _IPM_SOLVED and not self.rescue:
+            # (a coarse level: its failure only means the fine level starts from the
+            # standard start, so OSQP's capped attempt is not worth its seconds).  An
+            # infeasibility without a checked certificate is not reported as one.
+            if out["status"] == "primal_infeasible":
+                out["status"] = "numerical_error"
+            return out
         if res.status not in _IPM_SOLVED:
             # ask OSQP: a certificate of infeasibility, or a solution (capped: on the stiff
             # QPs where the IPM fails, ADMM rarely gets there and took 20-30 s trying)
@@ -759,6 +780,31 @@ class _IPMEngine:
 
     def update(self, Px, q, Ax, l, u):
         self.vals = (Px, q, Ax, l, u)
+
+
+def polish_certificate(asm: "QPAssembly", Ax, y, support: float = 1e-4,
+                       max_rows: int = 2000) -> np.ndarray | None:
+    """``y (m,)`` moved to the nearest vector with ``A^T y = 0`` on its support (the rows
+    with ``|y| > support * max |y|``; the others set to zero): the minimum-norm
+    correction by least squares on the dense block of those rows and the columns they
+    touch.  None when the support is empty or larger than ``max_rows``.  The result is
+    only a candidate: :func:`farkas_certificate_ok` decides."""
+    y = np.asarray(y, float)
+    ymax = float(np.max(np.abs(y))) if y.size else 0.0
+    if not np.isfinite(ymax) or ymax <= 0:
+        return None
+    y = y / ymax
+    S = np.flatnonzero(np.abs(y) > support)
+    if S.size == 0 or S.size > max_rows:
+        return None
+    AS = asm.A_pattern.csc(Ax).tocsr()[S]
+    cols = np.unique(AS.indices)
+    M = AS[:, cols].toarray().T                 # (touched columns, support rows)
+    ys = y[S]
+    delta = np.linalg.lstsq(M, -(M @ ys), rcond=None)[0]
+    out = np.zeros_like(y)
+    out[S] = ys + delta
+    return out
 
 
 def farkas_certificate_ok(asm: "QPAssembly", Ax, l, u, y, tol: float = 1e-6) -> bool:
@@ -885,7 +931,8 @@ def coarse_start(problem: SmoothingProblem, opt: dict):
         # SQP iterations and did not save the 8x level any)
         info["status"] = "skipped"
         return None, info, None
-    res = _solve(sub, options=opt)
+    # (no OSQP rescue there: a coarse failure only means the standard start)
+    res = _solve(sub, options={**opt, "osqp_rescue": False})
     info.update(status=res.status, iterations=res.iterations,
                 qp_iterations=res.solver_info.get("qp_iterations"), time_s=time.perf_counter() - t,
                 nested=res.solver_info.get("coarse_start"))
@@ -995,7 +1042,8 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         solver = _OSQPEngine(asm, settings, Px, q, Ax, l, u,
                              stall_chunk=opt["osqp_stall_chunk"] if opt["fallback_ipm"] else 0)
     elif engine_name == "ipm":
-        solver = _IPMEngine(asm, settings, Px, q, Ax, l, u, warm=opt["ipm_warm_start"])
+        solver = _IPMEngine(asm, settings, Px, q, Ax, l, u, warm=opt["ipm_warm_start"],
+                                 rescue=opt["osqp_rescue"])
     else:
         from ..errors import OptimizerError
         raise OptimizerError(f"options['qp_solver'] must be 'osqp' or 'ipm'; received {engine_name!r}")
@@ -1064,7 +1112,8 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
                             f"OSQP reached {st} at SQP iteration {it}")
             inner_iters += int(res["iter"])
             engine_name = "ipm"
-            solver = _IPMEngine(asm, settings, Px, q, Ax, l, u, warm=opt["ipm_warm_start"])
+            solver = _IPMEngine(asm, settings, Px, q, Ax, l, u, warm=opt["ipm_warm_start"],
+                                 rescue=opt["osqp_rescue"])
             res = solver.solve(x_ws)
             st = res["status"]
         inner_iters += int(res["iter"])
