@@ -1019,6 +1019,7 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
     asm.hessian = opt["hessian"] if opt["qp_solver"] == "ipm" else "projected"
     pb = problem
     coarse_info = None
+    warm_started = initial is not None          # the caller's start (e.g. a previous result)
     if initial is None and opt["coarse_start"] and pb.n >= opt["coarse_min_poses"]:
         # coarse-to-fine: the SQP's early, large steps are taken on a subsampled problem
         # (the weights do not depend on the sampling density), its optimum interpolated
@@ -1048,6 +1049,11 @@ def _solve(problem: SmoothingProblem, *, initial: np.ndarray | None = None,
         from ..errors import OptimizerError
         raise OptimizerError(f"options['qp_solver'] must be 'osqp' or 'ipm'; received {engine_name!r}")
     build_time = time.perf_counter() - t0 - t_coarse
+    if engine_name == "ipm" and opt["inexact_qp"] and not warm_started:
+        # the first QP from the nominal or the coarse level's interpolation takes a long
+        # step (0.24 rad on the 1e4-pose benchmark): looser tolerances too (50 -> 47 IPM
+        # iterations there, same optimum); a caller's warm start may already be optimal
+        solver.tol = dict(LOOSE_IPM_TOL)
 
     t1 = time.perf_counter()
     x_ws = (r - pb.rotary_nominal).reshape(-1)
