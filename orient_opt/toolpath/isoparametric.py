@@ -487,7 +487,14 @@ class _Builder:
             n_a, n_p = self._split_count(int(n_points))
         passes = self._uniform_passes(n_a, n_p)
         self.info["uniform_counts"] = (n_a, n_p)
-        self.info["gap_scallop"] = [self.gap(a, b) for a, b in zip(passes, passes[1:])]
+        if n_points is None:
+            # the grid was chosen by measuring its gaps: record them.  A grid of given
+            # counts is not measured here (one sequential gap_scallop per gap: 4-9 s for
+            # the large suite job's uniform baseline, which nothing read);
+            # measure_scallop(..., per_gap=True) measures any toolpath's gaps at once.
+            self.info["gap_scallop"] = [self.gap(a, b) for a, b in zip(passes, passes[1:])]
+        else:
+            self.info.pop("gap_scallop", None)
         return passes
 
     def _split_count(self, total):

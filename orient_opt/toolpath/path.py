@@ -99,7 +99,9 @@ class Toolpath:
     pass_params : (K,) float
         Cross parameter of each pass (``v`` for ``direction == "u"``).
     info : dict
-        Diagnostics: internally measured maxima, iteration counts, refined knots.
+        Diagnostics: internally measured maxima (``gap_scallop``: the worst scallop per
+        gap as the generator measured it; not for a uniform grid of given counts),
+        iteration counts, refined knots.
     """
 
     cc_points: np.ndarray
