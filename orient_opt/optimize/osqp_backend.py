@@ -783,7 +783,7 @@ class _IPMEngine:
 
 
 def polish_certificate(asm: "QPAssembly", Ax, y, support: float = 1e-4,
-                       max_rows: int = 2000) -> np.ndarray | None:
+                       max_rows: int = 500) -> np.ndarray | None:
     """``y (m,)`` moved to the nearest vector with ``A^T y = 0`` on its support (the rows
     with ``|y| > support * max |y|``; the others set to zero): the minimum-norm
     correction by least squares on the dense block of those rows and the columns they
