@@ -492,3 +492,16 @@ def test_measure_scallop_boundary_adds_the_slivers_of_a_slanted_trim():
     assert h0 <= 0.05 + 1e-9
     assert np.all(g1 >= g0 - 1e-12)
     assert h1 > h0                      # the slivers along the slanted edge are deeper
+
+
+def test_pass_segments_distance_in_chunks_equals_one_query(monkeypatch):
+    from orient_opt.toolpath._geom import PassSegments
+
+    rng = np.random.default_rng(5)
+    sets = [_wiggly_polyline(rng, 30, np.zeros(3)), _wiggly_polyline(rng, 20, np.ones(3))]
+    P = rng.normal(scale=5.0, size=(101, 3))
+    which = rng.integers(0, 2, len(P))
+    whole = PassSegments(sets).distance(P, which)
+    ps = PassSegments(sets)
+    monkeypatch.setattr(ps, "chunk", 7)
+    np.testing.assert_array_equal(ps.distance(P, which), whole)

@@ -291,6 +291,9 @@ class PassSegments:
             self._tree = cKDTree(np.column_stack([mid, self.label * self.label_scale]))
         return self._tree, self._H
 
+    #: points per query: bounds the ``(chunk, k, 3)`` temporaries (~100 MB)
+    chunk = 200_000
+
     def distance(self, P: np.ndarray, passes: np.ndarray, k: int = 8) -> np.ndarray:
         """``(n,)`` exact distance from ``P[i] (n, 3)`` to the nearest segment of pass
         ``passes[i]`` (``inf`` for a pass without segments)."""
@@ -299,6 +302,9 @@ class PassSegments:
         n = len(P)
         if n == 0 or len(self.A) == 0:
             return np.full(n, np.inf)
+        if n > self.chunk:
+            return np.concatenate([self.distance(P[a:a + self.chunk], passes[a:a + self.chunk], k)
+                                   for a in range(0, n, self.chunk)])
         tree, H = self._query_tree()
         kq = min(int(k), len(self.A))
         r, j = tree.query(np.column_stack([P, passes * self.label_scale]), k=kq)
