@@ -216,16 +216,7 @@ class SegmentSet(tuple):
         return super().__new__(cls, (A, B))
 
     def __init__(self, A, B):
-        self._tree = None       # built on the first query that needs it
-
-    def _query_tree(self):
-        if self._tree is None:
-            from scipy.spatial import cKDTree
-
-            A, B = self
-            self._tree = cKDTree(0.5 * (A + B))
-            self._H = float(0.5 * np.max(np.linalg.norm(B - A, axis=1)))
-        return self._tree, self._H
+        self._passes = None     # the k-d tree, built on the first query that needs it
 
     def distance(self, P: np.ndarray, k: int = 8) -> np.ndarray:
         """``(n,)`` exact distance from each of ``P (n, 3)`` to the nearest segment
@@ -237,19 +228,9 @@ class SegmentSet(tuple):
         if m <= self.brute_max:
             # few segments: the brute force is cheaper than the tree queries
             return point_segments_distance(P, self[0], self[1])
-        tree, H = self._query_tree()
-        kq = min(int(k), m)
-        r, j = tree.query(P, k=kq)
-        r, j = r.reshape(n, kq), j.reshape(n, kq)
-        out = _nearest_of(P, j, self[0], self[1])
-        if kq < m:
-            # every other midpoint is at least r[:, -1] away, its segment at least
-            # r[:, -1] - H: the minimum over the k nearest is exact where it is below
-            # that; elsewhere (rare: long segments, far points) the brute force
-            bad = np.flatnonzero(out > r[:, -1] - H)
-            if bad.size:
-                out[bad] = point_segments_distance(P[bad], self[0], self[1])
-        return out
+        if self._passes is None:
+            self._passes = PassSegments([self])       # one pass: the same tree and bound
+        return self._passes.distance(P, np.zeros(n, np.int64), k)
 
 
 class PassSegments:
