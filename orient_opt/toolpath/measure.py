@@ -273,8 +273,8 @@ def measure_scallop(surface, toolpath, tool, samples: int = 129, trim=None,
     # regula falsi iteration for the whole toolpath (gap_scallop's algorithm, with the
     # exact distances of PassSegments)
     segs = PassSegments([p[1] for p in passes])
-    t_list, wl_list, wh_list, lo_list, ok_list = [], [], [], [], []
-    for i, ((wa, _, pa), (wb, _, pb)) in enumerate(zip(passes, passes[1:])):
+    t_list, ok_list = [], []
+    for (_, _, pa), (_, _, pb) in zip(passes, passes[1:]):
         allt = np.concatenate(pa + pb) if (pa or pb) else np.zeros(0)
         if allt.size == 0:
             t_cols = np.zeros(int(samples))
@@ -284,13 +284,11 @@ def measure_scallop(surface, toolpath, tool, samples: int = 129, trim=None,
             valid = _gap_columns_valid(t_cols, pa, pb)
         t_list.append(t_cols)
         ok_list.append(valid)
-        wl_list.append(np.full(t_cols.size, min(wa, wb)))
-        wh_list.append(np.full(t_cols.size, max(wa, wb)))
-        lo_list.append(np.full(t_cols.size, i))
     t_all, ok_all = np.concatenate(t_list), np.concatenate(ok_list)
-    gap_of = np.concatenate(lo_list)
     use = np.flatnonzero(ok_all)                # columns both passes cover
-    low = gap_of[use]                           # the gap's low pass (sorted by w), high = low + 1
+    # passes sorted by w: gap i lies between pass i (low w) and pass i + 1 (high w)
+    low = use // int(samples)
+    w_pass = np.array([p[0] for p in passes])
     n_use = use.size
 
     def dist_lh(P, cols):
@@ -300,8 +298,7 @@ def measure_scallop(surface, toolpath, tool, samples: int = 129, trim=None,
     h_all = np.full(t_all.size, np.nan)
     if n_use:
         tu = t_all[use]
-        w = _equidistant_w(surface, direction, tu, np.concatenate(wl_list)[use],
-                           np.concatenate(wh_list)[use], dist_lh, R)
+        w = _equidistant_w(surface, direction, tu, w_pass[low], w_pass[low + 1], dist_lh, R)
         uv = to_uv(direction, tu, w)
         d_l, d_h = dist_lh(evaluate_uv(surface, uv), np.arange(n_use))
         h = np.minimum(d_l, d_h) - R
