@@ -68,14 +68,14 @@ TARGETS = {
                "orient_opt.post._base.xǁDialectǁcut__mutmut_*",
                "orient_opt.post._base.xǁDialectǁrapid__mutmut_*",
                "orient_opt.post._base.xǁDialectǁplunge__mutmut_*"]),
-    # orient_opt.plan returns a JobPlan: its program_data is the gate (Plan.program is
-    # what run.plan's single-operation plans use)
+    # orient_opt.plan returns a JobPlan: its program_data is the gate, Plan.write (which
+    # JobPlan inherits) writes what it renders (Plan.program renders only plan_external's
+    # plans, which orient_opt.plan never returns)
     "planner-status": (["orient_opt/planner/run.py", "orient_opt/planner/plan.py",
                         "orient_opt/planner/job_plan.py"],
                        ["tests/test_planner_status.py"],
                        ["orient_opt.planner.run.x__collision_reasons__mutmut_*",
                         "orient_opt.planner.run.x__unreachable_reasons__mutmut_*",
-                        "orient_opt.planner.plan.xǁPlanǁprogram__mutmut_*",
                         "orient_opt.planner.plan.xǁPlanǁwrite__mutmut_*",
                         "orient_opt.planner.job_plan.xǁJobPlanǁprogram_data__mutmut_*",
                         "orient_opt.planner.job_plan.xǁJobPlanǁprogram__mutmut_*"]),
@@ -101,26 +101,15 @@ EXPLAINED = {
         "message only: the MachineError of a machine without limits is raised, its text is None",
     "orient_opt.feed.schedule.x__machine_limits__mutmut_14":
         "message only: the MachineError of a limit array of the wrong shape, text None",
-    "orient_opt.planner.plan.xǁPlanǁwrite__mutmut_2":
-        "report output only: the default report=True -> False (the tests pass report=False)",
-    "orient_opt.planner.plan.xǁPlanǁwrite__mutmut_11":
-        "not caught when run: write(dialect=...) ignored, the plan's own dialect written; killed since by test_writing_in_another_dialect_writes_that_dialects_program (not re-run)",
-    "orient_opt.planner.plan.xǁPlanǁwrite__mutmut_13":
-        "as _11 (dialect argument dropped)",
-    "orient_opt.planner.plan.xǁPlanǁwrite__mutmut_31":
-        "report output only: write_plan_report's call mutated; the tests pass report=False",
-    "orient_opt.planner.plan.xǁPlanǁwrite__mutmut_32":
-        "report output only: write_plan_report's call mutated; the tests pass report=False",
-    "orient_opt.planner.plan.xǁPlanǁwrite__mutmut_33":
-        "report output only: write_plan_report's call mutated; the tests pass report=False",
     "orient_opt.planner.plan.xǁPlanǁwrite__mutmut_34":
-        "report output only: write_plan_report's call mutated; the tests pass report=False",
-    "orient_opt.planner.plan.xǁPlanǁwrite__mutmut_35":
-        "report output only: write_plan_report's call mutated; the tests pass report=False",
-    "orient_opt.planner.plan.xǁPlanǁwrite__mutmut_36":
-        "report output only: write_plan_report's call mutated; the tests pass report=False",
-    "orient_opt.planner.plan.xǁPlanǁwrite__mutmut_37":
-        "report output only: write_plan_report's call mutated; the tests pass report=False",
+        "equivalent: plan_data=None: write_plan_report computes the same plan.to_dict() itself",
+    "orient_opt.planner.plan.xǁPlanǁwrite__mutmut_37": "equivalent: as _34, plan_data dropped",
+    "orient_opt.planner.job_plan.xǁJobPlanǁprogram_data__mutmut_8":
+        "equivalent: an 'ok' plan has no reasons (every planner sets status 'ok' if not reasons), "
+        "so its warnings are [] either way",
+    "orient_opt.planner.job_plan.xǁJobPlanǁprogram_data__mutmut_111":
+        "equivalent: an all-False rapid_before instead of None: build_motion marks no LINK, "
+        "merge_collinear keeps no extra pose, tool_segments slices it; the same program",
 }
 DISABLED = ["string.lower", "string.upper", "string.wrap", "string.method.swap"]
 
@@ -163,6 +152,7 @@ def run(target: str, max_children: int, collect_only: bool = False) -> dict:
     modules, tests, patterns = TARGETS[target]
     d = WORK / target if collect_only else prepare(target)
     env = dict(os.environ, PYTHONPATH=str(d))
+    load_before = os.getloadavg()
     t = time.perf_counter()
     if collect_only:        # a run stopped part-way: its verdicts so far
         res = subprocess.CompletedProcess([], 0, "", "collected only, mutmut run not started again")
@@ -170,6 +160,8 @@ def run(target: str, max_children: int, collect_only: bool = False) -> dict:
         res = subprocess.run(["nice", "-n", "10", "mutmut", "run", "--max-children", str(max_children),
                               *(patterns or [])], cwd=d, capture_output=True, text=True, env=env)
     wall = time.perf_counter() - t
+    load_after = os.getloadavg()
+    rate = re.search(r"([0-9.]+) mutations/second", res.stdout)
     status = _statuses(d, env, patterns)
     not_run = sum(v == "not checked" for v in status.values())
     status = {k: v for k, v in status.items() if v != "not checked"}
@@ -188,7 +180,10 @@ def run(target: str, max_children: int, collect_only: bool = False) -> dict:
             "mutants": len(status), "not_run": not_run, "counts": counts, "killed": killed, "survived": survived,
             "score_all": killed / len(status) if status else float("nan"),
             "score_reached": killed / reached if reached else float("nan"),
-            "unexplained": sum(e["reason"] is None for e in left), "wall_s": wall, "survivors": left, "mutmut_tail": (res.stdout + res.stderr)[-1500:]}
+            "unexplained": sum(e["reason"] is None for e in left), "wall_s": wall,
+            # mutmut's own rate over the mutants it ran (after its stats and clean runs)
+            "s_per_mutant": 1.0 / float(rate.group(1)) if rate and float(rate.group(1)) > 0 else None,
+            "load_1min": [round(load_before[0], 1), round(load_after[0], 1)], "survivors": left, "mutmut_tail": (res.stdout + res.stderr)[-1500:]}
 
 
 def main(argv=None) -> int:
@@ -203,6 +198,9 @@ def main(argv=None) -> int:
     data = json.loads(path.read_text()) if path.exists() else {"targets": {}}
     for t in args.targets:
         rec = run(t, args.max_children, args.collect_only)
+        old = data["targets"].get(t, {})
+        if args.collect_only and old.get("wall_s"):    # the run's own time, not the re-read's
+            rec.update({k: old.get(k) for k in ("wall_s", "s_per_mutant", "load_1min", "mutmut_tail")})
         rec["command"] = f"nice -n 10 python benchmarks/mutation.py {t}"
         data["targets"][t] = rec
         print(f"{t:20s} {rec['mutants']:4d} mutants {rec['counts']} score {rec['score_all']:.1%} of all, "

@@ -2,13 +2,14 @@
 what collides, a count makes the plan infeasible with a reason, and an infeasible plan
 is never written as a program unless asked (then its header says why).
 
-One small planned job (the demo at a coarse scallop and a small size, a few seconds to
-plan, so that mutation testing can re-plan it per mutant) is shared; collisions are
-made by construction, by pushing poses into the part along the tool axis."""
+One small planned job (the demo at a coarse scallop and a small size) is planned once
+per process and shared; collisions are made by construction, by pushing poses into the
+part along the tool axis."""
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 import pytest
@@ -22,16 +23,24 @@ from orient_opt.planner.stages import operation_of_job
 from orient_opt.suite import load_case_job, load_suite
 
 
-@pytest.fixture(scope="module")
-def demo():
+@functools.lru_cache(maxsize=None)
+def _planned_demo():
+    # once per process, not per module: mutmut's forked runs of one mutant each inherit
+    # it from its clean run instead of planning again
     case = next(c for c in load_suite() if c["job"].startswith("demo"))
     job = load_case_job(case, overrides={"surface": {"params": {"size": 30.0, "height": 3.0}},
                                          "toolpath": {"scallop_height": 0.3}})
-    p = run_plan(job)
+    p = run_plan(job, workers=1)   # the serial path: the same plan, no worker processes per mutant
     assert p.status == "ok", p.reasons
     frame = Frame.of_job(job)
     op = operation_of_job(job, frame)
     collider = Collider.build(load_part(job, op.surface), op.tool, op.machine, frame, job.spec.collision)
+    return p, collider
+
+
+@pytest.fixture(scope="module")
+def demo():
+    p, collider = _planned_demo()
     return {"plan": p, "collider": collider}
 
 
@@ -173,3 +182,113 @@ def test_writing_in_another_dialect_writes_that_dialects_program(demo, tmp_path)
     w = demo["plan"].write(tmp_path, dialect=other, report=False)
     assert w["program"].name == f"program.{get_dialect(other).extension}"
     assert w["program"].read_text() == demo["plan"].program(other)[0]
+
+
+def test_writing_a_plan_with_its_report_lists_the_report_files(demo, tmp_path):
+    w = demo["plan"].write(tmp_path)
+    assert {"report.html", "report_data.npz"} <= set(w)
+    assert all(w[k].exists() for k in ("report.html", "report_data.npz"))
+
+
+# ---------------------------------------------------------- what the gate hands the posts
+def test_an_infeasible_plans_program_data_is_refused_by_default(infeasible):
+    with pytest.raises(PostError, match="infeasible"):
+        infeasible.program_data()
+
+
+def test_the_program_data_names_the_plans_tool_and_its_gauge_length(demo):
+    from orient_opt.planner.plan import _tool_description
+    p = demo["plan"]
+    data = p.program_data()
+    assert data.tool == _tool_description(p.tool) and "gauge 60" in data.tool
+    assert data.tool_length == p.tool.gauge_length == 60.0
+
+
+def test_a_tool_without_a_gauge_length_is_written_with_length_zero(demo):
+    data = dataclasses.replace(demo["plan"], tool="probe").program_data()
+    assert data.tool == "probe" and data.tool_length == 0.0
+
+
+def test_the_program_data_carries_the_plans_program_options(demo):
+    p = demo["plan"]
+    data = p.program_data()
+    assert p.program_options
+    for k, v in p.program_options.items():
+        assert getattr(data, k) == v, k
+
+
+def test_a_block_feeds_program_option_does_not_replace_the_plans_block_feeds(demo):
+    p = demo["plan"]
+    data = dataclasses.replace(p, program_options=dict(p.program_options, block_feeds=np.full(
+        len(p.joints) - 1, 10.0))).program_data()
+    assert data.block_feeds is None and data.feed_mm_min == p.feed_mm_min
+
+
+def test_the_header_metrics_are_the_plans_scalar_metrics(demo):
+    p = dataclasses.replace(demo["plan"], metrics={"cycle_time_s": 12.5, "collisions": 0,
+                                                   "min_clearance_mm": None, "links": {"lift": 2}})
+    assert p.program_data().header_metrics == {"cycle_time_s": 12.5, "collisions": 0}
+
+
+def _with_block_feeds(p, changes, **kw):
+    bf = np.array(p.block_feeds, float)
+    for i, f in changes.items():
+        bf[i] = f
+    return dataclasses.replace(p, block_feeds=bf, **kw)
+
+
+def test_a_lowered_block_feed_is_written_and_the_others_stay_at_the_cut_feed(demo):
+    p = demo["plan"]
+    data = _with_block_feeds(p, {20: 400.0}).program_data()
+    want = np.full(len(p.joints) - 1, p.feed_mm_min)
+    want[20] = 400.0
+    np.testing.assert_array_equal(data.block_feeds, want)
+    assert data.feed_mm_min == p.feed_mm_min
+
+
+def test_a_block_faster_than_the_cut_feed_sets_the_programs_feed(demo):
+    p = demo["plan"]
+    data = _with_block_feeds(p, {30: 1.5 * p.feed_mm_min}).program_data()
+    assert data.feed_mm_min == 1.5 * p.feed_mm_min
+    assert data.block_feeds[30] == 1.5 * p.feed_mm_min and data.block_feeds[0] == p.feed_mm_min
+
+
+def test_rapid_blocks_take_the_programs_feed(demo):
+    p = demo["plan"]
+    data = _with_block_feeds(p, {10: np.inf, 20: 400.0}).program_data()
+    assert data.block_feeds[10] == p.feed_mm_min and data.block_feeds[20] == 400.0
+
+
+def test_a_plan_of_rapid_blocks_only_is_written_at_its_own_feed(demo):
+    # a feed below 1 mm/min (valid: feed_mm_min > 0) is kept, not raised to any floor
+    p = demo["plan"]
+    every = {i: np.inf for i in range(len(p.joints) - 1)}
+    data = _with_block_feeds(p, every, feed_mm_min=0.5).program_data()
+    assert data.feed_mm_min == 0.5 and data.block_feeds is None
+
+
+def test_link_lifts_and_traverses_are_the_programs_rapids_except_at_a_retract(demo):
+    from orient_opt.links import CUT, LIFT, TRAVERSE
+    p = demo["plan"]
+    moves = np.full(len(p.joints), CUT)
+    moves[[100, 101, 102]] = LIFT, TRAVERSE, LIFT
+    assert p.retract_before[0]
+    moves[0] = LIFT                                 # the start is approached from above
+    data = dataclasses.replace(p, moves=moves).program_data()
+    assert np.flatnonzero(data.rapid_before).tolist() == [100, 101, 102]
+
+
+def test_each_later_tool_is_a_tool_call_with_its_machine_and_gauge_length(demo):
+    p = demo["plan"]
+    rb = np.array(p.retract_before)
+    rb[[300, 600]] = True
+    m2, m3 = p.machine.with_(tool_length=45.0), p.machine.with_(tool_length=80.0)
+    first = p.tool_changes[0]
+    later = [{"pose": 300, "operation": 1, "tool_number": 2, "tool": "FlatEnd D4 gauge 45 mm", "tool_length": 45.0},
+             {"pose": 600, "operation": 2, "tool_number": 7, "tool": "BallEnd D8 gauge 80 mm", "tool_length": 80.0}]
+    q = dataclasses.replace(p, retract_before=rb, tool_changes=(first, *later),
+                            _machines=(p.machine, m2, m3), _gauges=(60.0, 45.0, 80.0))
+    from orient_opt.post.program import ToolCall
+    assert q.program_data().tool_changes == (
+        ToolCall(pose=300, tool_number=2, tool="FlatEnd D4 gauge 45 mm", tool_length=45.0, machine=m2),
+        ToolCall(pose=600, tool_number=7, tool="BallEnd D8 gauge 80 mm", tool_length=80.0, machine=m3))
