@@ -742,21 +742,69 @@ def test_joint_program_model_does_not_round_the_corners_at_plunges(prog):
     assert np.all(stopped.corner_error_mm[prog.starts] == 0)
 
 
-def test_joint_program_stops_at_plunges_pass_ends_and_sharp_corners_only():
+def zigzag_program(blend_tol=0.01) -> ProgramData:
+    """One pass: along X with a 5 deg bend, a zigzag turn (90 deg) along Y, then back
+    along -X (another 90 deg); the tool axis tilts more and more at every pose, so the
+    TCP program keeps every pose as a block end."""
+    m = load_machine("xyzac-trt", tool_length=50.0)
+    tips = np.array([[0, 0, 0], [1, 0, 0], [2, 0.0875, 0], [2, 1.0875, 0], [1, 1.0875, 0], [0, 1.0875, 0.0]])
+    n = len(tips)
+    tilt = np.radians(10.0 + np.arange(n) ** 2.0)
+    axes = np.c_[np.sin(tilt), np.zeros(n), np.cos(tilt)]
+    inv = m.inverse(tips, axes)
+    joints = np.asarray(inv[np.arange(n), np.argmax(inv[:, :, 3] <= 0, axis=1)], float)
+    return ProgramData(job_name="zigzag", machine=m, tool="", tool_number=1, tool_length=50.0, joints=joints,
+                       tips=tips, tool_axes=axes, block_times=np.full(n - 1, 0.1), feed_mm_min=600.0,
+                       passes=np.zeros(n, int), retract_before=np.zeros(n, bool), blend_tol=blend_tol,
+                       plunge_mm_min=300.0)
+
+
+@pytest.mark.parametrize("dialect", ["linuxcnc-joint", "linuxcnc-tcp"])
+def test_linuxcnc_program_stops_at_plunges_pass_ends_and_sharp_corners_only(dialect):
     from orient_opt.post.linuxcnc_joint import SHARP_CORNER_DEG
 
-    m = load_machine("xyzac-trt", tool_length=50.0)
-    # one pass: along X, a zigzag turn (90 deg) along Y, then back along -X (another 90 deg)
-    tips = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [2, 1, 0], [1, 1, 0], [0, 1, 0.0]])
-    n = len(tips)
-    axes = np.tile([0.0, 0.0, 1.0], (n, 1))
-    joints = np.asarray(m.inverse(tips, axes)[:, 0], float)
-    p = ProgramData(job_name="t", machine=m, tool="", tool_number=1, tool_length=50.0, joints=joints, tips=tips,
-                    tool_axes=axes, block_times=np.full(n - 1, 0.1), feed_mm_min=600.0,
-                    passes=np.zeros(n, int), retract_before=np.zeros(n, bool))
-    stop = DIALECTS["linuxcnc-joint"].exact_stops(p)
+    d = DIALECTS[dialect]
+    p = zigzag_program()
+    q = d.prepare(p)
+    assert q.n_poses == p.n_poses                  # the fixture needs every pose kept
     assert SHARP_CORNER_DEG < 90
-    assert stop.tolist() == [True, False, True, True, False, True]
+    assert d.exact_stops(q).tolist() == [True, False, True, True, False, True]
+
+
+def test_tcp_program_text_stops_at_the_sharp_corners_then_blends_again():
+    d = DIALECTS["linuxcnc-tcp"]
+    p = zigzag_program(blend_tol=0.0125)
+    lines = write_program(p, "linuxcnc-tcp").splitlines()
+    feeds = [i for i, ln in enumerate(lines) if ln.startswith("G1 ")]
+    assert len(feeds) == p.n_poses                 # the plunge, then one block per pose
+    stop = d.exact_stops(d.prepare(p))
+    for i, s in zip(feeds, stop):
+        assert (lines[i - 1] == "G61.1") == bool(s), lines[i - 1:i + 2]
+        assert (lines[i + 1] == "G64 P0.0125") == bool(s), lines[i - 1:i + 2]
+    assert lines.count("G61.1") == int(stop.sum()) == 4
+
+
+def test_tcp_program_model_stops_at_the_sharp_corners_and_takes_their_time():
+    from orient_opt.feed.lcnc import TPSettings
+    from orient_opt.post.timing import program_timing
+
+    d = DIALECTS["linuxcnc-tcp"]
+    p = zigzag_program()
+
+    class Blended(type(d)):
+        def exact_stops(self, program):
+            return np.zeros(program.n_poses, bool)
+
+    blended, stopped = program_timing(p, Blended()), program_timing(p, d)
+    sharp = [2, 3]
+    assert np.all(blended.corner_error_mm[sharp] > 0)
+    assert np.all(stopped.corner_error_mm[sharp] == 0)
+    # each stop costs at most a brake from the feed to rest and back at half the
+    # smallest linear acceleration, and it costs something
+    a_half = 0.5 * TPSettings.from_machine(p.machine).acceleration[:3].min()
+    v = p.feed_mm_min / 60.0
+    rise = stopped.cycle_time_s - blended.cycle_time_s
+    assert 0 < rise <= len(sharp) * 2 * v / a_half
 
 
 def test_a_looser_blend_tolerance_needs_fewer_slow_corners(prog):

@@ -19,7 +19,7 @@ import pytest
 
 from oracles import find_oracle, require_oracle
 from orient_opt.post import DIALECTS, write_program
-from test_post import make_program, physical_forward
+from test_post import make_program, physical_forward, zigzag_program
 
 RS274 = find_oracle("rs274")
 #: LinuxCNC's switchable xyzac-trt sample configuration (its REMAP of M428/M429 lets
@@ -171,10 +171,12 @@ def test_rs274_blend_tolerance_is_the_programs(tmp_path):
     assert mode == {"CANON_CONTINUOUS, 0.003100", "CANON_EXACT_STOP"}
 
 
-def test_rs274_joint_program_stops_exactly_where_the_dialect_says_and_nowhere_else(tmp_path):
-    p = make_program(blend_tol=0.0031)
-    d = DIALECTS["linuxcnc-joint"]
-    canon = run_rs274(tmp_path, write_program(p, "linuxcnc-joint"))
+@pytest.mark.parametrize("fixture", ["arc", "zigzag"])
+@pytest.mark.parametrize("dialect", ["linuxcnc-joint", "linuxcnc-tcp"])
+def test_rs274_program_stops_exactly_where_the_dialect_says_and_nowhere_else(tmp_path, dialect, fixture):
+    p = make_program(blend_tol=0.0031) if fixture == "arc" else zigzag_program(blend_tol=0.0031)
+    d = DIALECTS[dialect]
+    canon = run_rs274(tmp_path, write_program(p, dialect), tool_number=p.tool_number)
     mode, stopped = None, []
     for c, a in canon:
         if c == "SET_MOTION_CONTROL_MODE":
@@ -184,6 +186,7 @@ def test_rs274_joint_program_stops_exactly_where_the_dialect_says_and_nowhere_el
         elif c == "STRAIGHT_TRAVERSE":
             assert mode is None or mode.startswith("CANON_CONTINUOUS")
     # the feed moves end on the poses in order (each pass: its plunge, then its cuts)
-    want = d.exact_stops(d.prepare(p))
-    assert want[p.starts].all() and not want.all()
+    q = d.prepare(p)
+    want = d.exact_stops(q)
+    assert want[q.starts].all() and not want.all()
     assert stopped == want.tolist()

@@ -95,6 +95,36 @@ class LinuxCNCBase(Dialect):
     def end(self, st):
         return ["M2"]
 
+    def exact_stops(self, program):
+        """Each plunge, each pass's last cut and each corner of the tip path turning by
+        more than ``SHARP_CORNER_DEG`` (a zigzag's turn) end with an exact stop.
+
+        LinuxCNC 2.9 blends a block that moves a rotary axis parabolically, and at such
+        a turn that blend leaves the corner by more than ``G64 P`` (in joint space the
+        tolerance bounds the joints' X Y Z only and the tip swings through the pivot
+        offsets; under TCP kinematics the blend itself overshoots), while the blend
+        speed there is low anyway.
+        """
+        p = program
+        stop = np.zeros(p.n_poses, bool)
+        stop[p.starts] = True
+        stop[np.append(p.starts[1:] - 1, p.n_poses - 1)] = True
+        u = np.diff(p.tips, axis=0)
+        n = np.linalg.norm(u, axis=1)
+        ok = (n[:-1] > 0) & (n[1:] > 0)
+        cos = np.sum(u[:-1] * u[1:], axis=1) / np.where(ok, n[:-1] * n[1:], 1.0)
+        stop[1:-1] |= ok & (cos < np.cos(np.radians(SHARP_CORNER_DEG)))
+        return stop
+
+    def _stopped(self, st, mv, lines):
+        """``lines`` of the feed move ending on ``mv.pose``, run with an exact stop
+        (``G61.1`` for the block, then ``G64 P`` again) where :meth:`exact_stops` says."""
+        if st.modal.get("stops") is None:
+            st.modal["stops"] = self.exact_stops(st.program)
+        if st.modal["stops"][mv.pose]:
+            return ["G61.1"] + lines + self.contour_mode(st)
+        return lines
+
     def _mode_note(self, program, mode: str, what: str) -> str:
         word = program.machine.controller.get(f"{mode}_mode")
         if word:
@@ -185,31 +215,8 @@ class LinuxCNCJoint(LinuxCNCBase):
             st.modal["g93"] = True
         return out + [f"G1 {joint_words(st.letters, mv.joints)} F{fmt_sig(60.0 / mv.time_s)}"]
 
-    def exact_stops(self, program):
-        """Each plunge, each pass's last cut and each corner of the tip path turning by
-        more than ``SHARP_CORNER_DEG`` (a zigzag's turn) end with an exact stop.
-
-        ``G64 P`` bounds the joints' X Y Z only; blending a corner where the rotaries
-        start, stop or turn sharply with the path swings the tip through the pivot
-        offsets past the tolerance, while the blend speed there is low anyway.
-        """
-        p = program
-        stop = np.zeros(p.n_poses, bool)
-        stop[p.starts] = True
-        stop[np.append(p.starts[1:] - 1, p.n_poses - 1)] = True
-        u = np.diff(p.tips, axis=0)
-        n = np.linalg.norm(u, axis=1)
-        ok = (n[:-1] > 0) & (n[1:] > 0)
-        cos = np.sum(u[:-1] * u[1:], axis=1) / np.where(ok, n[:-1] * n[1:], 1.0)
-        stop[1:-1] |= ok & (cos < np.cos(np.radians(SHARP_CORNER_DEG)))
-        return stop
-
     def _feed_stopping(self, st, mv):
-        if st.modal.get("stops") is None:
-            st.modal["stops"] = self.exact_stops(st.program)
-        if st.modal["stops"][mv.pose]:
-            return ["G61.1"] + self._feed(st, mv) + self.contour_mode(st)
-        return self._feed(st, mv)
+        return self._stopped(st, mv, self._feed(st, mv))
 
     plunge = cut = _feed_stopping
 

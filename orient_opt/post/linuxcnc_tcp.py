@@ -22,7 +22,10 @@ Assumptions
 * Feed G94 mm/min at the programmed tip feed (under TCP kinematics F is the
   feed of the X Y Z tip path; the plunge at the plunge feed).  Continuous path
   ``G64 P<blend_tol>``: under TCP kinematics the tolerance bounds the tip's corner
-  rounding directly.
+  rounding, except where LinuxCNC 2.9's parabolic blend of a block that moves a
+  rotary axis turns sharply: each plunge, each pass's last cut and each sharp corner
+  (``SHARP_CORNER_DEG``) end with an exact stop (``G61.1`` for that block, then
+  ``G64 P`` again), as in the joint dialect.
 * Safe start: M429, G49, ``G53 G0 Z<safe_z>`` (machine Z, the clearance plane),
   rotaries to the first pose, spindle and coolant with a ``G4`` spin-up dwell,
   above the first approach point (still in joint space: LinuxCNC checks the TCP
@@ -57,7 +60,8 @@ class LinuxCNCTCP(LinuxCNCBase):
         "and end lifts; X Y Z = tool tip in the table (workpiece) frame, A C = rotary "
         "joints in degrees",
         "G21 G90 G17, G43 H<tool> gives the tool length to the kinematics",
-        "G94 feed mm/min at the tip; G64 P = the controller's share of the contour tolerance",
+        "G94 feed mm/min at the tip; G64 P = the controller's share of the contour tolerance; "
+        "exact stop (G61.1) at the end of each plunge, of each pass's last cut and at sharp corners",
     )
 
     def prepare(self, program):
@@ -92,6 +96,11 @@ class LinuxCNCTCP(LinuxCNCBase):
     def motion_words(self, st, mv):
         return tcp_words(st.letters, mv.tip, mv.joints)
 
+    def plunge(self, st, mv):
+        return self._stopped(st, mv, super().plunge(st, mv))
+
+    def cut(self, st, mv):
+        return self._stopped(st, mv, super().cut(st, mv))
 
 
 DIALECT = LinuxCNCTCP()
