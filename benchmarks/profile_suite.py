@@ -8,7 +8,8 @@ Usage::
     python benchmarks/profile_suite.py --rev s14-start --jobs demo_saddle_ac   # A/B, alternating
 
 Each run plans one job of ``problems/suite.toml`` in a fresh interpreter (only the
-tree under test on ``PYTHONPATH``, one BLAS/OpenMP thread) and records:
+tree under test on ``PYTHONPATH``, one BLAS/OpenMP thread, one planner worker unless
+``--workers N``: the CPU figures are the planning process's own) and records:
 
 * ``plan``: the ``plan(job)`` call, baselines included, report excluded: wall time
   and user+system CPU time of the process (``resource.getrusage``), so runs on a
@@ -160,8 +161,12 @@ print(json.dumps([Path(c["job"]).stem for c in load_suite() if not (quick and c.
 """
 
 
+#: Planner workers of every child (``$ORIENT_OPT_WORKERS``; ``--workers``).
+WORKERS = 1
+
+
 def _env(root: Path) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(root))
+    env = dict(os.environ, PYTHONPATH=str(root), ORIENT_OPT_WORKERS=str(WORKERS))
     for v in THREAD_VARS:
         env[v] = "1"
     return env
@@ -244,7 +249,11 @@ def main(argv=None) -> int:
                     help="also plan each job a second time in the same interpreter (re-planning)")
     ap.add_argument("--rev", help="also time this git revision, alternating with this tree")
     ap.add_argument("--out", type=Path, help="JSON file (default benchmarks/results/profile_suite[_quick].json)")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="planner workers per run (default 1: one core; the CPU figures are this process's)")
     args = ap.parse_args(argv)
+    global WORKERS
+    WORKERS = max(1, args.workers)
 
     from orient_opt.suite import machine_info
 
@@ -259,7 +268,7 @@ def main(argv=None) -> int:
     result = {"command": "python benchmarks/profile_suite.py " + " ".join(argv if argv is not None
                                                                          else sys.argv[1:]),
               "date": time.strftime("%Y-%m-%dT%H:%M:%S"), "machine": machine_info(),
-              "threads": 1, "quick": args.quick, "rev": args.rev, "jobs": {}}
+              "threads": 1, "workers": WORKERS, "quick": args.quick, "rev": args.rev, "jobs": {}}
     tmp = None
     trees = {"this": ROOT}
     try:
