@@ -58,7 +58,7 @@ from .._validate import as_float_array, positive
 from ..errors import InputError, ShapeError
 from .schedule import block_profile_time
 
-__all__ = ["TPSettings", "TPTimes", "tp_time", "corner_error"]
+__all__ = ["TPSettings", "TPTimes", "tp_time", "corner_error", "WorldForward"]
 
 #: Displacements below this are no motion (``CART_FUZZ`` of ``emccanon.cc``).
 CART_FUZZ = 1e-7
@@ -284,7 +284,8 @@ def tp_time(coords, v_request, *, settings: TPSettings, tolerance: float = 0.0,
                    length=L, target=target, accel=accel_all, peak=peak_all, blend_speed=bs, overlap=ov)
 
 
-def corner_error(times: TPTimes, coords, tips, *, forward=None, samples: int = 17) -> np.ndarray:
+def corner_error(times: TPTimes, coords, tips, *, forward=None, samples: int = 17,
+                 junctions=None) -> np.ndarray:
     """Distance from each corner's planned tip to the blended tip path, mm.
 
     During the blend at corner ``k`` the commanded world point is
@@ -308,6 +309,8 @@ def corner_error(times: TPTimes, coords, tips, *, forward=None, samples: int = 1
         (exact under TCP kinematics, whose world X Y Z is the tip).
     samples : int
         Instants of each blend searched for the closest approach.
+    junctions : (M-1,) bool, optional
+        Only these junctions are computed (the others get 0); default all.
 
     Returns
     -------
@@ -319,7 +322,10 @@ def corner_error(times: TPTimes, coords, tips, *, forward=None, samples: int = 1
     L = times.length
     ov = times.overlap
     err = np.zeros(len(ov))
-    k = np.flatnonzero(ov > 0)
+    blends = ov > 0
+    if junctions is not None:
+        blends &= np.asarray(junctions, bool)
+    k = np.flatnonzero(blends)
     if k.size == 0:
         return err
     vb1, vb2 = times.blend_speed[k, 0], times.blend_speed[k, 1]
@@ -333,11 +339,53 @@ def corner_error(times: TPTimes, coords, tips, *, forward=None, samples: int = 1
         dev = pr[..., None] * g[k + 1, None, :] - r[..., None] * g[k, None, :]
     else:
         w = np.diff(q, axis=0) / np.where(L > 0, L, 1.0)[:, None]
+        tt = _table_table(forward)
+        if tt is not None:
+            kern, sense, dg, d, tilt_x = tt
+            out = np.empty(len(k))
+            kern(k, np.ascontiguousarray(q), w, np.ascontiguousarray(p), vb1, vb2, a1,
+                 np.ascontiguousarray(ov[k]), s[0], sense, dg, d, tilt_x, out)
+            err[k] = out
+            return err
         pts = q[k + 1, None, :] - r[..., None] * w[k, None, :] + pr[..., None] * w[k + 1, None, :]
         tip = np.asarray(forward(pts.reshape(-1, 5)), float).reshape(len(k), samples, 3)
         dev = tip - p[k + 1, None, :]
     err[k] = _origin_to_polyline(dev)
     return err
+
+
+class WorldForward:
+    """Tool tips of world points under identity kinematics, a ``forward`` of
+    :func:`corner_error`: ``(K, 5)`` joints with the rotaries in degrees -> ``(K, 3)``
+    tips by ``machine``'s forward kinematics (:meth:`Machine.forward_tip`).
+
+    On the table-table machines :func:`corner_error` runs it compiled
+    (:mod:`._kernel`, the same bits) when numba is installed.
+    """
+
+    def __init__(self, machine):
+        self.machine = machine
+
+    def __call__(self, world) -> np.ndarray:
+        q = np.array(world, float)
+        q[:, 3:] = np.radians(q[:, 3:])
+        return np.asarray(self.machine.forward_tip(q), float)
+
+
+def _table_table(forward):
+    """``(kernel, sense, offsets + gauge, offsets, tilt about X)`` of a
+    :class:`WorldForward` of a table-table machine with numba installed, else None."""
+    from ..kinematics.machine import TableTableAC, TableTableBC
+    m = getattr(forward, "machine", None) if isinstance(forward, WorldForward) else None
+    if type(m) not in (TableTableAC, TableTableBC):
+        return None
+    try:
+        from ._kernel import corner_error_tt
+    except ImportError:
+        return None
+    d = np.array(m.offsets, float)
+    return (corner_error_tt, np.array(m.rotary_sense, float), d + np.array([0.0, 0.0, m.tool_length]), d,
+            type(m) is TableTableAC)
 
 
 def _origin_to_polyline(c: np.ndarray) -> np.ndarray:

@@ -479,6 +479,25 @@ class Machine:
         tr = self._trig(t, p)
         return self._tip_from_linear(j[:, :3], tr), self._axis_tr(tr)
 
+    def forward_tip(self, joints) -> np.ndarray:
+        """The tool tips of :meth:`forward` alone (the same operations), unchecked.
+
+        For the many sample points of an inner loop (the controller model's corner
+        rounding): no validation and no tool axes.
+
+        Parameters
+        ----------
+        joints : (N, 5) float
+            Finite joint values (mm, rad).
+
+        Returns
+        -------
+        tip : (N, 3) float
+        """
+        j = np.asarray(joints, float)
+        t, p = self._geo(j[:, 3:])
+        return self._tip_from_linear(j[:, :3], self._trig(t, p))
+
     def select_branch(self, tip, axis, singular_cone_deg: float = 2.0, previous=None,
                       breaks=None, **kw):
         """See :func:`orient_opt.kinematics.select_branch`."""

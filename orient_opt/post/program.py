@@ -456,7 +456,9 @@ def build_motion(program: ProgramData) -> Motion:
     kind[plunge_slot], pose[plunge_slot] = PLUNGE, starts
     time_s[plunge_slot] = p.retract / p.plunge_mm_min * 60.0
     # cut slots: pose i (not a start) goes right after its predecessor's slot
-    cut_pose = np.setdiff1d(np.arange(n), starts)
+    not_start = np.ones(n, bool)
+    not_start[starts] = False
+    cut_pose = np.flatnonzero(not_start)
     pass_of = np.searchsorted(starts, cut_pose, side="right") - 1
     cut_slot = plunge_slot[pass_of] + (cut_pose - starts[pass_of])
     kind[cut_slot], pose[cut_slot] = CUT, cut_pose

@@ -21,6 +21,7 @@ controller stops) at every dwell and kinematics switch.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -186,11 +187,48 @@ def world_runs(program: ProgramData, mode: str, start=None, stops=None) -> tuple
 
 
 def _machine_forward(machine):
-    def fk(world):
-        q = np.array(world, float)
-        q[:, 3:] = np.radians(q[:, 3:])
-        return np.asarray(machine.forward(q)[0], float)
-    return fk
+    from ..feed.lcnc import WorldForward
+    return WorldForward(machine)
+
+
+class _CornerMemo(threading.local):
+    """The corner errors of the last few runs timed in this thread, per junction.
+
+    The joint dialect's corner preparation (``LinuxCNCJoint.prepare``) times one
+    program again and again with a few block times changed, then the result once
+    more.  A junction whose run points, tips and blend (speeds, duration,
+    acceleration) are unchanged has the same error: only the others are computed.
+    """
+
+    SIZE = 4
+
+    def __init__(self):
+        self.entries = []
+
+    def errors(self, machine, r, times) -> np.ndarray:
+        from ..feed.lcnc import corner_error
+
+        tips = _fill_tips(r, machine)
+        joint = bool(r.world == "joint" and np.isfinite(r.tips).any())
+        hit = next((i for i, e in enumerate(self.entries) if e["machine"] is machine and e["joint"] == joint
+                    and e["coords"].shape == r.coords.shape and np.array_equal(e["coords"], r.coords)
+                    and np.array_equal(e["tips"], tips)), None)
+        prev = todo = None
+        if hit is not None:
+            prev = self.entries.pop(hit)
+            todo = ~(np.all(prev["blend_speed"] == times.blend_speed, axis=1)
+                     & (prev["overlap"] == times.overlap) & (prev["accel"][:-1] == times.accel[:-1]))
+        ce = corner_error(times, r.coords, tips, forward=_machine_forward(machine) if joint else None,
+                          junctions=todo)
+        if prev is not None:
+            ce = np.where(todo, ce, prev["err"])
+        self.entries = [dict(machine=machine, joint=joint, coords=r.coords, tips=tips,
+                             blend_speed=times.blend_speed, overlap=times.overlap, accel=times.accel,
+                             err=ce)] + self.entries[:self.SIZE - 1]
+        return ce
+
+
+_CORNERS = _CornerMemo()
 
 
 def program_timing(program: ProgramData, dialect, start=None) -> ProgramTiming:
@@ -251,14 +289,11 @@ def _prepared_timing(p, d, start) -> ProgramTiming:
 
 
 def _lcnc_run(p, r, corner):
-    from ..feed.lcnc import TPSettings, corner_error, tp_time
+    from ..feed.lcnc import TPSettings, tp_time
 
     st = TPSettings.from_machine(p.machine)
     times = tp_time(r.coords, r.v_request, settings=st, tolerance=p.blend_tol, exact_stop=r.exact_stop)
-    if r.world == "joint" and np.isfinite(r.tips).any():
-        ce = corner_error(times, r.coords, _fill_tips(r, p.machine), forward=_machine_forward(p.machine))
-    else:
-        ce = corner_error(times, r.coords, _fill_tips(r, p.machine))
+    ce = _CORNERS.errors(p.machine, r, times)
     # the corner at the end of block k (k = 0..K-2) is the pose block k ends on
     cut_corner = (r.pose[:-1] >= 0) & (r.pose[1:] >= 0)
     corner[r.pose[:-1][cut_corner]] = ce[cut_corner]
