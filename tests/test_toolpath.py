@@ -503,3 +503,22 @@ def test_pass_segments_distance_in_chunks_equals_one_query(monkeypatch):
     ps = PassSegments(sets)
     monkeypatch.setattr(ps, "chunk", 7)
     np.testing.assert_array_equal(ps.distance(P, which), whole)
+
+
+@pytest.mark.parametrize("masked", [False, True])
+def test_compiled_nearest_segment_distance_equals_the_numpy_path_bit_for_bit(masked):
+    pytest.importorskip("numba")
+    from orient_opt.toolpath import _geom
+    rng = np.random.default_rng(11)
+    for scale in (1e-3, 1.0, 1e3):
+        P = rng.normal(0, scale, (700, 3))
+        A = rng.normal(0, scale, (90, 3))
+        B = A + rng.normal(0, 0.1 * scale, (90, 3))
+        B[:4] = A[:4]                                   # zero-length segments
+        idx = rng.integers(0, 90, (700, 9))
+        mask = rng.random((700, 9)) < 0.6 if masked else None
+        got = _geom._nearest_of(P, idx, A, B, mask)
+        want = _geom._nearest_of_numpy(P, idx, A, B, mask)
+        assert np.array_equal(got, want)
+        if masked:
+            assert np.isinf(got).any() or mask.any(axis=1).all()

@@ -304,7 +304,36 @@ class PassSegments:
 def _nearest_of(P, idx, A, B, mask=None):
     """``(n,)`` distance from ``P[i] (n, 3)`` to the nearest of the segments
     ``A[idx[i, :]] B[idx[i, :]]`` (``idx (n, k)`` int); with ``mask (n, k)`` bool only
-    the segments where it is True count (``inf`` where none does)."""
+    the segments where it is True count (``inf`` where none does).
+
+    The compiled loop of :mod:`._kernel` when numba is installed (the same bits),
+    else :func:`_nearest_of_numpy`."""
+    kern = _kernel_module()
+    if kern is None:
+        return _nearest_of_numpy(P, idx, A, B, mask)
+    idx = np.require(idx, np.int64, "CW")
+    out = np.empty(len(idx))
+    m = _NO_MASK if mask is None else np.require(mask, bool, "CW")
+    kern.nearest_of(np.require(P, float, "CW"), idx, np.require(A, float, "CW"), np.require(B, float, "CW"),
+                    m, mask is not None, out)
+    return out
+
+
+#: Placeholder of the compiled kernel's mask argument when there is none.
+_NO_MASK = np.zeros((1, 1), bool)
+
+
+def _kernel_module():
+    """:mod:`._kernel` when numba is installed, else None."""
+    try:
+        from . import _kernel
+    except ImportError:
+        return None
+    return _kernel
+
+
+def _nearest_of_numpy(P, idx, A, B, mask=None):
+    """:func:`_nearest_of` in numpy: ``(n, k, 3)`` temporaries."""
     a = A[idx]
     d = B[idx] - a
     rel = P[:, None, :] - a
