@@ -522,3 +522,29 @@ def test_compiled_nearest_segment_distance_equals_the_numpy_path_bit_for_bit(mas
         assert np.array_equal(got, want)
         if masked:
             assert np.isinf(got).any() or mask.any(axis=1).all()
+
+
+def test_cross3_is_numpy_cross_bit_for_bit():
+    from orient_opt.toolpath._geom import cross3
+    rng = np.random.default_rng(12)
+    for scale in (1e-6, 1.0, 1e6):
+        a, b = rng.normal(0, scale, (1000, 3)), rng.normal(0, scale, (1000, 3))
+        assert np.array_equal(cross3(a, b), np.cross(a, b))
+        assert np.array_equal(cross3(a[::3], b[::3]), np.cross(a[::3], b[::3]))
+
+
+def test_compiled_windowed_distance_equals_the_numpy_path_bit_for_bit(monkeypatch):
+    pytest.importorskip("numba")
+    from orient_opt.toolpath import _geom
+    rng = np.random.default_rng(13)
+    seg_t = np.sort(rng.uniform(0, 1, 120))
+    A = np.c_[seg_t * 50, rng.normal(0, 0.1, 120), rng.normal(0, 0.1, 120)]
+    B = np.r_[A[1:], A[-1:] + 0.3]
+    tq = rng.uniform(-0.1, 1.1, 900)
+    P = np.c_[tq * 50, rng.normal(0, 2, 900), rng.normal(0, 2, 900)]
+    got = _geom.point_segments_distance_windowed(P, tq, A, B, seg_t)
+    starts = _geom.window_starts(tq, seg_t)
+    same_starts = _geom.point_segments_distance_windowed(P, None, A, B, seg_t, starts=starts)
+    monkeypatch.setattr(_geom, "_kernel_module", lambda: None)
+    want = _geom.point_segments_distance_windowed(P, tq, A, B, seg_t)
+    assert np.array_equal(got, want) and np.array_equal(same_starts, want)

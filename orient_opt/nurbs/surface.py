@@ -304,7 +304,8 @@ class NurbsSurface:
             iu = iv = _NO_INDEX
             uf, vf = np.broadcast_to(u, shape).ravel(), np.broadcast_to(v, shape).ravel()
         # writable C arrays only: a read-only view would compile another signature
-        args = [np.require(x, requirements="CW") for x in (uf, vf, iu, iv)]
+        args = [x if x.flags.c_contiguous and x.flags.writeable else np.require(x, requirements="CW")
+                for x in (uf, vf, iu, iv)]
         _kernel_module().evaluate(*self._kernel_inputs(), *args, int(order), out)
         return out
 

@@ -33,6 +33,18 @@ def evaluate_uv(surface, uv: np.ndarray) -> np.ndarray:
     return surface.evaluate(uv[..., 0], uv[..., 1])
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of ``(n, 3)`` rows: the same products and differences (the same
+    bits), without its generic-shape handling (this runs on many small arrays)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    out = np.empty((len(a), 3))
+    np.subtract(a1 * b2, a2 * b1, out=out[:, 0])
+    np.subtract(a2 * b0, a0 * b2, out=out[:, 1])
+    np.subtract(a0 * b1, a1 * b0, out=out[:, 2])
+    return out
+
+
 def pass_frame(surface, direction: str, t, w):
     """Point, derivatives and differential quantities of passes at ``(t, w)``.
 
@@ -55,14 +67,14 @@ def pass_frame(surface, direction: str, t, w):
         Ct, Cw, Ctt, Cww = Su, Sv, Suu, Svv
     else:
         Ct, Cw, Ctt, Cww = Sv, Su, Svv, Suu
-    nrm = np.cross(Su, Sv)
+    nrm = cross3(Su, Sv)
     ln = np.linalg.norm(nrm, axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         n = nrm / ln[:, None]
         speed = np.linalg.norm(Ct, axis=1)
         T = Ct / speed[:, None]
-        kappa = np.linalg.norm(np.cross(Ct, Ctt), axis=1) / speed**3
-        m = np.cross(n, T)
+        kappa = np.linalg.norm(cross3(Ct, Ctt), axis=1) / speed**3
+        m = cross3(n, T)
         cross_rate = np.abs(np.einsum("ij,ij->i", Cw, m))
         # unit-speed direction m = a Ct + b Cw: solve with the first fundamental form
         E = np.einsum("ij,ij->i", Ct, Ct)
@@ -311,11 +323,10 @@ def _nearest_of(P, idx, A, B, mask=None):
     kern = _kernel_module()
     if kern is None:
         return _nearest_of_numpy(P, idx, A, B, mask)
-    idx = np.require(idx, np.int64, "CW")
+    idx = _cw(idx, np.int64)
     out = np.empty(len(idx))
-    m = _NO_MASK if mask is None else np.require(mask, bool, "CW")
-    kern.nearest_of(np.require(P, float, "CW"), idx, np.require(A, float, "CW"), np.require(B, float, "CW"),
-                    m, mask is not None, out)
+    m = _NO_MASK if mask is None else _cw(mask, bool)
+    kern.nearest_of(_cw(P, float), idx, _cw(A, float), _cw(B, float), m, mask is not None, out)
     return out
 
 
@@ -355,8 +366,15 @@ def segments_distance(P: np.ndarray, seg) -> np.ndarray:
     return point_segments_distance(P, seg[0], seg[1])
 
 
+def window_starts(tq: np.ndarray, seg_t: np.ndarray) -> np.ndarray:
+    """``(n,)`` index of the segment whose start parameter precedes each ``tq`` (the
+    centre of :func:`point_segments_distance_windowed`'s window)."""
+    m = len(seg_t)
+    return np.clip(np.searchsorted(seg_t, tq) - 1, 0, max(m - 1, 0))
+
+
 def point_segments_distance_windowed(P: np.ndarray, tq: np.ndarray, A: np.ndarray, B: np.ndarray,
-                                     seg_t: np.ndarray, k: int = 4) -> np.ndarray:
+                                     seg_t: np.ndarray, k: int = 4, starts=None) -> np.ndarray:
     """Distance from ``P[i]`` to the segments near its along-parameter ``tq[i]``.
 
     The segments of a pass are ordered along the pass; only the ``2k + 1`` segments
@@ -371,11 +389,26 @@ def point_segments_distance_windowed(P: np.ndarray, tq: np.ndarray, A: np.ndarra
     A, B : (m, 3) float
     seg_t : (m,) float, ascending
         Along-parameter of each segment's lower end.
+    starts : (n,) int, optional
+        :func:`window_starts` of ``tq`` when known (``tq`` is then not read).
     """
     n = len(P)
     m = len(A)
     if m == 0 or n == 0:
         return np.full(n, np.inf)
-    i0 = np.clip(np.searchsorted(seg_t, tq) - 1, 0, m - 1)
+    i0 = window_starts(tq, seg_t) if starts is None else starts
+    kern = _kernel_module()
+    if kern is not None:
+        out = np.empty(n)
+        kern.nearest_windowed(_cw(P, float), _cw(i0, np.int64), int(k), _cw(A, float), _cw(B, float), out)
+        return out
     idx = np.clip(i0[:, None] + np.arange(-k, k + 1)[None, :], 0, m - 1)  # (n, 2k+1)
     return _nearest_of(P, idx, A, B)
+
+
+def _cw(x, dtype):
+    """``x`` as a writable C-contiguous array of ``dtype`` (no copy when it is one)."""
+    x = np.asarray(x)
+    if x.dtype == dtype and x.flags.c_contiguous and x.flags.writeable:
+        return x
+    return np.require(x, dtype, "CW")

@@ -17,7 +17,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["nearest_of"]
+__all__ = ["nearest_of", "nearest_windowed"]
 
 # no fastmath: the numpy path's roundings exactly
 _JIT = dict(cache=True, nogil=True, error_model="numpy", boundscheck=False)
@@ -27,6 +27,39 @@ _JIT = dict(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 def _dot(x0, x1, x2, y0, y1, y2):
     # numpy's einsum over a length-3 axis sums in two lanes: (x0 y0 + x2 y2) + x1 y1
     return (x0 * y0 + x2 * y2) + x1 * y1
+
+
+@numba.njit(inline="always", **_JIT)
+def _segment_sq(p0, p1, p2, A, B, j):
+    a0, a1, a2 = A[j, 0], A[j, 1], A[j, 2]
+    d0, d1, d2 = B[j, 0] - a0, B[j, 1] - a1, B[j, 2] - a2
+    r0, r1, r2 = p0 - a0, p1 - a1, p2 - a2
+    dd = _dot(d0, d1, d2, d0, d1, d2)
+    lam = 0.0
+    if dd > 0:
+        lam = _dot(r0, r1, r2, d0, d1, d2) / dd
+        if lam < 0.0:
+            lam = 0.0
+        elif lam > 1.0:
+            lam = 1.0
+    e0, e1, e2 = r0 - lam * d0, r1 - lam * d1, r2 - lam * d2
+    return _dot(e0, e1, e2, e0, e1, e2)
+
+
+@numba.njit(**_JIT)
+def nearest_windowed(P, starts, k, A, B, out):
+    """``out[i]``: :func:`nearest_of` over the segments ``starts[i] - k .. starts[i] + k``
+    (clipped to ``0 .. m-1``) of ``A, B``: the window of
+    :func:`orient_opt.toolpath._geom.point_segments_distance_windowed`."""
+    m = A.shape[0]
+    for i in range(P.shape[0]):
+        best = np.inf
+        for c in range(-k, k + 1):
+            j = min(max(starts[i] + c, 0), m - 1)
+            s = _segment_sq(P[i, 0], P[i, 1], P[i, 2], A, B, j)
+            if s < best:
+                best = s
+        out[i] = math.sqrt(best)
 
 
 @numba.njit(**_JIT)
@@ -50,20 +83,7 @@ def nearest_of(P, idx, A, B, mask, use_mask, out):
         for c in range(k):
             if use_mask and not mask[i, c]:
                 continue
-            j = idx[i, c]
-            a0, a1, a2 = A[j, 0], A[j, 1], A[j, 2]
-            d0, d1, d2 = B[j, 0] - a0, B[j, 1] - a1, B[j, 2] - a2
-            r0, r1, r2 = p0 - a0, p1 - a1, p2 - a2
-            dd = _dot(d0, d1, d2, d0, d1, d2)
-            lam = 0.0
-            if dd > 0:
-                lam = _dot(r0, r1, r2, d0, d1, d2) / dd
-                if lam < 0.0:
-                    lam = 0.0
-                elif lam > 1.0:
-                    lam = 1.0
-            e0, e1, e2 = r0 - lam * d0, r1 - lam * d1, r2 - lam * d2
-            s = _dot(e0, e1, e2, e0, e1, e2)
+            s = _segment_sq(p0, p1, p2, A, B, idx[i, c])
             if s < best:
                 best = s
         out[i] = math.sqrt(best)

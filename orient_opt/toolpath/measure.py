@@ -12,7 +12,7 @@ from .._validate import positive
 from ..errors import ToleranceError, ToolError
 from ..tools import BallEnd, as_cutter
 from ._geom import (PassSegments, SegmentSet, chord_deviation, evaluate_uv, point_segments_distance_windowed,
-                    segments_distance, to_uv)
+                    segments_distance, to_uv, window_starts)
 
 __all__ = ["measure_chord_error", "measure_scallop", "scallop_radius"]
 
@@ -160,9 +160,14 @@ def gap_scallop(surface, direction: str, wa: float, wb: float, seg_a, seg_b, R: 
     -------
     h : (M,) float
     """
+    starts = {}                             # window of every column, once per polyline
+
     def dist(P, seg, cols):
         if len(seg) == 3:
-            return point_segments_distance_windowed(P, t_cols[cols], seg[0], seg[1], seg[2])
+            key = id(seg)
+            if key not in starts:
+                starts[key] = window_starts(t_cols, seg[2])
+            return point_segments_distance_windowed(P, None, seg[0], seg[1], seg[2], starts=starts[key][cols])
         return segments_distance(P, seg)
 
     M = len(t_cols)
