@@ -8,9 +8,11 @@ survived counts and the surviving mutants (with their diffs) are written to
 ``benchmarks/results/mutation.json``.  String-case and string-wrap mutations are
 disabled: they change message text only, which no safety property depends on.  The
 score is killed / mutants (a timeout or a mutant no selected test reaches counts as
-not killed); "reached" leaves out the mutants no selected test runs.
+not killed); "reached" leaves out the mutants no selected test runs.  Every verdict is
+recorded (``status``), so after new tests ``--survivors-only`` runs again only the
+mutants the recorded run did not kill and keeps its kills.
 
-    nice -n 10 python benchmarks/mutation.py [TARGET ...] [--max-children 2]
+    nice -n 10 python benchmarks/mutation.py [TARGET ...] [--max-children 1] [--survivors-only]
 
 Targets: see ``TARGETS`` (``kinematics``, ``setup``, ``feed-limits``, ``collision-checker``,
 ``collision-avoid``, ``posts``, ``planner-status``, ``planner-verify``, ``replay-sweep``).
@@ -39,6 +41,11 @@ TARGETS = {
     "kinematics": (["orient_opt/kinematics/machine.py"],
                    ["tests/test_kinematics_machine.py", "tests/test_kinematics_validation.py",
                     "tests/test_kinematics_oracles.py", "-k", "not linuxcnc"], None),
+    # the 90 mutants of Machine.to_dict / with_ that the kinematics run above reached by
+    # no selected test (plan.json's machine description and the copy helper)
+    "kinematics-description": (["orient_opt/kinematics/machine.py"], ["tests/test_kinematics_machine.py"],
+                               ["orient_opt.kinematics.machine.xǁMachineǁto_dict__mutmut_*",
+                                "orient_opt.kinematics.machine.xǁMachineǁwith___mutmut_*"]),
     "setup": (["orient_opt/job.py", "orient_opt/planner/frame.py"],
               ["tests/test_setup_transform.py"],
               ["orient_opt.job.xǁJobǁsetup_transform__mutmut_*", "orient_opt.planner.frame.xǁFrameǁ*"]),
@@ -110,6 +117,154 @@ EXPLAINED = {
     "orient_opt.planner.job_plan.xǁJobPlanǁprogram_data__mutmut_111":
         "equivalent: an all-False rapid_before instead of None: build_motion marks no LINK, "
         "merge_collinear keeps no extra pose, tool_segments slices it; the same program",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁ_contains__mutmut_9':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁ_contains__mutmut_11':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁ_contains__mutmut_35':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁ_contains__mutmut_37':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁ_contains__mutmut_24':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁ_contains__mutmut_26':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_58':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_60':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_63':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_65':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_116':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_118':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_273':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_275':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_366':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_368':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_460':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_462':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck_motion__mutmut_67':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck_motion__mutmut_69':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck_motion__mutmut_88':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck_motion__mutmut_90':
+        'equivalent: a dtype argument dropped or None where the values are already of that type (or only compared / used as a mask)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁ_contains__mutmut_15':
+        "equivalent: the tree's side buffer as float64: the compiled ray-parity test writes the same -1/0/1 (numba compiles it for the type)",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁ_contains__mutmut_17':
+        "equivalent: the tree's side buffer as float64: the compiled ray-parity test writes the same -1/0/1 (numba compiles it for the type)",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁ_contains__mutmut_31':
+        'equivalent: points the tree decides as outside are decided again by trimesh, which agrees (test_ray_parity_on_the_tree_equals_trimesh_contains); more work, the same sides',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁ_contains__mutmut_32':
+        'equivalent: points the tree decides as outside are decided again by trimesh, which agrees (test_ray_parity_on_the_tree_equals_trimesh_contains); more work, the same sides',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁ_propagate_side__mutmut_4':
+        'equivalent: the sweep flag starts None/True: at most K sweeps instead of stopping early; K sweeps reach the same fixed point',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁ_propagate_side__mutmut_5':
+        'equivalent: the sweep flag starts None/True: at most K sweeps instead of stopping early; K sweeps reach the same fixed point',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁ_propagate_side__mutmut_29':
+        'equivalent: break -> return at the end of the function',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_110':
+        "equivalent: the grid's side of a clear piece is a shortcut; a side it does not give stays 0 and is probed exactly later (field.side(None) is 0), so the verdict is the same",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_111':
+        "equivalent: the grid's side of a clear piece is a shortcut; a side it does not give stays 0 and is probed exactly later (field.side(None) is 0), so the verdict is the same",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_114':
+        "equivalent: the grid's side of a clear piece is a shortcut; a side it does not give stays 0 and is probed exactly later (field.side(None) is 0), so the verdict is the same",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_306':
+        "equivalent: the grid's side of a clear piece is a shortcut; a side it does not give stays 0 and is probed exactly later (field.side(None) is 0), so the verdict is the same",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_120':
+        "equivalent: the grid's side of a clear piece is a shortcut; a side it does not give stays 0 and is probed exactly later (field.side(None) is 0), so the verdict is the same",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_122':
+        "equivalent: the grid's side of a clear piece is a shortcut; a side it does not give stays 0 and is probed exactly later (field.side(None) is 0), so the verdict is the same",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_127':
+        "equivalent: the grid's side of a clear piece is a shortcut; a side it does not give stays 0 and is probed exactly later (field.side(None) is 0), so the verdict is the same",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_113':
+        "equivalent: the grid's side of a clear piece is a shortcut; a side it does not give stays 0 and is probed exactly later (field.side(None) is 0), so the verdict is the same",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_121':
+        'equivalent on these parts: a clear piece whose grid side is unknown (0) would be taken as outside; the grid knows the side of every clear piece (a clear piece is at least its margin from the surface, where side() is resolved)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_90':
+        'equivalent: the grid pruning skipped with the sphere prefilter: the exact sphere tests and FCL decide those pairs (test_pruned_checker_agrees_with_unpruned_fcl_loop); sides are probed exactly',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_108':
+        'equivalent but for an exact tie: a piece whose grid bound equals its radius (margin exactly 0) taken as clear',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_109':
+        'equivalent: fewer pieces pruned by the grid (margin > 1 mm); FCL decides the rest exactly',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_158':
+        "equivalent: fcl.collide's own default request (one contact, no contact data) and a fresh result are what self._req / the reused result are",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_208':
+        "equivalent: fcl.collide's own default request (one contact, no contact data) and a fresh result are what self._req / the reused result are",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_209':
+        "equivalent: fcl.collide's own default request (one contact, no contact data) and a fresh result are what self._req / the reused result are",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_213':
+        "equivalent: fcl.collide's own default request (one contact, no contact data) and a fresh result are what self._req / the reused result are",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_248':
+        "equivalent: fcl.collide's own default request (one contact, no contact data) and a fresh result are what self._req / the reused result are",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_249':
+        "equivalent: fcl.collide's own default request (one contact, no contact data) and a fresh result are what self._req / the reused result are",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_253':
+        "equivalent: fcl.collide's own default request (one contact, no contact data) and a fresh result are what self._req / the reused result are",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_186':
+        'equivalent: the piece a sphere test proved in contact is also sent to FCL, which finds the same contact (more calls)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_218':
+        'equivalent: fcl_calls is 0 before this, so = and += are the same',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_256':
+        'equivalent: fcl_calls is 0 before this, so = and += are the same',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_233':
+        'equivalent: hit is all False before this, so hit = proven is hit |= proven',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_314':
+        "equivalent: 'outside' written as 2 instead of 1: only side == -1 (inside) is read, and 2 spreads like 1",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_382':
+        "equivalent: 'outside' written as 2 instead of 1: only side == -1 (inside) is read, and 2 spreads like 1",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_317':
+        "equivalent: touching components' side: they neither spread a side nor count as contained (both need ~touch)",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_331':
+        'equivalent: touching components are probed too; their side is never read (contained and spreading need ~touch)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_356':
+        'equivalent: another sphere of the same non-touching component as its probe point: a non-touching body lies wholly on one side',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_361':
+        'equivalent: the grid side of a probe point skipped: trimesh/tree decide it exactly',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_318':
+        'equivalent on every tested open surface: the containment pass run for an open mesh finds no side inside (test_an_open_surface_contains_no_component)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_432':
+        "penetration estimate only: the first of FCL's contacts instead of the deepest; the collision verdict is unchanged",
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_433':
+        'penetration estimate only: a contact of depth exactly equal to the one kept (a tie) does not replace its point',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_440':
+        'penetration estimate only: the probe point of a contained body moved along its axis; it is contained either way',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_443':
+        'penetration estimate only: the probe point of a contained body moved along its axis; it is contained either way',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck__mutmut_478':
+        'equivalent: None assigned into a float array is NaN',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck_motion__mutmut_111':
+        'equivalent: check_motion asks for contacts, so no penetration is NaN',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck_motion__mutmut_112':
+        'equivalent: check_motion asks for contacts, so no penetration is NaN',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck_motion__mutmut_63':
+        'equivalent: numpy reads reshape(-2, 5) as reshape(-1, 5)',
+    'orient_opt.collision.checker.xǁCollisionCheckerǁcheck_motion__mutmut_71':
+        "equivalent: machine.forward's axes are unit vectors, so * and / by their norm agree",
+    'orient_opt.collision.checker.xǁCollisionReportǁconcatenate__mutmut_24':
+        'equivalent: every part has the same components and checked columns (one checker, one call)',
+    'orient_opt.collision.checker.xǁCollisionReportǁconcatenate__mutmut_30':
+        'equivalent: every part has the same components and checked columns (one checker, one call)',
+    'orient_opt.collision.checker.xǁCollisionReportǁworst__mutmut_16':
+        'equivalent: np.lexsort puts a NaN clearance last, as the inf it is replaced with',
+    'orient_opt.collision.checker.xǁCollisionReportǁworst__mutmut_32':
+        'equivalent: the depth key of the poses that do not collide is a constant either way',
+    'orient_opt.collision.checker.xǁCollisionReportǁworst__mutmut_4':
+        'equivalent: initial=0.0 of the max over >= 1 non-negative penetrations',
+    'orient_opt.collision.checker.xǁCollisionReportǁworst__mutmut_6':
+        'equivalent: initial=0.0 of the max over >= 1 non-negative penetrations',
 }
 DISABLED = ["string.lower", "string.upper", "string.wrap", "string.method.swap"]
 
@@ -148,27 +303,39 @@ def _statuses(d: Path, env: dict, patterns) -> dict:
     return out
 
 
-def run(target: str, max_children: int, collect_only: bool = False) -> dict:
+def run(target: str, max_children: int, collect_only: bool = False, earlier: dict | None = None) -> dict:
+    """One target's run; with ``earlier`` (a record with ``status``) only the mutants it did
+    not kill are run again and its kills kept (the source is the same and tests were
+    only added, so a kill stands)."""
     modules, tests, patterns = TARGETS[target]
     d = WORK / target if collect_only else prepare(target)
     env = dict(os.environ, PYTHONPATH=str(d))
+    names = patterns or []
+    if earlier is not None:
+        names = sorted(k for k, v in earlier["status"].items() if v != "killed")
     load_before = os.getloadavg()
     t = time.perf_counter()
     if collect_only:        # a run stopped part-way: its verdicts so far
         res = subprocess.CompletedProcess([], 0, "", "collected only, mutmut run not started again")
-    else:
+    elif names or earlier is None:
         res = subprocess.run(["nice", "-n", "10", "mutmut", "run", "--max-children", str(max_children),
-                              *(patterns or [])], cwd=d, capture_output=True, text=True, env=env)
+                              *names], cwd=d, capture_output=True, text=True, env=env)
+    else:
+        res = subprocess.CompletedProcess([], 0, "", "nothing left to run")
     wall = time.perf_counter() - t
     load_after = os.getloadavg()
     rate = re.search(r"([0-9.]+) mutations/second", res.stdout)
     status = _statuses(d, env, patterns)
+    if earlier is not None:
+        status = {k: (status.get(k, "not checked") if k in names else v) for k, v in earlier["status"].items()}
     not_run = sum(v == "not checked" for v in status.values())
     status = {k: v for k, v in status.items() if v != "not checked"}
     counts = {}
     for v in status.values():
         counts[v] = counts.get(v, 0) + 1
-    killed, survived, timeout = counts.get("killed", 0), counts.get("survived", 0), counts.get("timeout", 0)
+    # a mutant that crashes the test process (segfault) fails the run: caught like a kill
+    killed = counts.get("killed", 0) + counts.get("segfault", 0)
+    survived, timeout = counts.get("survived", 0), counts.get("timeout", 0)
     reached = killed + survived + timeout + counts.get("suspicious", 0)
     left = []
     for name, v in sorted(status.items()):
@@ -183,7 +350,10 @@ def run(target: str, max_children: int, collect_only: bool = False) -> dict:
             "unexplained": sum(e["reason"] is None for e in left), "wall_s": wall,
             # mutmut's own rate over the mutants it ran (after its stats and clean runs)
             "s_per_mutant": 1.0 / float(rate.group(1)) if rate and float(rate.group(1)) > 0 else None,
-            "load_1min": [round(load_before[0], 1), round(load_after[0], 1)], "survivors": left, "mutmut_tail": (res.stdout + res.stderr)[-1500:]}
+            "load_1min": [round(load_before[0], 1), round(load_after[0], 1)],
+            "rerun": None if earlier is None else {"mutants": len(names), "first_run_wall_s": earlier.get("wall_s"),
+                                                   "first_run_s_per_mutant": earlier.get("s_per_mutant")},
+            "survivors": left, "status": status, "mutmut_tail": (res.stdout + res.stderr)[-1500:]}
 
 
 def main(argv=None) -> int:
@@ -192,16 +362,21 @@ def main(argv=None) -> int:
     ap.add_argument("--max-children", type=int, default=2)
     ap.add_argument("--collect-only", action="store_true",
                     help="read the verdicts of an earlier (possibly stopped) run; run nothing")
+    ap.add_argument("--survivors-only", action="store_true",
+                    help="run again only the mutants the recorded run did not kill (after adding tests)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "mutation.json"))
     args = ap.parse_args(argv)
     path = Path(args.out)
     data = json.loads(path.read_text()) if path.exists() else {"targets": {}}
     for t in args.targets:
-        rec = run(t, args.max_children, args.collect_only)
         old = data["targets"].get(t, {})
+        if args.survivors_only and "status" not in old:
+            raise SystemExit(f"{t}: no recorded verdicts to start from; run it in full first")
+        rec = run(t, args.max_children, args.collect_only, old if args.survivors_only else None)
         if args.collect_only and old.get("wall_s"):    # the run's own time, not the re-read's
             rec.update({k: old.get(k) for k in ("wall_s", "s_per_mutant", "load_1min", "mutmut_tail")})
-        rec["command"] = f"nice -n 10 python benchmarks/mutation.py {t}"
+        rec["command"] = f"nice -n 10 python benchmarks/mutation.py {t} --max-children 1" + (
+            " (then --survivors-only after the new tests)" if args.survivors_only or old.get("rerun") else "")
         data["targets"][t] = rec
         print(f"{t:20s} {rec['mutants']:4d} mutants {rec['counts']} score {rec['score_all']:.1%} of all, "
               f"{rec['score_reached']:.1%} of those reached, {rec['unexplained']} left unexplained "

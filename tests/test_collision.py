@@ -8,11 +8,22 @@ import pytest
 import trimesh
 
 from orient_opt.collision import CollisionChecker, axis_rotations  # noqa: E402
-from orient_opt.errors import MeshError, ShapeError, ToolAxisError  # noqa: E402
+from orient_opt.errors import CollisionSetupError, MeshError, ShapeError, ToolAxisError  # noqa: E402
 from orient_opt.tools import BallEnd, FlatEnd, HolderSegment, ToolAssembly  # noqa: E402
 
 CLEAR = 1.0
 GOUGE = 0.05
+
+_SHARED: dict = {}
+
+
+def shared(key, build):
+    """``build()`` once per process under ``key``: the checkers are built once, and
+    mutation testing's forked runs (one mutant each) inherit them instead of building
+    them again."""
+    if key not in _SHARED:
+        _SHARED[key] = build()
+    return _SHARED[key]
 
 
 def flat_tool():
@@ -34,8 +45,8 @@ def box(lo, hi):
 @pytest.fixture(scope="module")
 def plane_checker():
     # a slab whose top face is the plane z = 0
-    return CollisionChecker(box((-150, -150, -20), (150, 150, 0)), flat_tool(),
-                            clearance=CLEAR, gouge_tol=GOUGE)
+    return shared("plane", lambda: CollisionChecker(box((-150, -150, -20), (150, 150, 0)), flat_tool(),
+                                                    clearance=CLEAR, gouge_tol=GOUGE))
 
 
 def vertical(tips):
@@ -85,8 +96,8 @@ def test_tool_lying_on_plane_holder_inside_clearance_collides(plane_checker):
 def pocket_checker():
     floor = box((-60, -60, -10), (60, 60, 0))
     wall = box((20, -60, 0), (30, 60, 40))    # inner face x = 20, top z = 40
-    return CollisionChecker(floor, flat_tool(), fixtures=(wall,), clearance=CLEAR,
-                            gouge_tol=GOUGE)
+    return shared("pocket", lambda: CollisionChecker(floor, flat_tool(), fixtures=(wall,), clearance=CLEAR,
+                                                     gouge_tol=GOUGE))
 
 
 def test_holder_hits_wall_beside_pocket(pocket_checker):
@@ -114,8 +125,8 @@ def big_block():
 
 @pytest.mark.parametrize("field_nodes", [300_000, 0])
 def test_tool_wholly_inside_part_is_contained(big_block, field_nodes):
-    ch = CollisionChecker(big_block, flat_tool(), clearance=CLEAR, gouge_tol=GOUGE,
-                          field_nodes=field_nodes)
+    ch = shared(("contained", field_nodes), lambda: CollisionChecker(
+        big_block, flat_tool(), clearance=CLEAR, gouge_tol=GOUGE, field_nodes=field_nodes))
     rep = ch.check(*vertical([[0.0, 0.0, -250.0], [0.0, 0.0, 10.0]]))
     assert rep.in_collision[0].all() and rep.contained[0].all()
     assert not rep.in_collision[1].any()
@@ -126,7 +137,7 @@ def test_tool_wholly_inside_part_is_contained(big_block, field_nodes):
 def test_open_surface_has_no_containment():
     sheet = trimesh.creation.box(extents=(100, 100, 1)).slice_plane([0, 0, 0], [0, 0, 1])
     assert not sheet.is_watertight
-    ch = CollisionChecker(sheet, flat_tool(), clearance=CLEAR, gouge_tol=GOUGE)
+    ch = shared("sheet", lambda: CollisionChecker(sheet, flat_tool(), clearance=CLEAR, gouge_tol=GOUGE))
     assert not ch.solid
     rep = ch.check(*vertical([[0.0, 0.0, 0.5 + 1e-3], [0.0, 0.0, -5.0]]))
     assert rep.in_collision[:, 0].tolist() == [False, True]
@@ -140,9 +151,9 @@ def test_pruned_checker_agrees_with_unpruned_fcl_loop():
                         shank_diameter=6,
                         holder=(HolderSegment(length=30, bottom_diameter=20, top_diameter=30),),
                         gauge_length=60)
-    fast = CollisionChecker(part, tool, clearance=2.0, gouge_tol=0.02)
-    slow = CollisionChecker(part, tool, clearance=2.0, gouge_tol=0.02, field_nodes=0,
-                            prefilter="none")
+    fast = shared("ball-pruned", lambda: CollisionChecker(part, tool, clearance=2.0, gouge_tol=0.02))
+    slow = shared("ball-unpruned", lambda: CollisionChecker(part, tool, clearance=2.0, gouge_tol=0.02,
+                                                            field_nodes=0, prefilter="none"))
     n = 400
     dirs = rng.normal(size=(n, 3))
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
@@ -158,8 +169,9 @@ def test_pruned_checker_agrees_with_unpruned_fcl_loop():
 
 def test_distances_with_pruning_equal_plain_fcl_distance():
     part = trimesh.creation.icosphere(subdivisions=3, radius=40.0)
-    fast = CollisionChecker(part, flat_tool(), clearance=1.0, gouge_tol=0.02)
-    slow = CollisionChecker(part, flat_tool(), clearance=1.0, gouge_tol=0.02, field_nodes=0)
+    fast = shared("sphere-field", lambda: CollisionChecker(part, flat_tool(), clearance=1.0, gouge_tol=0.02))
+    slow = shared("sphere-nofield", lambda: CollisionChecker(part, flat_tool(), clearance=1.0, gouge_tol=0.02,
+                                                             field_nodes=0))
     rng = np.random.default_rng(3)
     dirs = rng.normal(size=(30, 3))
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
@@ -175,7 +187,8 @@ def test_colliding_move_between_two_clean_poses():
 
     floor = box((-60, -60, -10), (60, 60, 0))
     fin = box((-2, -60, 0), (2, 60, 20))
-    ch = CollisionChecker(floor, flat_tool(), fixtures=(fin,), clearance=CLEAR, gouge_tol=GOUGE)
+    ch = shared("fin", lambda: CollisionChecker(floor, flat_tool(), fixtures=(fin,), clearance=CLEAR,
+                                                gouge_tol=GOUGE))
     m = load_machine("xyzac-trt")
     tips = np.array([[-30.0, 0.0, 5.0], [30.0, 0.0, 5.0], [30.0, 10.0, 5.0]])
     assert not ch.check(*vertical(tips)).in_collision.any()
@@ -270,8 +283,8 @@ def bullnose_tool():
 
 @pytest.fixture(scope="module")
 def bull_checker():
-    return CollisionChecker(box((-150, -150, -20), (150, 150, 0)), bullnose_tool(),
-                            clearance=CLEAR, gouge_tol=GOUGE)
+    return shared("bull", lambda: CollisionChecker(box((-150, -150, -20), (150, 150, 0)), bullnose_tool(),
+                                                   clearance=CLEAR, gouge_tol=GOUGE))
 
 
 def test_bullnose_flat_bottom_clears_plane_by_exactly_d(bull_checker):
@@ -326,8 +339,9 @@ def test_blocked_check_equals_single_batch():
     tips = rng.uniform(-40, 40, (60, 3))
     axes = rng.normal(size=(60, 3))
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
-    one = CollisionChecker(part, flat_tool(), block=1000).check(tips, axes, distances="min")
-    many = CollisionChecker(part, flat_tool(), block=7).check(tips, axes, distances="min")
+    one = shared("block-1000", lambda: CollisionChecker(part, flat_tool(), block=1000))
+    many = shared("block-7", lambda: CollisionChecker(part, flat_tool(), block=7))
+    one, many = one.check(tips, axes, distances="min"), many.check(tips, axes, distances="min")
     np.testing.assert_array_equal(one.in_collision, many.in_collision)
     np.testing.assert_allclose(one.clearance, many.clearance, equal_nan=True)
     assert one.fcl_calls == many.fcl_calls
@@ -400,8 +414,8 @@ def bumpy_checkers():
     pytest.importorskip("numba")
     part = bumpy_block()
     kw = dict(clearance=1.0, gouge_tol=0.05)
-    return (CollisionChecker(part, ball_tool(), **kw),
-            CollisionChecker(part, ball_tool(), prefilter="none", **kw), part)
+    return shared("bumpy", lambda: (CollisionChecker(part, ball_tool(), **kw),
+                                    CollisionChecker(part, ball_tool(), prefilter="none", **kw), part))
 
 
 @pytest.mark.parametrize("first_hit", [False, True])
@@ -494,3 +508,362 @@ def test_compiled_grid_bound_equals_the_distance_field(bumpy_checkers):
     pts = np.random.default_rng(36).uniform(part.bounds[0] - 10, part.bounds[1] + 10, (3000, 3))
     got = [fast._sph._grid_lower_bound(f.origin, float(f.h), f.lower, f.aabb, *p) for p in pts]
     np.testing.assert_array_equal(got, f.lower_bound(pts))
+
+
+# ------------------------------------------------------------------ side propagation
+def _runs_reference(touch, side):
+    """Every non-touching component of a run of adjacent non-touching components takes
+    the run's known side (rows built with at most one known side per run)."""
+    out = side.copy()
+    for n in range(len(touch)):
+        k = 0
+        while k < touch.shape[1]:
+            if touch[n, k]:
+                k += 1
+                continue
+            e = k
+            while e < touch.shape[1] and not touch[n, e]:
+                e += 1
+            known = side[n, k:e][side[n, k:e] != 0]
+            if known.size:
+                out[n, k:e] = known[0]
+            k = e
+    return out
+
+
+def _consistent_rows(rng, n, K):
+    touch = rng.random((n, K)) < 0.3
+    side = np.zeros((n, K), np.int8)
+    for i in range(n):
+        s = rng.choice([-1, 1], size=K + 1)
+        run_side = s[np.cumsum(touch[i])]        # one side per run (a touch starts a new run)
+        known = ~touch[i] & (rng.random(K) < 0.3)
+        side[i, known] = run_side[known]
+    return touch, side
+
+
+@pytest.mark.parametrize("K", [2, 4, 6])
+def test_a_known_side_spreads_over_its_run_of_non_touching_components_only(K):
+    touch, side = _consistent_rows(np.random.default_rng(K), 400, K)
+    want = _runs_reference(touch, side)
+    got = side.copy()
+    CollisionChecker._propagate_side(touch, got)
+    np.testing.assert_array_equal(got, want)
+
+
+def test_a_side_known_at_the_top_reaches_the_bottom_of_a_long_run():
+    # right-to-left spreading moves one component per sweep: needs every sweep
+    touch = np.zeros((1, 6), bool)
+    side = np.array([[0, 0, 0, 0, 0, -1]], np.int8)
+    CollisionChecker._propagate_side(touch, side)
+    assert side.tolist() == [[-1] * 6]
+
+
+def test_the_first_and_last_components_are_not_neighbours():
+    touch = np.array([[False, True, False, False]])
+    side = np.array([[0, 0, 0, 1]], np.int8)
+    CollisionChecker._propagate_side(touch, side)
+    assert side.tolist() == [[0, 0, 1, 1]]
+
+
+# ------------------------------------------------------------------ exact side test
+def test_no_points_have_no_sides(plane_checker):
+    out = plane_checker._contains(np.zeros((0, 3)))
+    assert out.shape == (0,) and out.dtype == bool
+
+
+def test_points_the_tree_leaves_open_are_decided_by_the_mesh(plane_checker, monkeypatch):
+    real = plane_checker._sph
+
+    class OpenTree:
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+        @staticmethod
+        def inside(*args):
+            args[-1][:] = -1                    # every point undecided
+
+    monkeypatch.setattr(plane_checker, "_sph", OpenTree())
+    pts = np.array([[0.0, 0.0, -10.0], [0.0, 0.0, 5.0], [100.0, 20.0, -1.0], [200.0, 0.0, -10.0]])
+    assert plane_checker._contains(pts).tolist() == [True, False, True, False]
+
+
+# ------------------------------------------------------------------ motion
+@pytest.fixture(scope="module")
+def fin_motion():
+    from orient_opt.kinematics import load_machine
+    floor = box((-60, -60, -10), (60, 60, 0))
+    fin = box((-2, -60, 0), (2, 60, 20))
+    ch = shared("fin", lambda: CollisionChecker(floor, flat_tool(), fixtures=(fin,), clearance=CLEAR,
+                                                gouge_tol=GOUGE))
+    m = load_machine("xyzac-trt")
+
+    def joints(tips):
+        tips = np.asarray(tips, float)
+        return m.joints_from_rotary(tips, np.zeros((len(tips), 2)))
+    return ch, m, joints
+
+
+def test_motion_is_sampled_eight_times_a_move_by_default(fin_motion):
+    ch, m, joints = fin_motion
+    assert ch.check_motion(m, joints([[-30, 0, 5], [30, 0, 5]])).samples == 8
+
+
+def test_two_samples_check_the_middle_of_each_move(fin_motion):
+    ch, m, joints = fin_motion
+    mot = ch.check_motion(m, joints([[-30, 0, 5], [30, 0, 5], [30, 20, 5]]), samples=2)
+    assert mot.colliding_moves.tolist() == [0] and mot.first_t[0] == 0.5
+
+
+def test_fewer_than_two_samples_are_refused(fin_motion):
+    ch, m, joints = fin_motion
+    with pytest.raises(CollisionSetupError, match="samples must be >= 2; received 1"):
+        ch.check_motion(m, joints([[-30, 0, 5], [30, 0, 5]]), samples=1)
+
+
+def test_joints_of_the_wrong_shape_are_refused_by_name(fin_motion):
+    ch, m, _ = fin_motion
+    with pytest.raises(ShapeError, match="joints"):
+        ch.check_motion(m, np.zeros((3, 4)))
+
+
+def test_a_single_pose_has_no_moves(fin_motion):
+    ch, m, joints = fin_motion
+    mot = ch.check_motion(m, joints([[-30, 0, 5]]))
+    K = len(ch.components)
+    assert mot.components == ch.components and mot.samples == 8
+    assert mot.move_in_collision.shape == (0, K) and mot.move_in_collision.dtype == bool
+    assert mot.first_t.shape == (0,) and mot.penetration.shape == (0, K)
+
+
+def test_the_one_move_between_two_poses_is_checked(fin_motion):
+    ch, m, joints = fin_motion
+    assert ch.check_motion(m, joints([[-30, 0, 5], [30, 0, 5]])).colliding_moves.tolist() == [0]
+
+
+def test_each_move_is_interpolated_between_its_own_two_poses(fin_motion):
+    ch, m, joints = fin_motion
+    mot = ch.check_motion(m, joints([[-30, 0, 5], [-20, 0, 5], [30, 0, 5], [30, 20, 5]]))
+    assert mot.colliding_moves.tolist() == [1]
+
+
+def test_the_first_colliding_sample_and_the_worst_penetration_of_each_move(fin_motion):
+    # with the rotaries at 0 the tip moves on the straight line: every sample checked alone
+    ch, m, joints = fin_motion
+    tips = np.array([[-30, 0, 5], [10, 0, 5], [40, 0, 5], [-5, 0, 3], [-5, 30, -1.0]])
+    S = 8
+    mot = ch.check_motion(m, joints(tips), samples=S)
+    t = np.arange(1, S) / S
+    for i in range(len(tips) - 1):
+        pts = tips[i] + t[:, None] * (tips[i + 1] - tips[i])
+        rep = ch.check(*vertical(pts))
+        hit = rep.pose_in_collision
+        if hit.any():
+            assert mot.first_t[i] == t[np.argmax(hit)], i
+        else:
+            assert np.isnan(mot.first_t[i]), i
+        np.testing.assert_allclose(mot.penetration[i], np.nan_to_num(rep.penetration).max(axis=0), err_msg=str(i))
+    assert len(set(np.round(mot.first_t[np.isfinite(mot.first_t)], 9))) > 1
+    assert mot.penetration.max() > 0.5
+
+
+def test_motion_checks_only_the_components_asked(fin_motion):
+    ch, m, joints = fin_motion
+    q = joints([[-30, 0, 5], [30, 0, 5]])
+    assert ch.check_motion(m, q).colliding_moves.tolist() == [0]
+    mot = ch.check_motion(m, q, components=["holder", "spindle"])
+    assert mot.colliding_moves.size == 0 and not mot.move_in_collision.any()
+
+
+def test_motion_counts_the_colliding_moves_of_each_component(fin_motion):
+    # the fin (z 0..20) meets the cutter (z 5..17) and the shank (17..35), not the holder
+    ch, m, joints = fin_motion
+    mot = ch.check_motion(m, joints([[-30, 0, 5], [30, 0, 5], [30, 20, 5]]))
+    assert mot.counts() == {"cutter": 1, "shank": 1, "holder": 0, "spindle": 0}
+
+
+# ------------------------------------------------------------------ the report
+def test_concatenated_reports_are_the_report_of_all_their_poses(plane_checker):
+    from orient_opt.collision import CollisionReport
+    z = np.array([5.0, -0.3, 0.5, -1.0, 2.0, -0.2])
+    tips, axes = vertical(np.c_[np.linspace(-20, 20, 6), np.zeros(6), z])
+    whole = plane_checker.check(tips, axes, distances=True)
+    parts = [plane_checker.check(tips[a:b], axes[a:b], distances=True) for a, b in ((0, 2), (2, 3), (3, 6))]
+    for chunks in (parts, parts[:2]):
+        n = sum(len(r.in_collision) for r in chunks)
+        cat = CollisionReport.concatenate(chunks)
+        assert cat.components == whole.components
+        np.testing.assert_array_equal(cat.checked, whole.checked)
+        for f in ("in_collision", "contained", "penetration", "contact_points", "clearance"):
+            np.testing.assert_array_equal(getattr(cat, f), getattr(whole, f)[:n], err_msg=f)
+        assert cat.fcl_calls == sum(r.fcl_calls for r in chunks)
+        assert cat.pruned == sum(r.pruned for r in chunks)
+    assert CollisionReport.concatenate(parts[1:2]) is parts[1]
+
+
+def test_a_report_checked_without_distances_has_no_clearance(plane_checker):
+    rep = plane_checker.check(*vertical([[0.0, 0.0, 5.0]]))
+    assert np.isnan(rep.clearance).all()
+
+
+def test_a_blocked_check_checks_only_the_components_asked():
+    part = trimesh.creation.icosphere(subdivisions=2, radius=30.0)
+    ch = shared("block-7", lambda: CollisionChecker(part, flat_tool(), block=7))
+    rng = np.random.default_rng(4)
+    tips = rng.uniform(-35, 35, (20, 3))
+    axes = rng.normal(size=(20, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    rep = ch.check(tips, axes, components=["cutter"])
+    assert rep.checked.tolist() == [c == "cutter" for c in ch.components]
+    assert not rep.in_collision[:, 1:].any() and rep.in_collision[:, 0].any()
+
+
+def test_an_unknown_penetration_mode_is_refused_by_name(plane_checker):
+    with pytest.raises(CollisionSetupError, match="penetration must be 'contact' or 'bisect'; received 'deep'"):
+        plane_checker.check(*vertical([[0.0, 0.0, 5.0]]), penetration="deep")
+
+
+def test_an_unknown_component_column_names_it(plane_checker):
+    rep = plane_checker.check(*vertical([[0.0, 0.0, 5.0]]))
+    with pytest.raises(KeyError, match="arbor"):
+        rep.column("arbor")
+
+
+def test_min_clearance_without_components_is_unknown_for_every_pose(plane_checker):
+    rep = plane_checker.check(*vertical([[0.0, 0.0, 5.0], [0.0, 0.0, 1.0]]), distances=True)
+    out = rep.min_clearance(exclude=rep.components)
+    assert out.shape == (2,) and np.isnan(out).all()
+
+
+def _report(in_collision, penetration, clearance):
+    from orient_opt.collision import CollisionReport
+    ic = np.asarray(in_collision, bool)
+    n, k = ic.shape
+    return CollisionReport(components=("cutter", "holder")[:k], in_collision=ic, contained=np.zeros_like(ic),
+                           penetration=np.asarray(penetration, float), contact_points=np.full((n, k, 3), np.nan),
+                           clearance=np.asarray(clearance, float), checked=np.ones(k, bool))
+
+
+def test_the_worst_poses_are_three_by_default(plane_checker):
+    rep = _report(np.zeros((5, 2)), np.zeros((5, 2)), np.c_[np.ones(5), np.arange(5.0)])
+    assert rep.worst().tolist() == [0, 1, 2]
+
+
+def test_worst_ranks_an_unknown_penetration_first_then_by_depth_then_clearance_unknown_last():
+    nan = np.nan
+    col = [[0, 0], [1, 0], [0, 0], [0, 1], [1, 0], [0, 0], [0, 0]]
+    pen = [[0, 0], [0.2, 0], [0, 0], [0, 0.5], [nan, 0], [0, 0], [0, 0]]
+    clr = [[9, 3.0], [nan, nan], [9, nan], [nan, nan], [nan, nan], [9, 1.0], [9, 2.0]]
+    assert _report(col, pen, clr).worst(7).tolist() == [4, 3, 1, 5, 6, 0, 2]
+
+
+# ------------------------------------------------------------------ check: its options
+def test_unknown_components_are_refused_by_name(plane_checker):
+    with pytest.raises(CollisionSetupError, match=r"components \['arbor'\] unknown; expected some of \['cutter'"):
+        plane_checker.check(*vertical([[0.0, 0.0, 5.0]]), components=["cutter", "arbor"])
+
+
+def test_a_check_of_some_components_leaves_the_others_unchecked(plane_checker):
+    # the tool lying on the plane: its holder (radius 10) is inside the clearance at z = 10.5
+    tips, axes = np.array([[0.0, 0.0, 10.5]]), np.array([[1.0, 0.0, 0.0]])
+    h = plane_checker.components.index("holder")
+    assert plane_checker.check(tips, axes).in_collision[0, h]
+    rep = plane_checker.check(tips, axes, components=["cutter", "shank"])
+    assert rep.checked.tolist() == [c in ("cutter", "shank") for c in plane_checker.components]
+    assert not rep.in_collision.any()
+
+
+def test_a_blocked_check_passes_every_option_on():
+    part = trimesh.creation.icosphere(subdivisions=2, radius=30.0)
+    one = shared("block-1000", lambda: CollisionChecker(part, flat_tool(), block=1000))
+    many = shared("block-7", lambda: CollisionChecker(part, flat_tool(), block=7))
+    rng = np.random.default_rng(6)
+    tips = rng.uniform(-38, 38, (40, 3))
+    axes = rng.normal(size=(40, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    for kw in ({"contacts": False}, {"penetration": "bisect"}, {"first_hit": True},
+               {"components": ["shank", "holder"]}):
+        a, b = one.check(tips, axes, **kw), many.check(tips, axes, **kw)
+        assert a.in_collision.any(), kw
+        np.testing.assert_array_equal(a.in_collision, b.in_collision, err_msg=str(kw))
+        np.testing.assert_array_equal(a.checked, b.checked, err_msg=str(kw))
+        np.testing.assert_allclose(a.penetration, b.penetration, equal_nan=True, err_msg=str(kw))
+
+
+def test_every_pose_and_piece_is_decided_once_by_the_grid_the_spheres_or_fcl(bumpy_checkers):
+    fast, exact, part = bumpy_checkers
+    tips, axes = near_surface_poses(part, np.random.default_rng(12), 300)
+    P = len(fast.pieces)
+    a = fast.check(tips, axes)
+    assert a.pruned > 0 and a.fcl_calls > 0 and a.pruned + a.fcl_calls == len(tips) * P
+    plain = shared("plain-ball", lambda: CollisionChecker(part, ball_tool(), clearance=1.0, gouge_tol=0.05,
+                                                          field_nodes=0, prefilter="none"))
+    b = plain.check(tips, axes)
+    assert b.pruned == 0 and b.fcl_calls == len(tips) * P
+
+
+def test_first_hit_tests_every_piece_of_a_clean_pose_with_fcl(bumpy_checkers):
+    _, _, part = bumpy_checkers
+    plain = shared("plain-ball", lambda: CollisionChecker(part, ball_tool(), clearance=1.0, gouge_tol=0.05,
+                                                          field_nodes=0, prefilter="none"))
+    tips, axes = vertical(np.c_[np.linspace(-20, 20, 5), np.zeros(5), np.full(5, 40.0)])
+    rep = plain.check(tips, axes, first_hit=True)
+    assert not rep.in_collision.any() and rep.fcl_calls == 5 * len(plain.pieces)
+
+
+def test_first_hit_finds_the_colliding_poses_among_poses_deep_in_the_part(bumpy_checkers):
+    fast, exact, part = bumpy_checkers
+    tips, axes = near_surface_poses(part, np.random.default_rng(33), 400)
+    deep = vertical(np.c_[np.linspace(-30, 30, 6), np.zeros(6), np.full(6, -20.0)])
+    tips, axes = np.vstack([tips, deep[0]]), np.vstack([axes, deep[1]])
+    full = exact.check(tips, axes)
+    quick = fast.check(tips, axes, first_hit=True)
+    assert full.pose_in_collision[-6:].all() and 0 < full.pose_in_collision[:-6].sum() < 400
+    np.testing.assert_array_equal(quick.pose_in_collision, full.pose_in_collision)
+    assert (quick.in_collision[:-6].sum(axis=1) <= 1).all()
+
+
+# ------------------------------------------------------------------ containment past a touch
+@pytest.fixture(scope="module")
+def down_through_the_top():
+    """The tool pointing down through the top face of a big block, no grid: the cutter in
+    the air, the shank crossing the face, the holder and the spindle wholly inside."""
+    ch = shared("big-nogrid", lambda: CollisionChecker(box((-200, -200, -400), (200, 200, 0)), flat_tool(),
+                                                       clearance=CLEAR, gouge_tol=GOUGE, field_nodes=0))
+    return ch, np.array([[0.0, 0.0, 13.0]]), np.array([[0.0, 0.0, -1.0]])
+
+
+def test_components_inside_the_part_beyond_a_touching_one_are_contained(down_through_the_top):
+    ch, tips, axes = down_through_the_top
+    rep = ch.check(tips, axes)
+    assert rep.in_collision[0].tolist() == [False, True, True, True]
+    assert rep.contained[0].tolist() == [False, False, True, True]
+
+
+def test_an_unchecked_component_still_separates_the_sides(down_through_the_top):
+    ch, tips, axes = down_through_the_top
+    rep = ch.check(tips, axes, components=["cutter", "holder"])
+    assert rep.in_collision[0].tolist() == [False, False, True, False]
+
+
+def test_first_hit_marks_only_the_first_colliding_component(down_through_the_top):
+    ch, tips, axes = down_through_the_top
+    rep = ch.check(tips, axes, first_hit=True)
+    assert rep.in_collision[0].tolist() == [False, True, False, False]
+
+
+def test_a_contained_bodys_contact_point_is_on_the_part(big_block):
+    ch = shared(("contained", 0), lambda: CollisionChecker(big_block, flat_tool(), clearance=CLEAR,
+                                                          gouge_tol=GOUGE, field_nodes=0))
+    rep = ch.check(*vertical([[0.0, 0.0, -250.0]]))
+    cp = rep.contact_points[0]
+    assert rep.contained[0].all() and np.isfinite(cp).all()
+    _, dist, _ = trimesh.proximity.closest_point(big_block, cp)
+    np.testing.assert_allclose(dist, 0.0, atol=1e-9)
+
+
+def test_an_open_surface_contains_no_component():
+    sheet = trimesh.creation.box(extents=(100, 100, 1)).slice_plane([0, 0, 0], [0, 0, 1])
+    ch = shared("sheet", lambda: CollisionChecker(sheet, flat_tool(), clearance=CLEAR, gouge_tol=GOUGE))
+    rep = ch.check(*vertical([[0.0, 0.0, -5.0], [0.0, 0.0, -40.0], [0.0, 0.0, 5.0]]))
+    assert not rep.contained.any()

@@ -318,3 +318,42 @@ def test_xyzac_trt_forward_matches_linuxcnc_expanded_formula():
     y = -sC * P[:, 0] + cC * cA * (P[:, 1] - dy) + cC * sA * (P[:, 2] - dz) + cC * dy
     z = -sA * (P[:, 1] - dy) + cA * (P[:, 2] - dz) + dz
     np.testing.assert_allclose(tip, np.column_stack([x, y, z - 7.0]), atol=1e-10)
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_the_machine_description_states_the_presets_values_in_its_units(name):
+    # plan.json's machine: the preset table's own numbers (mm, degrees), JSON-ready
+    import json
+
+    from orient_opt.kinematics.presets import preset_data
+    raw = preset_data(name)
+    m = load_machine(name)
+    d = json.loads(json.dumps(m.to_dict()))
+    assert (d["name"], d["family"], d["description"]) == (raw["name"], raw["family"], raw["description"])
+    assert d["kind"] == m.kind and d["axis_names"] == list(raw["axis_names"])
+    for key, lin, rot in (("position_min", "linear_min_mm", "rotary_min_deg"),
+                          ("position_max", "linear_max_mm", "rotary_max_deg"),
+                          ("velocity", "linear_velocity_mm_s", "rotary_velocity_deg_s"),
+                          ("acceleration", "linear_acceleration_mm_s2", "rotary_acceleration_deg_s2"),
+                          ("jerk", "linear_jerk_mm_s3", "rotary_jerk_deg_s3")):
+        if lin in raw:
+            np.testing.assert_allclose(d[key], raw[lin] + raw[rot], rtol=1e-12, err_msg=key)
+        else:
+            assert d[key] is None, key
+    assert d["rotary_sense"] == list(raw.get("rotary_sense", [1, 1]))
+    assert all(type(s) is int for s in d["rotary_sense"])          # written as 1 / -1
+    if "continuous" in raw:
+        assert d["continuous"] == list(raw["continuous"])
+    np.testing.assert_allclose(d["offsets_mm"], raw.get("offsets_mm", [0.0, 0.0, 0.0]), rtol=1e-12)
+    assert d["tool_length_mm"] == raw.get("tool_length_mm", 0.0)
+    assert d["servo_period_s"] == raw.get("servo_period_s", 0.001)
+    assert "deg" in d["units"] and "mm" in d["units"]
+
+
+def test_with_replaces_the_named_fields_and_keeps_the_rest():
+    m = load_machine("xyzac-trt-production")
+    n = m.with_(tool_length=45.0, name="shorter")
+    assert type(n) is type(m) and (n.tool_length, n.name) == (45.0, "shorter")
+    assert m.tool_length == 0.0 and m.name == "xyzac-trt-production"
+    for f in ("position_min", "position_max", "velocity", "acceleration", "jerk", "offsets"):
+        np.testing.assert_array_equal(getattr(n, f), getattr(m, f), err_msg=f)
