@@ -548,3 +548,16 @@ def test_compiled_windowed_distance_equals_the_numpy_path_bit_for_bit(monkeypatc
     monkeypatch.setattr(_geom, "_kernel_module", lambda: None)
     want = _geom.point_segments_distance_windowed(P, tq, A, B, seg_t)
     assert np.array_equal(got, want) and np.array_equal(same_starts, want)
+
+
+def test_compiled_chord_deviation_equals_the_numpy_path_bit_for_bit():
+    pytest.importorskip("numba")
+    from orient_opt.toolpath import _geom, _kernel
+    rng = np.random.default_rng(14)
+    for scale in (1e-3, 1.0, 1e3):
+        S = rng.normal(0, scale, (500, 17, 3))
+        A, B = S[:, 0] + rng.normal(0, 1e-3 * scale, (500, 3)), S[:, -1].copy()
+        B[:5] = A[:5]                                   # zero-length chords
+        got = np.empty(500)
+        _kernel.chord_deviation(S, A, B, got)
+        assert np.array_equal(got, _geom._chord_deviation_numpy(S, A, B))

@@ -161,6 +161,17 @@ def chord_deviation(surface, uv0: np.ndarray, uv1: np.ndarray, samples: int = 17
     S = evaluate_uv(surface, uvs.reshape(-1, 2)).reshape(m, samples, 3)
     A = S[:, 0] if P0 is None else P0
     B = S[:, -1] if P1 is None else P1
+    kern = _kernel_module()
+    if kern is not None:
+        out = np.empty(m)
+        kern.chord_deviation(_cw(S, float), _cw(A, float), _cw(B, float), out)
+        return out
+    return _chord_deviation_numpy(S, A, B)
+
+
+def _chord_deviation_numpy(S, A, B):
+    """:func:`chord_deviation`'s distances of the samples ``S (m, s, 3)`` from the
+    chords ``A B`` in numpy (the compiled loop of :mod:`._kernel` gives the same bits)."""
     d = B - A
     dd = np.einsum("ij,ij->i", d, d)
     rel = S - A[:, None, :]

@@ -17,7 +17,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["nearest_of", "nearest_windowed"]
+__all__ = ["nearest_of", "nearest_windowed", "chord_deviation"]
 
 # no fastmath: the numpy path's roundings exactly
 _JIT = dict(cache=True, nogil=True, error_model="numpy", boundscheck=False)
@@ -87,3 +87,31 @@ def nearest_of(P, idx, A, B, mask, use_mask, out):
             if s < best:
                 best = s
         out[i] = math.sqrt(best)
+
+
+@numba.njit(**_JIT)
+def chord_deviation(S, A, B, out):
+    """``out[i]``: largest distance of the points ``S[i, :]`` from the chord ``A[i] B[i]``
+    (projection parameter clipped to the chord): the post-processing of
+    :func:`orient_opt.toolpath._geom.chord_deviation` (its norms summed in order, as
+    ``np.linalg.norm`` does; its dot products as ``einsum``)."""
+    m, ns = S.shape[0], S.shape[1]
+    for i in range(m):
+        a0, a1, a2 = A[i, 0], A[i, 1], A[i, 2]
+        d0, d1, d2 = B[i, 0] - a0, B[i, 1] - a1, B[i, 2] - a2
+        dd = _dot(d0, d1, d2, d0, d1, d2)
+        best = -np.inf
+        for j in range(ns):
+            s0, s1, s2 = S[i, j, 0], S[i, j, 1], S[i, j, 2]
+            lam = 0.0
+            if dd > 0:
+                lam = _dot(s0 - a0, s1 - a1, s2 - a2, d0, d1, d2) / dd
+            if lam < 0.0:
+                lam = 0.0
+            elif lam > 1.0:
+                lam = 1.0
+            e0, e1, e2 = s0 - (a0 + lam * d0), s1 - (a1 + lam * d1), s2 - (a2 + lam * d2)
+            n = math.sqrt((e0 * e0 + e1 * e1) + e2 * e2)
+            if n > best:
+                best = n
+        out[i] = best
