@@ -49,18 +49,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import CLFileError, InputError
-from .external import (
-    ARC_CHORD_TOL,
-    AXIS_UNIT_TOL,
-    INCH,
-    ExternalToolpath,
-    PointSink,
-    ToolInfo,
-    arc_polyline,
-    check_arc,
-    finite_number,
-    read_text,
-)
+from .external import (ARC_CHORD_TOL, AXIS_UNIT_TOL, INCH, ExternalToolpath, PointSink, ToolInfo,
+                       arc_polyline, check_arc, finite_number, read_text)
 
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eEdD][+-]?\d+)?")
 

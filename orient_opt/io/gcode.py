@@ -65,16 +65,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import GCodeFileError, InputError
-from .external import (
-    ARC_CHORD_TOL,
-    INCH,
-    ExternalToolpath,
-    PointSink,
-    ToolInfo,
-    arc_polyline,
-    check_arc,
-    read_text,
-)
+from .external import (ARC_CHORD_TOL, INCH, ExternalToolpath, PointSink, ToolInfo, arc_polyline,
+                       check_arc, read_text)
 
 _NAN3 = np.full(3, np.nan)
 _WORD = re.compile(r"([A-Z])([+-]?(?:\d+\.?\d*|\.\d+))")

@@ -67,8 +67,24 @@ _ISO_WORD = re.compile(rf"([A-Z])\s*({_NUM})")
 
 
 def _strip_iso(line: str) -> str:
-    line = re.sub(r"\([^)]*\)", " ", line)
+    return _strip(re.sub(r"\([^)]*\)", " ", line))
+
+
+def _strip(line: str) -> str:
+    """The line without its ``;`` comment, upper case."""
     return line.split(";", 1)[0].upper().strip()
+
+
+def _strip_heidenhain(line: str) -> str:
+    return re.sub(r"^\d+\s+", "", _strip(line))      # without its block number
+
+
+def _lines(text, clean):
+    """``(lineno, line)`` of each line of ``text`` that ``clean`` leaves non-empty."""
+    for lineno, raw in enumerate(text.splitlines(), 1):
+        line = clean(raw)
+        if line:
+            yield lineno, line
 
 
 def _number(text, lineno, word):
@@ -85,14 +101,37 @@ def _machine_z(lineno, rapid, axes, z, code):
     return Block(lineno, rapid, "machine-z", np.array([np.nan, np.nan, axes[z], np.nan, np.nan]))
 
 
+class _Modal:
+    """What a reader carries from block to block: the motion mode (G0 / G1), whether
+    tool-centre-point control is on, and the last value of every axis word and tool
+    vector component (modal words; NaN until given)."""
+
+    def __init__(self):
+        self.motion = None
+        self.tcp = False
+        self.last = np.full(5, np.nan)
+        self.vec = np.full(3, np.nan)
+
+    def rapid(self, lineno) -> bool:
+        """Whether the block at ``lineno`` is a rapid; axis words need a G0 / G1 first."""
+        if self.motion is None:
+            raise ReplayError(f"line {lineno}: axis words before any G0/G1")
+        return self.motion == 0
+
+
+def _keep(values, names, axes) -> None:
+    """``values[i] = axes[names[i]]`` for the words ``axes`` gives."""
+    for i, a in enumerate(names):
+        if a in axes:
+            values[i] = axes[a]
+
+
 def _rotary_joint(lineno, rapid, axes, letters, tcp_code):
     """The block of a move before tool-centre-point control is on: rotary joints only."""
     if set(axes) & set(letters[:3]):
         raise ReplayError(f"line {lineno}: linear axis words without {tcp_code}")
     rot = np.full(5, np.nan)
-    for i, a in enumerate(letters[3:], 3):
-        if a in axes:
-            rot[i] = axes[a]
+    _keep(rot[3:], letters[3:], axes)
     return Block(lineno, rapid, "joint", rot)
 
 
@@ -125,56 +164,45 @@ def read_motion(text: str, dialect: str, axis_names) -> list[Block]:
 
 
 def _read_iso(text, letters, fam):
-    blocks = []
-    motion = None
-    tcp = False
-    last = np.full(5, np.nan)
-    vec = np.full(3, np.nan)
-    for lineno, raw in enumerate(text.splitlines(), 1):
-        line = _strip_iso(raw)
-        if not line or line.startswith("%") or re.match(r"^O\d", line):
+    blocks, m = [], _Modal()
+    for lineno, line in _lines(text, _strip_iso):
+        if line.startswith("%") or re.match(r"^O\d", line):
             continue
         words = _ISO_WORD.findall(line)
         g = [_number(v, lineno, "G") for k, v in words if k == "G"]
         machine = 53.0 in g
         for code in g:
             if code in (0.0, 1.0):
-                motion = code
+                m.motion = code
             elif code in (43.0, 43.4, 43.5) and fam != "iso-joint":
-                if not tcp:
-                    last[:3] = np.nan      # joint values until here, tip values from here on
-                tcp = True
+                if not m.tcp:
+                    m.last[:3] = np.nan      # joint values until here, tip values from here on
+                m.tcp = True
             elif code == 49.0:
-                tcp = False
+                m.tcp = False
             elif code in (2.0, 3.0):
                 raise ReplayError(f"line {lineno}: circular moves (G{code:g}) are not modelled")
         axes = {k: _number(v, lineno, k) for k, v in words if k in letters or k in "IJK"}
         if not axes:
             continue
-        if motion is None:
-            raise ReplayError(f"line {lineno}: axis words before any G0/G1")
-        rapid = motion == 0.0
+        rapid = m.rapid(lineno)
         if machine:
             blocks.append(_machine_z(lineno, rapid, axes, letters[2], "G53"))
             continue
-        space = "work" if tcp else "joint"
+        space = "work" if m.tcp else "joint"
         # LinuxCNC's TCP program moves in identity kinematics before its switch to TCP
         joint_ok = fam in ("iso-joint", "iso-tcp-lcnc")
         if space == "joint" and not joint_ok and set(axes) & set(letters[:3]):
             raise ReplayError(f"line {lineno}: linear axis words without tool centre point control")
-        for i, a in enumerate(letters):
-            if a in axes:
-                last[i] = axes[a]
+        _keep(m.last, letters, axes)
         if fam == "iso-tcp-vector" and space == "work":
-            for i, a in enumerate("IJK"):
-                if a in axes:
-                    vec[i] = axes[a]
-            v = vec / np.linalg.norm(vec)
-            blocks.append(Block(lineno, rapid, "work", np.r_[last[:3], np.nan, np.nan], v))
+            _keep(m.vec, "IJK", axes)
+            v = m.vec / np.linalg.norm(m.vec)
+            blocks.append(Block(lineno, rapid, "work", np.r_[m.last[:3], np.nan, np.nan], v))
         else:
-            blocks.append(Block(lineno, rapid, space, last.copy()))
+            blocks.append(Block(lineno, rapid, space, m.last.copy()))
         if space == "joint" and not joint_ok:
-            last[:3] = np.nan      # positions under TCP are tip, not joint, values
+            m.last[:3] = np.nan      # positions under TCP are tip, not joint, values
     return blocks
 
 
@@ -182,44 +210,33 @@ _SIEMENS_WORD = re.compile(rf"\b(A3|B3|C3|[XYZAB]|C)\s*=?\s*({_NUM})")
 
 
 def _read_siemens(text, letters):
-    blocks = []
-    motion = None
-    tcp = False
-    last = np.full(5, np.nan)
-    vec = np.full(3, np.nan)
-    for lineno, raw in enumerate(text.splitlines(), 1):
-        line = raw.split(";", 1)[0].upper().strip()
-        if not line or line.startswith("MSG"):
+    blocks, m = [], _Modal()
+    for lineno, line in _lines(text, _strip):
+        if line.startswith("MSG"):
             continue
         toks = line.split()
         if "TRAORI" in toks:
-            tcp = True
+            m.tcp = True
         if "TRAFOOF" in toks:
-            tcp = False
+            m.tcp = False
         for t in toks:
             if t in ("G0", "G00"):
-                motion = 0
+                m.motion = 0
             elif t in ("G1", "G01"):
-                motion = 1
+                m.motion = 1
         words = {k: _number(v, lineno, k) for k, v in _SIEMENS_WORD.findall(line)}
         axes = {k: v for k, v in words.items() if k in letters or k in ("A3", "B3", "C3")}
         if not axes:
             continue
-        if motion is None:
-            raise ReplayError(f"line {lineno}: axis words before any G0/G1")
-        rapid = motion == 0
+        rapid = m.rapid(lineno)
         if "SUPA" in toks:
             blocks.append(_machine_z(lineno, rapid, axes, "Z", "SUPA"))
             continue
-        if tcp:
-            for i, a in enumerate("XYZ"):
-                if a in axes:
-                    last[i] = axes[a]
-            for i, a in enumerate(("A3", "B3", "C3")):
-                if a in axes:
-                    vec[i] = axes[a]
-            blocks.append(Block(lineno, rapid, "work", np.r_[last[:3], np.nan, np.nan],
-                                vec / np.linalg.norm(vec)))
+        if m.tcp:
+            _keep(m.last, "XYZ", axes)
+            _keep(m.vec, ("A3", "B3", "C3"), axes)
+            blocks.append(Block(lineno, rapid, "work", np.r_[m.last[:3], np.nan, np.nan],
+                                m.vec / np.linalg.norm(m.vec)))
         else:
             blocks.append(_rotary_joint(lineno, rapid, axes, letters, "TRAORI"))
     return blocks
@@ -229,19 +246,10 @@ _HH_WORD = re.compile(rf"\b([XYZABC])\s*({_NUM})")
 
 
 def _read_heidenhain(text, letters):
-    blocks = []
-    tcp = False
-    last = np.full(5, np.nan)
-    for lineno, raw in enumerate(text.splitlines(), 1):
-        line = raw.split(";", 1)[0].upper().strip()
-        line = re.sub(r"^\d+\s+", "", line)
-        if not line:
-            continue
-        if line.startswith("FUNCTION RESET TCPM"):
-            tcp = False
-            continue
-        if line.startswith("FUNCTION TCPM"):
-            tcp = True
+    blocks, m = [], _Modal()
+    for lineno, line in _lines(text, _strip_heidenhain):
+        if line.startswith(("FUNCTION TCPM", "FUNCTION RESET TCPM")):
+            m.tcp = line.startswith("FUNCTION TCPM")
             continue
         if not line.startswith("L "):
             continue
@@ -254,11 +262,9 @@ def _read_heidenhain(text, letters):
         if "M91" in toks:
             blocks.append(_machine_z(lineno, rapid, axes, letters[2], "M91"))
             continue
-        if not tcp:
+        if not m.tcp:
             blocks.append(_rotary_joint(lineno, rapid, axes, letters, "FUNCTION TCPM"))
             continue
-        for i, a in enumerate(letters):
-            if a in axes:
-                last[i] = axes[a]
-        blocks.append(Block(lineno, rapid, "work", last.copy()))
+        _keep(m.last, letters, axes)
+        blocks.append(Block(lineno, rapid, "work", m.last.copy()))
     return blocks
