@@ -27,7 +27,7 @@ from ..errors import JobError
 from ..feed import schedule_with_breaks
 from ..toolpath import Toolpath, arc_length
 from .collide import Collider, Part, load_mesh
-from .evaluate import feed_series, rotary_series, verify
+from .evaluate import feed_series, rotary_series
 from .frame import Frame
 from .plan import Plan
 from .replan import flags_at, plan_poses
@@ -234,7 +234,7 @@ def plan_external(job, *, feed_given: bool, progress: bool = False):
         ``source_tip_deviation_max_mm``, ``source_axis_deviation_max_deg`` (at the
         source's points) and ``..._all_poses_max_deg`` (densified poses too).
     """
-    from .run import _collision_reasons, _Stages, nominal_joint_poses
+    from .run import _Stages, feed_and_verify, nominal_joint_poses
     stage = _Stages(progress)
     spec = job.spec
     with stage("surface"):
@@ -257,13 +257,8 @@ def plan_external(job, *, feed_given: bool, progress: bool = False):
     else:
         feeds = block_feed_caps(tp, planned.source_index, float(feed_spec.feed_mm_min))
         cap_note = "the source's programmed feed of each move"
-    with stage("feed"):
-        sched = schedule_with_breaks(machine, planned.joints, planned.tips, feeds, retract)
-    with stage("verify"):
-        ver = verify(collider, planned.tips, planned.tool_axes, planned.joints, retract, planned.inserted,
-                     pose_report=planned.pose_report, colliding_moves=planned.colliding_moves)
-        info.update(after=ver.after, poses=ver.poses)
-        reasons += _collision_reasons(ver.counts)
+    sched, ver, collides = feed_and_verify(machine, planned, retract, feeds, collider, info, stage)
+    reasons += collides
     with stage("metrics"):
         metrics = _metrics(op, planned.joints, planned.tips, planned.tool_axes, retract, feeds, sched,
                            ver.counts if collider is not None else _unchecked(), len(tp.cc_points))

@@ -63,7 +63,7 @@ def join(job, results, links_on: bool, t_ops: float, clock) -> JobPlan:
         planned = (_operation_links(op, p, extra, state.prev, col, starts, ends, feed, plunge, opts)
                    if links_on else {})
         if state.prev is None or state.prev[0].tool_number != op.tool_number:
-            state.tool_changes.append({"pose": sum(len(a) for a in seq.joints), "operation": k,
+            state.tool_changes.append({"pose": len(seq), "operation": k,
                                        "tool_number": op.tool_number, "tool": _tool_text(p.tool),
                                        "tool_length": float(p.machine.tool_length)})
             state.machines.append(p.machine)
@@ -236,43 +236,40 @@ def _plunge_feed(spec, feed: float) -> float:
     return float(f) if f is not None else PLUNGE_SHARE * float(feed)
 
 
-@dataclass
-class _Seq:
-    """The joined pose sequence under construction (lists of per-pose rows)."""
+#: The joined sequence's per-pose columns: name, dtype, row width (0: one value per pose).
+#: ``feed_in``: feed of the block into the pose; ``link``: link index of that block, -1;
+#: ``inserted_link``: a pose of a link.
+_COLUMNS = (("joints", float, 5), ("tips", float, 3), ("axes", float, 3), ("cc", float, 3),
+            ("moves", np.int64, 0), ("feed_in", float, 0), ("op", np.int64, 0),
+            ("passes", np.int64, 0), ("inserted", bool, 0), ("retract", bool, 0),
+            ("link", np.int64, 0), ("inserted_link", bool, 0))
 
-    joints: list = field(default_factory=list)
-    tips: list = field(default_factory=list)
-    axes: list = field(default_factory=list)
-    cc: list = field(default_factory=list)
-    moves: list = field(default_factory=list)
-    feed_in: list = field(default_factory=list)       # feed of the block into the pose
-    op: list = field(default_factory=list)
-    passes: list = field(default_factory=list)
-    inserted: list = field(default_factory=list)
-    retract: list = field(default_factory=list)
-    link: list = field(default_factory=list)          # link index of the block into the pose, -1
-    inserted_link: list = field(default_factory=list)  # a pose of a link
+
+class _Seq:
+    """The joined pose sequence under construction: per column of :data:`_COLUMNS`, the
+    list of its blocks of rows."""
+
+    def __init__(self):
+        self.blocks = {name: [] for name, _, _ in _COLUMNS}
+
+    def __len__(self) -> int:
+        return sum(len(a) for a in self.blocks["joints"])
 
     def add(self, joints, tips, axes, cc, moves, feed_in, op, passes, inserted, retract, link, is_link=False):
         n = len(joints)
-        self.inserted_link.append(np.full(n, bool(is_link)))
-        self.joints.append(np.asarray(joints, float).reshape(n, 5))
-        self.tips.append(np.asarray(tips, float).reshape(n, 3))
-        self.axes.append(np.asarray(axes, float).reshape(n, 3))
-        self.cc.append(np.asarray(cc, float).reshape(n, 3))
-        for name, v, dt in (("moves", moves, np.int64), ("feed_in", feed_in, float), ("op", op, np.int64),
-                            ("passes", passes, np.int64), ("inserted", inserted, bool),
-                            ("retract", retract, bool), ("link", link, np.int64)):
-            getattr(self, name).append(np.broadcast_to(np.asarray(v, dt), (n,)).copy())
+        values = (joints, tips, axes, cc, moves, feed_in, op, passes, inserted, retract, link, is_link)
+        for (name, dt, width), v in zip(_COLUMNS, values, strict=True):
+            a = np.asarray(v, dt)
+            self.blocks[name].append(a.reshape(n, width) if width else np.broadcast_to(a, (n,)).copy())
 
     def rows_of(self, k: int) -> np.ndarray:
         """Joined indices of operation ``k``'s own poses (not the link poses), in order."""
-        op, link_pose = np.concatenate(self.op), np.concatenate(self.inserted_link)
+        op, link_pose = np.concatenate(self.blocks["op"]), np.concatenate(self.blocks["inserted_link"])
         return np.flatnonzero((op == k) & ~link_pose)
 
     def arrays(self) -> dict:
-        return {k: np.concatenate(getattr(self, k)) for k in
-                ("joints", "tips", "axes", "cc", "moves", "feed_in", "op", "passes", "inserted", "retract", "link")}
+        """Every column but ``inserted_link``, concatenated."""
+        return {name: np.concatenate(self.blocks[name]) for name, _, _ in _COLUMNS[:-1]}
 
 
 def _pass_starts(p) -> np.ndarray:

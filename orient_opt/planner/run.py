@@ -143,13 +143,9 @@ def _plan(job, progress: bool) -> Plan:
     planned = plan_poses(op, nominal, frame, collider, stage)
     reasons += planned.reasons
     retract = flags_at(planned.source_index, nominal.breaks)
-    with stage("feed"):
-        sched = schedule_with_breaks(op.machine, planned.joints, planned.tips, op.feed.feed_mm_min, retract)
-    with stage("verify"):
-        ver = verify(collider, planned.tips, planned.tool_axes, planned.joints, retract, planned.inserted,
-                     pose_report=planned.pose_report, colliding_moves=planned.colliding_moves)
-        info.update(after=ver.after, poses=ver.poses)
-        reasons += _collision_reasons(ver.counts)
+    sched, ver, collides = feed_and_verify(op.machine, planned, retract, op.feed.feed_mm_min, collider, info,
+                                           stage)
+    reasons += collides
     with stage("metrics"):
         base_poses = {}
         metrics, base, rotary, feeds = measure_methods(op, planned.joints, planned.tips, planned.tool_axes, retract,
@@ -191,6 +187,38 @@ def nominal_joint_poses(op, toolpath, frame, stage):
         sel = select_joints(op, nominal)
         nominal = nominal.with_joints(sel.joints)
     return nominal, _unreachable_reasons(sel.unreachable)
+
+
+def feed_and_verify(machine, planned, retract, feeds, collider, info: dict, stage):
+    """The feed and verify stages of the planned poses.
+
+    Parameters
+    ----------
+    machine : Machine
+    planned : Planned
+    retract : (N,) bool
+        Poses the tool retracts before.
+    feeds : float or (N-1,) float
+        Programmed tip feed, mm/min.
+    collider : Collider or None
+    info : dict
+        The plan's ``collision`` record: ``after`` and ``poses`` set here.
+    stage : _Stages
+
+    Returns
+    -------
+    schedule : FeedSchedule
+    verified : Verified
+    reasons : list of str
+        The collisions that remain.
+    """
+    with stage("feed"):
+        sched = schedule_with_breaks(machine, planned.joints, planned.tips, feeds, retract)
+    with stage("verify"):
+        ver = verify(collider, planned.tips, planned.tool_axes, planned.joints, retract, planned.inserted,
+                     pose_report=planned.pose_report, colliding_moves=planned.colliding_moves)
+        info.update(after=ver.after, poses=ver.poses)
+        return sched, ver, _collision_reasons(ver.counts)
 
 
 def _unreachable_reasons(unreachable) -> list[str]:

@@ -40,7 +40,7 @@ class ReplayReport:
         Moves not swept because an axis was still unknown (the safe start).
     by_solid : dict
         Colliding samples per solid (``cutter`` = gouge).
-    first : list of dict
+    first : tuple of dict
         The first colliding samples: ``line``, ``at`` (``point`` / ``move``), ``solids``.
     colliding_points, colliding_moves : tuple of int
         Program lines of the colliding points, and of the blocks whose move collides.
@@ -54,7 +54,7 @@ class ReplayReport:
     samples: int
     unchecked_moves: int
     by_solid: dict = field(default_factory=dict)
-    first: list = field(default_factory=list)
+    first: tuple = ()
     colliding_points: tuple = ()
     colliding_moves: tuple = ()
 
@@ -148,7 +148,7 @@ class Replay:
                             feed_move_collisions=sw.feed_move_collisions,
                             rapid_move_collisions=sw.rapid_move_collisions, points=sw.points,
                             samples=sw.samples, unchecked_moves=sw.unchecked_moves,
-                            by_solid=sw.by_solid, first=sw.first, colliding_points=tuple(sw.point_lines),
+                            by_solid=sw.by_solid, first=tuple(sw.first), colliding_points=tuple(sw.point_lines),
                             colliding_moves=tuple(sw.move_lines))
 
     def distances(self, joints) -> dict:

@@ -113,36 +113,39 @@ _UNIT_POW = {"velocity": ("", "/mm", "/s"), "acceleration": ("²", "/mm²", "/s�
              "jerk": ("³", "/mm³", "/s³")}
 
 
+#: ``plan.json`` metric key -> ``(label, unit, better)`` (see :func:`metric_label`).
+METRIC_LABELS = {
+    "cc_points": ("CC points", "", None),
+    "chord_error_max_mm": ("chord error, max", "mm", "lower"),
+    "scallop_max_mm": ("scallop height, max", "mm", "lower"),
+    "nonlinear_error_max_mm": ("nonlinear (tip) error, max", "mm", "lower"),
+    "orientation_error_max_deg": ("orientation error, max", "deg", "lower"),
+    "cycle_time_s": ("cycle time on the controller", "s", "lower"),
+    "cycle_time_path_exact_s": ("cycle time, path-exact schedule", "s", "lower"),
+    "corner_error_max_mm": ("controller corner rounding, max (predicted)", "mm", "lower"),
+    "feed_floor_s": ("feed floor (engaged length / feed)", "s", None),
+    "collisions": ("poses in collision", "poses", "lower"),
+    "collision_moves": ("moves in collision", "moves", "lower"),
+    "min_clearance_mm": ("min clearance (shank, holder, spindle)", "mm", "higher"),
+    "limit_violations": ("joint-limit violations", "poses", "lower"),
+    # links between passes and operations (orient_opt.planner.job_plan)
+    "cycle_time_retract_s": ("cycle time with the post's retracts instead of links", "s", "lower"),
+    "link_time_s": ("time in links", "s", "lower"),
+    "links": ("links between passes", "links", None),
+    "links_direct": ("direct links", "links", None),
+    "links_lift": ("lifted links", "links", None),
+    "links_safe_plane": ("links via the safe plane", "links", None),
+    "links_source": ("links kept from the source (unchecked)", "links", None),
+    "colliding_links": ("links in collision", "links", "lower"),
+    "operations": ("operations in the job", "operations", None),
+}
+
+
 def metric_label(key: str, letters) -> tuple[str, str, str | None]:
     """``(label, unit, better)`` of a ``plan.json`` metric key; ``better`` is
     ``"lower"``, ``"higher"`` or None (not a quality)."""
-    fixed = {
-        "cc_points": ("CC points", "", None),
-        "chord_error_max_mm": ("chord error, max", "mm", "lower"),
-        "scallop_max_mm": ("scallop height, max", "mm", "lower"),
-        "nonlinear_error_max_mm": ("nonlinear (tip) error, max", "mm", "lower"),
-        "orientation_error_max_deg": ("orientation error, max", "deg", "lower"),
-        "cycle_time_s": ("cycle time on the controller", "s", "lower"),
-        "cycle_time_path_exact_s": ("cycle time, path-exact schedule", "s", "lower"),
-        "corner_error_max_mm": ("controller corner rounding, max (predicted)", "mm", "lower"),
-        "feed_floor_s": ("feed floor (engaged length / feed)", "s", None),
-        "collisions": ("poses in collision", "poses", "lower"),
-        "collision_moves": ("moves in collision", "moves", "lower"),
-        "min_clearance_mm": ("min clearance (shank, holder, spindle)", "mm", "higher"),
-        "limit_violations": ("joint-limit violations", "poses", "lower"),
-        # links between passes and operations (orient_opt.planner.job_plan)
-        "cycle_time_retract_s": ("cycle time with the post's retracts instead of links", "s", "lower"),
-        "link_time_s": ("time in links", "s", "lower"),
-        "links": ("links between passes", "links", None),
-        "links_direct": ("direct links", "links", None),
-        "links_lift": ("lifted links", "links", None),
-        "links_safe_plane": ("links via the safe plane", "links", None),
-        "links_source": ("links kept from the source (unchecked)", "links", None),
-        "colliding_links": ("links in collision", "links", "lower"),
-        "operations": ("operations in the job", "operations", None),
-    }
-    if key in fixed:
-        return fixed[key]
+    if key in METRIC_LABELS:
+        return METRIC_LABELS[key]
     parts = key.split("_")
     if len(parts) >= 3 and parts[1] in _UNIT_POW and parts[0] in ("a", "c"):
         L = letters[0] if parts[0] == "a" else letters[1]
