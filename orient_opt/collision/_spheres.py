@@ -130,6 +130,20 @@ def _sq_minus(x, y, z, s, ex, ey, ez):
     return qx * qx + qy * qy + qz * qz
 
 
+@numba.njit(inline="always", **_JIT)
+def _vertex_or_edge(xp, yp, zp, own, other, v, a_own, apx, apy, apz, ex, ey, ez):
+    """Ericson's tests of vertex ``x`` (B or C) and of the edge ``e`` from A to it:
+    ``(True, squared distance)`` when the point lies in the vertex's region, then the
+    edge's, else ``(False, 0)``.  ``own``, ``other``: ``(p - x)`` dotted with ``e`` and
+    with the triangle's other edge from A; ``a_own``: ``(p - a) . e``; ``v``: the
+    barycentric numerator of the edge."""
+    if own >= 0.0 and other <= own:
+        return True, xp * xp + yp * yp + zp * zp
+    if v <= 0.0 and a_own >= 0.0 and own <= 0.0:
+        return True, _sq_minus(apx, apy, apz, a_own / (a_own - own), ex, ey, ez)
+    return False, 0.0
+
+
 @numba.njit(**_JIT)
 def _point_triangle_sq(px, py, pz, t):
     """Squared distance from a point to triangle ``t (3, 3)`` (Ericson 5.1.5)."""
@@ -139,17 +153,15 @@ def _point_triangle_sq(px, py, pz, t):
     if d1 <= 0.0 and d2 <= 0.0:
         return apx * apx + apy * apy + apz * apz
     bpx, bpy, bpz, d3, d4 = _to_vertex(px, py, pz, t, 1, abx, aby, abz, acx, acy, acz)
-    if d3 >= 0.0 and d4 <= d3:
-        return bpx * bpx + bpy * bpy + bpz * bpz
     vc = d1 * d4 - d3 * d2
-    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-        return _sq_minus(apx, apy, apz, d1 / (d1 - d3), abx, aby, abz)
+    found, sq = _vertex_or_edge(bpx, bpy, bpz, d3, d4, vc, d1, apx, apy, apz, abx, aby, abz)
+    if found:
+        return sq
     cpx, cpy, cpz, d5, d6 = _to_vertex(px, py, pz, t, 2, abx, aby, abz, acx, acy, acz)
-    if d6 >= 0.0 and d5 <= d6:
-        return cpx * cpx + cpy * cpy + cpz * cpz
     vb = d5 * d2 - d1 * d6
-    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
-        return _sq_minus(apx, apy, apz, d2 / (d2 - d6), acx, acy, acz)
+    found, sq = _vertex_or_edge(cpx, cpy, cpz, d6, d5, vb, d2, apx, apy, apz, acx, acy, acz)
+    if found:
+        return sq
     va = d3 * d6 - d5 * d4
     if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
         return _sq_minus(bpx, bpy, bpz, (d4 - d3) / ((d4 - d3) + (d5 - d6)),
@@ -161,6 +173,19 @@ def _point_triangle_sq(px, py, pz, t):
     qy = apy - aby * v - acy * w
     qz = apz - abz * v - acz * w
     return qx * qx + qy * qy + qz * qz
+
+
+@numba.njit(**_JIT)
+def _descend(child, first, count, node, stack, top):
+    """One step of a depth-first walk of the tree: an inner ``node``'s children pushed
+    on ``stack``.  Returns the new top and the range of ``node``'s triangles in tree
+    order (empty for an inner node)."""
+    c = child[node]
+    if c >= 0:
+        stack[top] = c
+        stack[top + 1] = c + 1
+        return top + 2, 0, 0
+    return top, first[node], first[node] + count[node]
 
 
 @numba.njit(**_JIT)
@@ -190,13 +215,8 @@ def _classify_one(lo, hi, child, first, count, tris, px, py, pz, ri, ro, stack):
             continue
         if dmax < ri2:
             return HIT
-        c = child[node]
-        if c >= 0:
-            stack[top] = c
-            stack[top + 1] = c + 1
-            top += 2
-            continue
-        for i in range(first[node], first[node] + count[node]):
+        top, i0, i1 = _descend(child, first, count, node, stack, top)
+        for i in range(i0, i1):
             d2 = _point_triangle_sq(px, py, pz, tris[i])
             if d2 < ri2:
                 return HIT
@@ -243,6 +263,16 @@ def _grid_lower_bound(origin, h, lower, aabb, px, py, pz):
 
 
 @numba.njit(**_JIT)
+def _decide_sphere(lo, hi, child, first, count, tris, use_grid, origin, h, lower, aabb, px, py, pz,
+                   ri, ro, stack):
+    """:func:`_classify_one`, CLEAR at once where ``use_grid`` and the grid lower bound
+    puts the centre farther than the sphere's radius from the surface."""
+    if use_grid and _grid_lower_bound(origin, h, lower, aabb, px, py, pz) > max(ri, ro):
+        return CLEAR
+    return _classify_one(lo, hi, child, first, count, tris, px, py, pz, ri, ro, stack)
+
+
+@numba.njit(**_JIT)
 def decide_pairs(lo, hi, child, first, count, tris, use_grid, origin, h, lower, aabb,
                  tips, axes, pair_n, pair_p, z, r_in, r_out, outer_ptr, outer_idx,
                  inner_ptr, inner_idx, out):
@@ -264,12 +294,9 @@ def decide_pairs(lo, hi, child, first, count, tris, use_grid, origin, h, lower, 
         clear = outer_ptr[p + 1] > outer_ptr[p]
         for j in range(outer_ptr[p], outer_ptr[p + 1]):
             s = outer_idx[j]
-            px, py, pz = tx + ax * z[s], ty + ay * z[s], tz + az * z[s]
-            if use_grid and (_grid_lower_bound(origin, h, lower, aabb, px, py, pz)
-                             > max(r_in[s], r_out[s])):
-                continue
-            if _classify_one(lo, hi, child, first, count, tris, px, py, pz, r_in[s], r_out[s],
-                             stack) != CLEAR:
+            if _decide_sphere(lo, hi, child, first, count, tris, use_grid, origin, h, lower, aabb,
+                              tx + ax * z[s], ty + ay * z[s], tz + az * z[s], r_in[s], r_out[s],
+                              stack) != CLEAR:
                 clear = False
                 break
         if clear:
@@ -280,12 +307,9 @@ def decide_pairs(lo, hi, child, first, count, tris, use_grid, origin, h, lower, 
             continue
         for j in range(inner_ptr[p], inner_ptr[p + 1]):
             s = inner_idx[j]
-            px, py, pz = tx + ax * z[s], ty + ay * z[s], tz + az * z[s]
-            if use_grid and (_grid_lower_bound(origin, h, lower, aabb, px, py, pz)
-                             > max(r_in[s], r_out[s])):
-                continue
-            if _classify_one(lo, hi, child, first, count, tris, px, py, pz, r_in[s], r_out[s],
-                             stack) == HIT:
+            if _decide_sphere(lo, hi, child, first, count, tris, use_grid, origin, h, lower, aabb,
+                              tx + ax * z[s], ty + ay * z[s], tz + az * z[s], r_in[s], r_out[s],
+                              stack) == HIT:
                 out[m] = HIT
                 break
 
@@ -317,13 +341,8 @@ def _parity(lo, hi, child, first, count, tris, p, d, stack):
             t1 = min(t1, b)
         if t0 > t1:
             continue
-        c = child[node]
-        if c >= 0:
-            stack[top] = c
-            stack[top + 1] = c + 1
-            top += 2
-            continue
-        for i in range(first[node], first[node] + count[node]):
+        top, i0, i1 = _descend(child, first, count, node, stack, top)
+        for i in range(i0, i1):
             t = tris[i]
             e1 = t[1] - t[0]
             e2 = t[2] - t[0]

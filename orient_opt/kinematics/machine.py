@@ -149,6 +149,16 @@ class Machine:
     linear_axes_index: ClassVar[tuple] = (0, 1, 2)
     rotary_axes_index: ClassVar[tuple] = (3, 4)
 
+    def __init_subclass__(cls, *, family: str = "", tilt: str = "A", sigma: float = -1.0,
+                          d: tuple = (0.0, 1.0), **kwargs):
+        """A family class gives its geometry in its class line: ``family``, the letter of
+        rotary1 ``tilt`` (``"A"`` turns about x, ``"B"`` about y) and the axis map's
+        ``K = Rz(sigma p) (d sin t, cos t)``."""
+        super().__init_subclass__(**kwargs)
+        if family:
+            cls.family, cls.tilt_letter, cls._tilt_axis = family, tilt, {"A": "x", "B": "y"}[tilt]
+            cls._sigma, cls._d = float(sigma), tuple(float(x) for x in d)
+
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
         if type(self) is Machine:
@@ -540,46 +550,39 @@ class _TableTable(Machine):
 
 
 @dataclass(frozen=True, eq=False, repr=False)
-class TableTableAC(_TableTable):
+class TableTableAC(_TableTable, family="table-table-ac", tilt="A", sigma=-1.0, d=(0.0, 1.0)):
     """A/C table-table (trunnion), LinuxCNC ``xyzac-trt-kins``; DESIGN.md §5 exactly.
 
     ``K = (sin C sin A, cos C sin A, cos A)``, ``A = arccos Kz``, ``C = atan2(Kx, Ky)``
     (senses +1); ``P = Rx(A) (Rz(C) Q - D) + D + (0, 0, tool_length)``, ``D = offsets``.
     """
 
-    family: ClassVar[str] = "table-table-ac"
-    tilt_letter: ClassVar[str] = "A"
-    _tilt_axis: ClassVar[str] = "x"
-    _sigma: ClassVar[float] = -1.0
-    _d: ClassVar[tuple] = (0.0, 1.0)
-
 
 @dataclass(frozen=True, eq=False, repr=False)
-class TableTableBC(_TableTable):
+class TableTableBC(_TableTable, family="table-table-bc", tilt="B", sigma=-1.0, d=(-1.0, 0.0)):
     """B/C table-table, LinuxCNC ``xyzbc-trt-kins`` conventions.
 
     ``K = (-cos C sin B, sin C sin B, cos B)``;
     ``P = Ry(B) (Rz(C) Q - D) + D + (0, 0, tool_length)``.
     """
 
-    family: ClassVar[str] = "table-table-bc"
-    tilt_letter: ClassVar[str] = "B"
-    _tilt_axis: ClassVar[str] = "y"
-    _sigma: ClassVar[float] = -1.0
-    _d: ClassVar[tuple] = (-1.0, 0.0)
 
+class _TiltingHead(Machine):
+    """A family whose head carries the tilt axis (rotary1)."""
 
-class _HeadHead(Machine):
-    kind: ClassVar[str] = "head-head"
-
-    def _v(self):
+    def _tilted_tip(self, n, ct, st):
+        """The tip from the head pivot, ``(ox, oy, -(pivot + tool_length))``, tilted: (n, 3)."""
         ox, oy, oz = self.offsets
-        return np.array([ox, oy, -(oz + self.tool_length)])
+        v = np.broadcast_to(np.array([ox, oy, -(oz + self.tool_length)]), (n, 3))
+        return self._rot_tilt(v, ct, st)
+
+
+class _HeadHead(_TiltingHead):
+    kind: ClassVar[str] = "head-head"
 
     def _head_vec(self, n, tr):
         ct, st, cp, sp = tr
-        v = np.broadcast_to(self._v(), (n, 3))
-        return _rot_z(self._rot_tilt(v, ct, st), cp, sp)
+        return _rot_z(self._tilted_tip(n, ct, st), cp, sp)
 
     def _linear_from_tip(self, q, tr):
         return q - self._head_vec(len(q), tr)
@@ -589,69 +592,39 @@ class _HeadHead(Machine):
 
 
 @dataclass(frozen=True, eq=False, repr=False)
-class HeadHeadAC(_HeadHead):
+class HeadHeadAC(_HeadHead, family="head-head-ac", tilt="A", sigma=1.0, d=(0.0, -1.0)):
     """A/C head-head (fork head): ``K = Rz(C) Rx(A) e_z = (sC sA, -cC sA, cA)``.
 
     ``tip = P + Rz(C) Rx(A) (ox, oy, -(pivot + tool_length))``, ``offsets = (ox, oy, pivot)``.
     """
 
-    family: ClassVar[str] = "head-head-ac"
-    tilt_letter: ClassVar[str] = "A"
-    _tilt_axis: ClassVar[str] = "x"
-    _sigma: ClassVar[float] = 1.0
-    _d: ClassVar[tuple] = (0.0, -1.0)
-
 
 @dataclass(frozen=True, eq=False, repr=False)
-class HeadHeadBC(_HeadHead):
+class HeadHeadBC(_HeadHead, family="head-head-bc", tilt="B", sigma=1.0, d=(1.0, 0.0)):
     """B/C head-head: ``K = Rz(C) Ry(B) e_z = (cC sB, sC sB, cB)``."""
 
-    family: ClassVar[str] = "head-head-bc"
-    tilt_letter: ClassVar[str] = "B"
-    _tilt_axis: ClassVar[str] = "y"
-    _sigma: ClassVar[float] = 1.0
-    _d: ClassVar[tuple] = (1.0, 0.0)
 
-
-class _HeadTable(Machine):
+class _HeadTable(_TiltingHead):
     kind: ClassVar[str] = "head-table"
-
-    def _v(self):
-        ox, oy, oz = self.offsets
-        return np.array([ox, oy, -(oz + self.tool_length)])
 
     def _linear_from_tip(self, q, tr):
         ct, st, cp, sp = tr
-        v = self._rot_tilt(np.broadcast_to(self._v(), (len(q), 3)), ct, st)
-        return _rot_z(q, cp, sp) - v
+        return _rot_z(q, cp, sp) - self._tilted_tip(len(q), ct, st)
 
     def _tip_from_linear(self, P, tr):
         ct, st, cp, sp = tr
-        v = self._rot_tilt(np.broadcast_to(self._v(), (len(P), 3)), ct, st)
-        return _rot_z(P + v, cp, -sp)
+        return _rot_z(P + self._tilted_tip(len(P), ct, st), cp, -sp)
 
 
 @dataclass(frozen=True, eq=False, repr=False)
-class HeadTableBC(_HeadTable):
+class HeadTableBC(_HeadTable, family="head-table-bc", tilt="B", sigma=-1.0, d=(1.0, 0.0)):
     """B head + C table: ``K = Rz(-C) Ry(B) e_z = (cC sB, -sC sB, cB)``;
     ``Rz(C) Q = P + Ry(B) v``."""
 
-    family: ClassVar[str] = "head-table-bc"
-    tilt_letter: ClassVar[str] = "B"
-    _tilt_axis: ClassVar[str] = "y"
-    _sigma: ClassVar[float] = -1.0
-    _d: ClassVar[tuple] = (1.0, 0.0)
-
 
 @dataclass(frozen=True, eq=False, repr=False)
-class HeadTableAC(_HeadTable):
+class HeadTableAC(_HeadTable, family="head-table-ac", tilt="A", sigma=-1.0, d=(0.0, -1.0)):
     """A head + C table: ``K = Rz(-C) Rx(A) e_z = (-sC sA, -cC sA, cA)``."""
-
-    family: ClassVar[str] = "head-table-ac"
-    tilt_letter: ClassVar[str] = "A"
-    _tilt_axis: ClassVar[str] = "x"
-    _sigma: ClassVar[float] = -1.0
-    _d: ClassVar[tuple] = (0.0, -1.0)
 
 
 FAMILIES: dict[str, type] = {c.family: c for c in (TableTableAC, TableTableBC, HeadHeadAC,

@@ -1,14 +1,14 @@
 """The objective's weights and the deviation cone's default: the one source of both.
 
-No numpy here, so that the job-file schema (:mod:`orient_opt.job`) can take its
-defaults from this module without importing the numerical stack.
+No optimizer code here, so that the job-file schema (:mod:`orient_opt.job`) can take
+its defaults from this module without importing the optimizer.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
+from .._validate import positive
 from ..errors import OptimizerError
 
 __all__ = ["SmoothingWeights", "DEFAULT_MAX_DEVIATION_DEG"]
@@ -41,23 +41,11 @@ class SmoothingWeights:
     length_scale: float = 4.0
 
     def __post_init__(self):
-        for name in ("deviation", "velocity", "acceleration", "jerk"):
-            v = getattr(self, name)
-            try:
-                fv = float(v)
-            except (TypeError, ValueError):
-                raise OptimizerError(f"weights.{name} must be a number; received {v!r}") from None
-            if not math.isfinite(fv) or fv < 0:
-                raise OptimizerError(f"weights.{name} must be finite and >= 0; received {fv}")
-            object.__setattr__(self, name, fv)
-        try:
-            ls = float(self.length_scale)
-        except (TypeError, ValueError):
-            raise OptimizerError(
-                f"weights.length_scale must be a number; received {self.length_scale!r}") from None
-        if not math.isfinite(ls) or ls <= 0:
-            raise OptimizerError(f"weights.length_scale must be finite and > 0 mm; received {ls}")
-        object.__setattr__(self, "length_scale", ls)
+        for f in fields(self):       # the weights >= 0, the length scale > 0
+            scale = f.name == "length_scale"
+            object.__setattr__(self, f.name, positive(f"weights.{f.name}", getattr(self, f.name),
+                                                      allow_zero=not scale, unit="mm" if scale else "",
+                                                      error=OptimizerError))
         if self.deviation == 0 and self.smoothness == (0.0, 0.0, 0.0):
             raise OptimizerError("weights: at least one of deviation, velocity, acceleration, jerk "
                                  "must be > 0; received all zero")
