@@ -19,8 +19,8 @@ within ``--rtol`` relative (or ``--atol`` absolute, for values that should be 0)
 with the same shapes and every element within ``--array-tol`` of scale ``max(1, |x|)``
 (absolute below 1 mm or 1 rad, relative above: a coordinate that is 0 in one tree and
 1e-13 in the other is the same pose). Wall-clock entries
-(``timings_s``, the smoothing's ``build_time_s`` / ``solve_time_s``) are not
-compared; with ``--added-keys-ok``, ``plan.json`` keys that only this tree writes
+(``timings_s``, the smoothing's ``build_time_s`` / ``solve_time_s``, at any depth) are
+not compared, and paths into either tree read ``<tree>``; with ``--added-keys-ok``, ``plan.json`` keys that only this tree writes
 (a new record field) are listed and not counted as differences. Prints, per job, the largest differences; exits 1 when any job differs,
 0 when every job is identical within the tolerance.
 """
@@ -45,8 +45,13 @@ ROOT = HERE.parent
 
 ARRAYS = ("joints", "tip", "tool_axes", "cc_points", "block_times", "pass_index", "retract_before",
           "inserted")
-# wall-clock values: differ from run to run, not part of the plan
+# wall-clock values: differ from run to run, not part of the plan (at any depth: a job of
+# operations has them per operation)
 IGNORED = {("timings_s",), ("smoothing", "build_time_s"), ("smoothing", "solve_time_s")}
+
+
+def _ignored(path: tuple) -> bool:
+    return any(path[i:] in IGNORED for i in range(len(path)))
 
 # Runs in a fresh interpreter with only ``root`` on PYTHONPATH: lists the suite's jobs
 # (``list``) or plans one job and writes ``<out>.json`` (plan.json) and ``<out>.npz``.
@@ -93,7 +98,10 @@ def _plan(root: Path, job: str, quick: bool, out: Path) -> dict:
         return {"error": r.stderr.strip().splitlines()[-1] if r.stderr.strip() else f"exit {r.returncode}",
                 "wall_s": wall}
     arrays = dict(np.load(out.with_suffix(".npz")))
-    return {"plan": json.loads(out.with_suffix(".json").read_text()), "arrays": arrays, "wall_s": wall}
+    text = out.with_suffix(".json").read_text()
+    for r in sorted({str(root.resolve()), str(root)}, key=len, reverse=True):     # paths into the tree (a job's files in warnings)
+        text = text.replace(json.dumps(r)[1:-1], "<tree>")
+    return {"plan": json.loads(text), "arrays": arrays, "wall_s": wall}
 
 
 def _close(a: float, b: float, rtol: float, atol: float) -> tuple[bool, float]:
@@ -114,7 +122,7 @@ def compare_values(a, b, rtol: float, atol: float, path: tuple = (), added_ok: b
     Records carry the key ``path``, both values, the relative difference ``rel``
     (``inf`` for a structural difference) and ``ok`` (within tolerance).
     """
-    if path in IGNORED:
+    if _ignored(path):
         return []
     num = (int, float)
     if isinstance(a, num) and isinstance(b, num) and not isinstance(a, bool) and not isinstance(b, bool):
@@ -124,7 +132,7 @@ def compare_values(a, b, rtol: float, atol: float, path: tuple = (), added_ok: b
         out = []
         for k in sorted(set(a) | set(b), key=str):
             if k not in a or k not in b:
-                if path + (k,) not in IGNORED:
+                if not _ignored(path + (k,)):
                     added = added_ok and k not in a
                     out.append({"path": path + (k,), "before": a.get(k, "<missing>"),
                                 "after": b.get(k, "<missing>"), "rel": 0.0 if added else math.inf,
