@@ -8,26 +8,10 @@ import tomllib
 
 import pytest
 
+from job_texts import tiny_saddle
 from orient_opt.job import parse_job
 
-TINY = """
-[job]
-name = "tiny"
-[surface]
-generator = "saddle"
-params = { size = 20.0, height = 2.0 }
-[tool]
-type = "ball"
-diameter = 6.0
-flute_length = 12.0
-overall_length = 50.0
-gauge_length = 60.0
-[toolpath]
-chord_tol = 0.05
-scallop_height = 0.5
-[collision]
-enabled = false
-"""
+TINY = tiny_saddle()
 
 
 @pytest.fixture

@@ -6,29 +6,13 @@ import sys
 
 import pytest
 
+from job_texts import tiny_saddle
 from orient_opt import _files
 from orient_opt._files import verify_output_set, write_output_set
 from orient_opt.errors import InconsistentOutputError, MissingFileError, OutputError
 
-TINY = """
-[job]
-name = "tiny"
-[surface]
-generator = "saddle"
-params = { size = 20.0, height = 2.0 }
-[tool]
-type = "ball"
-diameter = 6.0
-flute_length = 12.0
-overall_length = 50.0
-gauge_length = 60.0
-[toolpath]
-chord_tol = 0.05
-scallop_height = 0.5
-max_step = 4.0
-[collision]
-enabled = false
-"""
+TINY = tiny_saddle(toolpath="max_step = 4.0
+")
 
 
 def run_cli(*args, cwd=None, timeout=300):

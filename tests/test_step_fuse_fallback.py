@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import json
 import math
-import textwrap
 import warnings
 
 import numpy as np
 import pytest
 
+from job_texts import tiny_saddle
 from orient_opt.errors import StepFileError
 from orient_opt.io import step
 
@@ -73,27 +73,8 @@ def test_a_job_can_opt_out_of_the_fuse_and_the_plan_and_report_say_so(two_solids
     from orient_opt import plan
     from orient_opt.job import load_job
     job = tmp_path / "job.toml"
-    job.write_text(textwrap.dedent(f"""
-        [job]
-        name = "unfused"
-        [surface]
-        generator = "saddle"
-        params = {{ size = 20.0, height = 2.0 }}
-        [tool]
-        type = "ball"
-        diameter = 6.0
-        flute_length = 12.0
-        overall_length = 50.0
-        gauge_length = 60.0
-        [toolpath]
-        chord_tol = 0.05
-        scallop_height = 0.5
-        [smoothing]
-        enabled = false
-        [collision]
-        part_mesh = "{two_solids}"
-        fuse = false
-        """))
+    job.write_text(tiny_saddle(name="unfused", tail=f'[smoothing]\nenabled = false\n[collision]\n'
+                                                    f'part_mesh = "{two_solids}"\nfuse = false\n'))
     step._MESH_CACHE.clear()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
