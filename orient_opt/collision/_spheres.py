@@ -175,7 +175,7 @@ def _point_triangle_sq(px, py, pz, t):
     return qx * qx + qy * qy + qz * qz
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _descend(child, first, count, node, stack, top):
     """One step of a depth-first walk of the tree: an inner ``node``'s children pushed
     on ``stack``.  Returns the new top and the range of ``node``'s triangles in tree
@@ -262,7 +262,7 @@ def _grid_lower_bound(origin, h, lower, aabb, px, py, pz):
     return max(grid, np.sqrt(d2))
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _decide_sphere(lo, hi, child, first, count, tris, use_grid, origin, h, lower, aabb, px, py, pz,
                    ri, ro, stack):
     """:func:`_classify_one`, CLEAR at once where ``use_grid`` and the grid lower bound
