@@ -11,8 +11,7 @@ from orient_opt import _files
 from orient_opt._files import verify_output_set, write_output_set
 from orient_opt.errors import InconsistentOutputError, MissingFileError, OutputError
 
-TINY = tiny_saddle(toolpath="max_step = 4.0
-")
+TINY = tiny_saddle(toolpath="max_step = 4.0\n")
 
 
 def run_cli(*args, cwd=None, timeout=300):

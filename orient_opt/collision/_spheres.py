@@ -262,14 +262,23 @@ def _grid_lower_bound(origin, h, lower, aabb, px, py, pz):
     return max(grid, np.sqrt(d2))
 
 
-@numba.njit(inline="always", **_JIT)
-def _decide_sphere(lo, hi, child, first, count, tris, use_grid, origin, h, lower, aabb, px, py, pz,
-                   ri, ro, stack):
-    """:func:`_classify_one`, CLEAR at once where ``use_grid`` and the grid lower bound
-    puts the centre farther than the sphere's radius from the surface."""
-    if use_grid and _grid_lower_bound(origin, h, lower, aabb, px, py, pz) > max(ri, ro):
-        return CLEAR
-    return _classify_one(lo, hi, child, first, count, tris, px, py, pz, ri, ro, stack)
+@numba.njit(**_JIT)
+def _any_sphere(lo, hi, child, first, count, tris, use_grid, origin, h, lower, aabb,
+                tx, ty, tz, ax, ay, az, z, r_in, r_out, idx, j0, j1, hit_only, stack):
+    """Whether a sphere ``idx[j0:j1]`` of the pose (tip ``t``, axis ``a``) is HIT, or
+    with ``hit_only`` False not CLEAR; bottom to top, the first such ends the test.
+    With ``use_grid`` the grid lower bound settles the spheres that lie farther than
+    their radius from the surface (CLEAR) before the tree is searched."""
+    for j in range(j0, j1):
+        s = idx[j]
+        px, py, pz = tx + ax * z[s], ty + ay * z[s], tz + az * z[s]
+        if use_grid and (_grid_lower_bound(origin, h, lower, aabb, px, py, pz)
+                         > max(r_in[s], r_out[s])):
+            continue
+        c = _classify_one(lo, hi, child, first, count, tris, px, py, pz, r_in[s], r_out[s], stack)
+        if c == HIT or (c != CLEAR and not hit_only):
+            return True
+    return False
 
 
 @numba.njit(**_JIT)
@@ -279,39 +288,27 @@ def decide_pairs(lo, hi, child, first, count, tris, use_grid, origin, h, lower, 
     """Sphere decision of the (pose, piece) pairs ``(pair_n[m], pair_p[m])``.
 
     ``out[m]`` = CLEAR when every outer sphere of the piece is CLEAR, else HIT when
-    one of its inner spheres is HIT, else UNDECIDED.  A sphere ``s`` of pose ``n`` is
-    centred at ``tips[n] + axes[n] * z[s]``; the outer spheres of piece ``p`` are
-    ``outer_idx[outer_ptr[p]:outer_ptr[p + 1]]`` (bottom to top: the first not clear
-    ends the test), its inner spheres (``r_in > 0``) likewise.  With ``use_grid`` the
-    grid lower bound settles the spheres that lie farther than their radius from the
-    surface (CLEAR) before the tree is searched.
+    one of its inner spheres is HIT, else UNDECIDED (also for a piece without outer
+    spheres).  A sphere ``s`` of pose ``n`` is centred at ``tips[n] + axes[n] * z[s]``;
+    the outer spheres of piece ``p`` are ``outer_idx[outer_ptr[p]:outer_ptr[p + 1]]``,
+    its inner spheres (``r_in > 0``) likewise (:func:`_any_sphere`).
     """
     stack = np.empty(128, np.int64)
     for m in range(pair_n.shape[0]):
         n, p = pair_n[m], pair_p[m]
-        tx, ty, tz = tips[n, 0], tips[n, 1], tips[n, 2]
-        ax, ay, az = axes[n, 0], axes[n, 1], axes[n, 2]
-        clear = outer_ptr[p + 1] > outer_ptr[p]
-        for j in range(outer_ptr[p], outer_ptr[p + 1]):
-            s = outer_idx[j]
-            if _decide_sphere(lo, hi, child, first, count, tris, use_grid, origin, h, lower, aabb,
-                              tx + ax * z[s], ty + ay * z[s], tz + az * z[s], r_in[s], r_out[s],
-                              stack) != CLEAR:
-                clear = False
-                break
-        if clear:
-            out[m] = CLEAR
-            continue
         out[m] = UNDECIDED
         if outer_ptr[p + 1] == outer_ptr[p]:
             continue
-        for j in range(inner_ptr[p], inner_ptr[p + 1]):
-            s = inner_idx[j]
-            if _decide_sphere(lo, hi, child, first, count, tris, use_grid, origin, h, lower, aabb,
-                              tx + ax * z[s], ty + ay * z[s], tz + az * z[s], r_in[s], r_out[s],
-                              stack) == HIT:
-                out[m] = HIT
-                break
+        tx, ty, tz = tips[n, 0], tips[n, 1], tips[n, 2]
+        ax, ay, az = axes[n, 0], axes[n, 1], axes[n, 2]
+        if not _any_sphere(lo, hi, child, first, count, tris, use_grid, origin, h, lower, aabb,
+                           tx, ty, tz, ax, ay, az, z, r_in, r_out, outer_idx, outer_ptr[p],
+                           outer_ptr[p + 1], False, stack):
+            out[m] = CLEAR
+        elif _any_sphere(lo, hi, child, first, count, tris, use_grid, origin, h, lower, aabb,
+                         tx, ty, tz, ax, ay, az, z, r_in, r_out, inner_idx, inner_ptr[p],
+                         inner_ptr[p + 1], True, stack):
+            out[m] = HIT
 
 
 _RAYS = np.array([[0.3461, 0.5472, 0.7620], [-0.6310, 0.2717, 0.7266],
