@@ -34,6 +34,16 @@ def test_wall_clock_entries_are_not_compared():
     assert cp.compare_values(a, b, 1e-9, 0.0) == []
 
 
+def test_wall_clock_entries_of_each_operation_are_not_compared_but_its_other_values_are():
+    a, b = ({"operations": [{"smoothing": {"build_time_s": 0.1, "solve_time_s": 0.5, "iterations": 7},
+                             "timings_s": {"total": 1.0}}]} for _ in range(2))
+    b["operations"][0]["smoothing"].update(build_time_s=0.3, solve_time_s=2.0)
+    b["operations"][0]["timings_s"]["total"] = 5.0
+    assert cp.compare_values(a, b, 1e-9, 0.0) == []
+    b["operations"][0]["smoothing"]["iterations"] = 8
+    assert [d["path"] for d in cp.compare_values(a, b, 1e-9, 0.0)] == [("operations", 0, "smoothing", "iterations")]
+
+
 @pytest.mark.parametrize("rel, ok", [(1e-12, True), (1e-6, False)])
 def test_metric_within_relative_tolerance(rel, ok):
     d = cp.compare_values(_plan(), _plan(a_jerk_max=3.0e4 * (1 + rel)), 1e-9, 0.0)
