@@ -1,13 +1,16 @@
 """Job-file texts the tests plan: the tiny saddle job and the tool it cuts with."""
 
-#: The demo's 6 mm ball end mill, gauge length 60 mm.
-BALL_TOOL = """[tool]
-type = "ball"
-diameter = 6.0
-flute_length = 12.0
-overall_length = 50.0
-gauge_length = 60.0
-"""
+
+def ball_tool(*, shank_diameter: float | None = None) -> str:
+    """The demo's 6 mm ball end mill as a ``[tool]`` table, gauge length 60 mm (with
+    ``shank_diameter`` when given)."""
+    shank = "" if shank_diameter is None else f"shank_diameter = {shank_diameter!r}\n"
+    return ('[tool]\ntype = "ball"\ndiameter = 6.0\nflute_length = 12.0\noverall_length = 50.0\n'
+            + shank + "gauge_length = 60.0\n")
+
+
+#: :func:`ball_tool` without a shank diameter (the tool's default).
+BALL_TOOL = ball_tool()
 
 
 def tiny_saddle(*, name: str = "tiny", toolpath: str = "",

@@ -7,18 +7,9 @@ import textwrap
 
 import pytest
 
-GOOD = """
-[job]
-name = "t"
-[surface]
-generator = "saddle"
-[tool]
-type = "ball"
-diameter = 6.0
-flute_length = 12.0
-overall_length = 50.0
-gauge_length = 60.0
-"""
+from job_texts import BALL_TOOL
+
+GOOD = '\n[job]\nname = "t"\n[surface]\ngenerator = "saddle"\n' + BALL_TOOL
 
 
 def run_cli(*args, cwd=None, timeout=120):

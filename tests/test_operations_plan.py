@@ -7,21 +7,14 @@ import json
 import numpy as np
 import pytest
 
+from job_texts import ball_tool
 from orient_opt import load_job, plan
 from orient_opt.links import CUT, DIRECT, LIFT, PLUNGE, TRAVERSE
 from orient_opt.planner import JobPlan
 from orient_opt.planner.job_plan import order_faces
 from orient_opt.planner.run import plan as plan_operation
 
-TOOL = '''
-[tool]
-type = "ball"
-diameter = 6.0
-flute_length = 12.0
-overall_length = 50.0
-shank_diameter = 6.0
-gauge_length = 60.0
-'''
+TOOL = "\n" + ball_tool(shank_diameter=6.0)
 
 COARSE = '''
 [toolpath]

@@ -13,22 +13,14 @@ import pytest
 import trimesh
 
 import replay_hooks
+from job_texts import ball_tool
 from orient_opt import load_job, plan
 from orient_opt.errors import ReplayError
 from orient_opt.post import DIALECTS, ProgramData, write_program
 from orient_opt.replay import load_meshes, replay_plan, replay_program
 from orient_opt.replay.tool import tool_solids
 
-TOOL = """
-[tool]
-type = "ball"
-diameter = 6.0
-flute_length = 12.0
-overall_length = 50.0
-shank_diameter = 6.0
-gauge_length = 60.0
-holder = [{ length = 25.0, bottom_diameter = 24.0, top_diameter = 24.0 }]
-"""
+TOOL = "\n" + ball_tool(shank_diameter=6.0) + "holder = [{ length = 25.0, bottom_diameter = 24.0, top_diameter = 24.0 }]\n"
 TL = 60.0          # the machine's tool length: the job sets the gauge length
 
 

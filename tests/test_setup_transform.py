@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from job_texts import ball_tool
 from orient_opt import load_job, plan
 
 JOB = """
@@ -18,14 +19,7 @@ name = "setup"
 [surface]
 generator = "saddle"
 params = {{ size = 40.0, height = 4.0 }}
-[tool]
-type = "ball"
-diameter = 6.0
-flute_length = 12.0
-overall_length = 50.0
-shank_diameter = 6.0
-gauge_length = 60.0
-[machine]
+""" + ball_tool(shank_diameter=6.0) + """[machine]
 preset = "xyzac-trt"
 overrides = {{ linear_min_mm = [-400.0, -400.0, -400.0], linear_max_mm = [400.0, 400.0, 400.0] }}
 [setup]
