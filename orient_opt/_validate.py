@@ -86,6 +86,8 @@ def jsonable(x):
     if isinstance(x, (list, tuple)):
         return [jsonable(v) for v in x]
     if isinstance(x, np.ndarray):
+        if x.dtype.kind in "biu" or (x.dtype.kind == "f" and np.isfinite(x).all()):
+            return x.tolist()                     # already JSON-safe Python scalars
         return jsonable(x.tolist())
     if isinstance(x, (bool, np.bool_)):
         return bool(x)

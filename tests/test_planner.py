@@ -108,6 +108,42 @@ def test_toolpath_csv_has_one_row_per_pose(demo_out, demo_plan):
     assert lines[0].startswith("index,pass,inserted,retract_before,cc_x")
 
 
+def _toolpath_csv_reference(p) -> str:
+    """toolpath.csv field by field through csv.writer (the naive reference)."""
+    import csv
+    import io
+    names = list(p.machine.axis_names)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["index", "pass", "inserted", "retract_before", "cc_x", "cc_y", "cc_z",
+                "tip_x", "tip_y", "tip_z", "axis_i", "axis_j", "axis_k",
+                *(f"{n}_mm" for n in names[:3]), *(f"{n}_deg" for n in names[3:]),
+                "block_time_s", "feed_mm_min"])
+    seg = np.linalg.norm(np.diff(p.tip, axis=0), axis=1)
+    feeds = np.where(p.block_times > 0, seg / np.maximum(p.block_times, 1e-12) * 60, 0)
+    for i, j in enumerate(p.joints):
+        bt, fd = (p.block_times[i - 1], feeds[i - 1]) if i > 0 else (0.0, 0.0)
+        w.writerow([i, int(p.pass_index[i]), int(p.inserted[i]), int(p.retract_before[i]),
+                    *(f"{x:.5f}" for x in p.cc_points[i]), *(f"{x:.5f}" for x in p.tip[i]),
+                    *(f"{x:.7f}" for x in p.tool_axes[i]), *(f"{x:.5f}" for x in j[:3]),
+                    *(f"{np.degrees(x):.5f}" for x in j[3:]), f"{bt:.6f}", f"{fd:.3f}"])
+    return buf.getvalue()
+
+
+def test_toolpath_csv_equals_the_field_by_field_reference(demo_plan):
+    assert demo_plan.toolpath_csv() == _toolpath_csv_reference(demo_plan)
+
+
+def test_plan_json_values_equal_the_elementwise_conversion(demo_plan):
+    from orient_opt._validate import jsonable
+    a = np.array([[0.1, -0.0, 1e300], [2.0, np.nan, np.inf]])
+    assert jsonable(a) == [[0.1, -0.0, 1e300], [2.0, None, None]]
+    assert jsonable(np.array([True, False])) == [True, False]
+    assert type(jsonable(np.arange(3))[0]) is int
+    s = np.asarray(demo_plan.tip[:50], float)
+    assert jsonable(s) == [[float(v) for v in row] for row in s]
+
+
 @pytest.fixture(scope="module")
 def infeasible_plan():
     # A limited to +-3 deg: the saddle's normals need up to ~20 deg of tilt

@@ -7,8 +7,6 @@ the G-code program (:meth:`Plan.program`, through :mod:`orient_opt.post`) and
 
 from __future__ import annotations
 
-import csv
-import io
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -108,24 +106,25 @@ class Plan:
     def toolpath_csv(self) -> str:
         """One row a pose: pass, cc, tip, axis, joints (degrees for rotaries), feed."""
         names = list(self.machine.axis_names)
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow(["index", "pass", "inserted", "retract_before", "cc_x", "cc_y", "cc_z",
-                    "tip_x", "tip_y", "tip_z", "axis_i", "axis_j", "axis_k",
-                    *(f"{n}_mm" for n in names[:3]), *(f"{n}_deg" for n in names[3:]),
-                    "block_time_s", "feed_mm_min"])
+        header = ["index", "pass", "inserted", "retract_before", "cc_x", "cc_y", "cc_z",
+                  "tip_x", "tip_y", "tip_z", "axis_i", "axis_j", "axis_k",
+                  *(f"{n}_mm" for n in names[:3]), *(f"{n}_deg" for n in names[3:]),
+                  "block_time_s", "feed_mm_min"]
+        n = len(self.joints)
         seg = np.linalg.norm(np.diff(self.tip, axis=0), axis=1)
         feeds = np.where(self.block_times > 0, seg / np.maximum(self.block_times, 1e-12) * 60, 0)
-        for i in range(len(self.joints)):
-            j = self.joints[i]
-            bt = self.block_times[i - 1] if i > 0 else 0.0
-            fd = feeds[i - 1] if i > 0 else 0.0
-            w.writerow([i, int(self.pass_index[i]), int(self.inserted[i]), int(self.retract_before[i]),
-                        *(f"{x:.5f}" for x in self.cc_points[i]), *(f"{x:.5f}" for x in self.tip[i]),
-                        *(f"{x:.7f}" for x in self.tool_axes[i]),
-                        *(f"{x:.5f}" for x in j[:3]), *(f"{np.degrees(x):.5f}" for x in j[3:]),
-                        f"{bt:.6f}", f"{fd:.3f}"])
-        return buf.getvalue()
+        n_rot = self.joints.shape[1] - 3
+        cols = [np.arange(n), np.asarray(self.pass_index, int), np.asarray(self.inserted, int),
+                np.asarray(self.retract_before, int), *np.asarray(self.cc_points, float).T,
+                *np.asarray(self.tip, float).T, *np.asarray(self.tool_axes, float).T,
+                *self.joints[:, :3].T, *np.degrees(self.joints[:, 3:]).T,
+                np.r_[0.0, self.block_times], np.r_[0.0, feeds]]
+        # one %-format per row rather than csv.writer on per-field f-strings: the same
+        # text (no field needs quoting), a few times faster on large plans
+        row = ",".join(["%d"] * 4 + ["%.5f"] * 6 + ["%.7f"] * 3 + ["%.5f"] * (3 + n_rot)
+                       + ["%.6f", "%.3f"]) + "\n"
+        body = "".join(row % r for r in zip(*(c.tolist() for c in cols)))
+        return ",".join(header) + "\n" + body
 
     def program(self, dialect: str | None = None, allow_infeasible: bool = False) -> tuple[str, str]:
         """Render the G-code program; returns ``(text, extension)``.
