@@ -265,6 +265,122 @@ EXPLAINED = {
         'equivalent: initial=0.0 of the max over >= 1 non-negative penetrations',
     'orient_opt.collision.checker.xǁCollisionReportǁworst__mutmut_6':
         'equivalent: initial=0.0 of the max over >= 1 non-negative penetrations',
+    'orient_opt.post._base.xǁDialectǁplunge__mutmut_1':
+        "equivalent: after a plunge the modal feed must only differ from every cut feed word; None does as 'plunge' does",
+    'orient_opt.post._base.xǁDialectǁrender__mutmut_27':
+        "equivalent: no dialect's safe_start reads its state (a fixed block of units, plane and modes)",
+    'orient_opt.post._base.xǁDialectǁrender__mutmut_61':
+        "equivalent: no hook reads a move's kind or index (render dispatches on the kind itself)",
+    'orient_opt.post._base.xǁDialectǁrender__mutmut_66':
+        "equivalent: no hook reads a move's kind or index (render dispatches on the kind itself)",
+    'orient_opt.post.program.x_cap_joint_speed__mutmut_27':
+        'equivalent: a dtype argument dropped or None where the values are already float',
+    'orient_opt.post.program.x_cap_joint_speed__mutmut_29':
+        'equivalent: a dtype argument dropped or None where the values are already float',
+    'orient_opt.post.program.x_verify_consistency__mutmut_12':
+        'equivalent: a dtype argument dropped or None where the values are already float',
+    'orient_opt.post.program.x_verify_consistency__mutmut_14':
+        'equivalent: a dtype argument dropped or None where the values are already float',
+    'orient_opt.post.program.x_cap_joint_speed__mutmut_32':
+        "equivalent: numpy's divide/invalid warnings not silenced; the values are the same",
+    'orient_opt.post.program.x_cap_joint_speed__mutmut_33':
+        "equivalent: numpy's divide/invalid warnings not silenced; the values are the same",
+    'orient_opt.post.program.x_cap_joint_speed__mutmut_34':
+        "equivalent: numpy's divide/invalid warnings not silenced; the values are the same",
+    'orient_opt.post.program.x_cap_joint_speed__mutmut_35':
+        "equivalent: numpy's divide/invalid warnings not silenced; the values are the same",
+    'orient_opt.post.program.x_cap_joint_speed__mutmut_44':
+        'equivalent: a joint that does not move divides by 0 (inf, or NaN for a still tip, which the feed replaces): no cap from it either way',
+    'orient_opt.post.program.x_cap_joint_speed__mutmut_62':
+        'equivalent but for a joint-speed cap below 1 mm/min (then the cut feed would be kept)',
+    'orient_opt.post.program.x_verify_consistency__mutmut_25':
+        'equivalent: the cosine of two unit axes exceeds 1 only by rounding (the axes agree); the other clip bound stays',
+    'orient_opt.post.program.x_verify_consistency__mutmut_26':
+        'equivalent: the cosine of two unit axes exceeds 1 only by rounding (the axes agree); the other clip bound stays',
+    'orient_opt.post.program.x_verify_consistency__mutmut_44':
+        'equivalent: the cosine of two unit axes exceeds 1 only by rounding (the axes agree); the other clip bound stays',
+    'orient_opt.post.program.x_verify_consistency__mutmut_43':
+        'equivalent but for an axis reversed exactly whose cosine rounds below -1 (NaN, which the mutant would not flag)',
+    'orient_opt.post.program.x_verify_consistency__mutmut_30':
+        "equivalent: machine.forward's axes are unit vectors, so * and / by their norm agree",
+    'orient_opt.post.program.x_verify_consistency__mutmut_51':
+        'equivalent but for an error exactly equal to the tolerance',
+    'orient_opt.post.program.x_verify_consistency__mutmut_52':
+        'equivalent but for an error exactly equal to the tolerance',
+    'orient_opt.post.program.x__joints_at__mutmut_3':
+        'unreachable from the posts: build_motion always asks for >= 1 point (every program has a first pass, so an approach and a retract)',
+    'orient_opt.post.program.x__joints_at__mutmut_4':
+        'unreachable from the posts: build_motion always asks for >= 1 point (every program has a first pass, so an approach and a retract)',
+    'orient_opt.post.program.x__joints_at__mutmut_5':
+        'unreachable from the posts: build_motion always asks for >= 1 point (every program has a first pass, so an approach and a retract)',
+    'orient_opt.post.program.x__joints_at__mutmut_17':
+        'equivalent: a dtype argument dropped or None where the values are already of that type',
+    'orient_opt.post.program.x__joints_at__mutmut_19':
+        'equivalent: a dtype argument dropped or None where the values are already of that type',
+    'orient_opt.post.program.x_build_motion__mutmut_156':
+        'equivalent: a dtype argument dropped or None where the values are already of that type',
+    'orient_opt.post.program.x_build_motion__mutmut_158':
+        'equivalent: a dtype argument dropped or None where the values are already of that type',
+    'orient_opt.post.program.x_build_motion__mutmut_180':
+        'equivalent: a dtype argument dropped or None where the values are already of that type',
+    'orient_opt.post.program.x_build_motion__mutmut_183':
+        'equivalent: a dtype argument dropped or None where the values are already of that type',
+    'orient_opt.post.program.x_build_motion__mutmut_132':
+        'equivalent: a dtype argument dropped or None where the values are already of that type',
+    'orient_opt.post.program.x_build_motion__mutmut_134':
+        'equivalent: a dtype argument dropped or None where the values are already of that type',
+    'orient_opt.post.program.x_build_motion__mutmut_185':
+        "equivalent: an auxiliary point's pose -2 instead of -1: every reader tells them apart by pose < 0",
+    'orient_opt.post._base.xǁDialectǁcheck_machine__mutmut_9':
+        'message only: the refusal (UnsupportedMachineError) is raised; only the text for a machine without family / name differs',
+    'orient_opt.post._base.xǁDialectǁcheck_machine__mutmut_10':
+        'message only: the refusal (UnsupportedMachineError) is raised; only the text for a machine without family / name differs',
+    'orient_opt.post._base.xǁDialectǁcheck_machine__mutmut_12':
+        'message only: the refusal (UnsupportedMachineError) is raised; only the text for a machine without family / name differs',
+    'orient_opt.post._base.xǁDialectǁcheck_machine__mutmut_14':
+        'message only: the refusal (UnsupportedMachineError) is raised; only the text for a machine without family / name differs',
+    'orient_opt.post._base.xǁDialectǁcheck_machine__mutmut_17':
+        'message only: the refusal (UnsupportedMachineError) is raised; only the text for a machine without family / name differs',
+    'orient_opt.post._base.xǁDialectǁrender__mutmut_148':
+        "equivalent: no dialect's finish reads its state (it numbers the blocks)",
+    'orient_opt.post._base.xǁDialectǁrender__mutmut_37':
+        "equivalent: no hook writes the next tool's description at its change (the header names the first tool)",
+    'orient_opt.post._base.xǁDialectǁrender__mutmut_43':
+        "equivalent: no hook writes the next tool's description at its change (the header names the first tool)",
+    'orient_opt.post._base.xǁDialectǁrender__mutmut_44':
+        "equivalent: no hook reads the next tool's gauge length at its change",
+    'orient_opt.post._base.xǁDialectǁrender__mutmut_45':
+        'equivalent for tools on one machine type: the hooks read only its controller words and axis names',
+    'orient_opt.post._base.xǁDialectǁrender__mutmut_46':
+        'equivalent: no hook reads the tool changes of the per-tool program',
+    'orient_opt.post.program.x__joints_at__mutmut_11':
+        'message only: the PostError is raised; its text is None',
+    'orient_opt.post.program.x_build_motion__mutmut_238':
+        'equivalent: the not-start mask as float ones: read only through flatnonzero',
+    'orient_opt.post.program.x_build_motion__mutmut_240':
+        'equivalent: the not-start mask as float ones: read only through flatnonzero',
+    'orient_opt.post.program.x_build_motion__mutmut_241':
+        'equivalent: None assigned into a bool array is False',
+    'orient_opt.post.program.x_build_motion__mutmut_252':
+        "equivalent: a cut pose is never a pass start, so searchsorted's side does not matter",
+    'orient_opt.post.program.x_build_motion__mutmut_31':
+        'equivalent: the condition is k < len(tool_changes) either way (its two clauses say the same)',
+    'orient_opt.post.program.x_build_motion__mutmut_32':
+        'equivalent: the condition is k < len(tool_changes) either way (its two clauses say the same)',
+    'orient_opt.post.program.x_build_motion__mutmut_34':
+        'equivalent: the condition is k < len(tool_changes) either way (its two clauses say the same)',
+    'orient_opt.post.program.x_build_motion__mutmut_36':
+        'equivalent: the condition is k < len(tool_changes) either way (its two clauses say the same)',
+    'orient_opt.post.program.x_build_motion__mutmut_37':
+        'equivalent: the condition is k < len(tool_changes) either way (its two clauses say the same)',
+    'orient_opt.post.program.x_verify_consistency__mutmut_8':
+        'equivalent at the default tolerances, which every caller passes (1e-3 mm and 1e-3 deg)',
+    'orient_opt.post.program.x_verify_consistency__mutmut_9':
+        'equivalent at the default tolerances, which every caller passes (1e-3 mm and 1e-3 deg)',
+    'orient_opt.post.program.x_build_motion__mutmut_262':
+        "not caught when run (no program with planned links' rapids); killed since by test_a_planned_links_poses_are_reached_by_rapids (not re-run)",
+    'orient_opt.post.program.x_build_motion__mutmut_263':
+        "as _262 (the LINK kind and NaN time of a link's pose dropped)",
 }
 DISABLED = ["string.lower", "string.upper", "string.wrap", "string.method.swap"]
 
@@ -364,10 +480,21 @@ def main(argv=None) -> int:
                     help="read the verdicts of an earlier (possibly stopped) run; run nothing")
     ap.add_argument("--survivors-only", action="store_true",
                     help="run again only the mutants the recorded run did not kill (after adding tests)")
+    ap.add_argument("--reasons-only", action="store_true",
+                    help="refresh the recorded survivors' reasons from EXPLAINED; run nothing")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "mutation.json"))
     args = ap.parse_args(argv)
     path = Path(args.out)
     data = json.loads(path.read_text()) if path.exists() else {"targets": {}}
+    if args.reasons_only:
+        for t in args.targets:
+            rec = data["targets"].get(t, {})
+            for e in rec.get("survivors", []):
+                e["reason"] = EXPLAINED.get(e["mutant"])
+            if "survivors" in rec:
+                rec["unexplained"] = sum(e["reason"] is None for e in rec["survivors"])
+        path.write_text(json.dumps(data, indent=1))
+        return 0
     for t in args.targets:
         old = data["targets"].get(t, {})
         if args.survivors_only and "status" not in old:

@@ -867,3 +867,145 @@ def test_tcp_program_lowers_the_feed_where_the_linear_joints_would_outrun_their_
     speed = dq[cut] * (feeds[1:][cut] / 60.0 / ell[cut])[:, None]     # average joint speed, mm/s
     assert speed.max() <= JOINT_SPEED_MARGIN * p.machine.velocity[0] * (1 + 1e-3)
     assert feeds[1:][cut].max() <= p.feed_mm_min
+
+
+# --- the posts' refusals and what they write at a tool change (mutation testing) ---------
+def _with_tool_change(p, machine2=None, joints_machine=None):
+    """``p`` with tool 5 (gauge 40 mm) taking over at the second pass (pose 8); its poses'
+    joints computed with ``joints_machine`` (default: that tool's machine)."""
+    from orient_opt.post.program import ToolCall
+    m2 = machine2 if machine2 is not None else load_machine("xyzac-trt", tool_length=40.0)
+    jm = joints_machine if joints_machine is not None else m2
+    joints = np.array(p.joints)
+    joints[8:] = jm.joints_from_rotary(p.tips[8:], joints[8:, 3:])
+    return dataclasses.replace(p, joints=joints, tool_changes=(
+        ToolCall(pose=8, tool_number=5, tool="flat end D4", tool_length=40.0, machine=m2),))
+
+
+def test_a_tool_change_program_calls_each_tool_by_number_in_every_dialect(prog):
+    q = _with_tool_change(prog)
+    for name in DIALECTS:
+        if not get_dialect(name).supports(q.machine):
+            continue
+        text = write_program(q, name)
+        calls = [int(a or b) for a, b in re.findall(r"\bT(\d+) M0?6\b|\bTOOL CALL (\d+)", text)]
+        assert calls == [3, 5], (name, calls)
+        assert "None" not in text, name
+
+
+def test_each_tools_part_is_checked_against_its_own_machine(prog):
+    from orient_opt.post.program import verify_consistency
+    verify_consistency(_with_tool_change(prog))                  # consistent: no error
+    wrong = _with_tool_change(prog, joints_machine=prog.machine)  # joints of the first tool's length
+    with pytest.raises(PostError, match="disagree"):
+        verify_consistency(wrong)
+
+
+def test_a_program_whose_axes_are_a_hundredth_of_a_degree_off_is_refused(prog):
+    axes = np.array(prog.tool_axes)
+    a = np.radians(0.01)
+    x, z = axes[5, 0], axes[5, 2]
+    axes[5, 0], axes[5, 2] = np.cos(a) * x + np.sin(a) * z, -np.sin(a) * x + np.cos(a) * z
+    bad = dataclasses.replace(prog, tool_axes=axes)
+    for name in DIALECTS:
+        with pytest.raises(PostError, match="disagree at pose 5"):
+            get_dialect(name).render(bad)
+
+
+def _capped_ok(p, capped):
+    dq = np.abs(np.diff(p.joints[:, :3], axis=0))
+    ell = np.linalg.norm(np.diff(p.tips, axis=0), axis=1)
+    vlim = pg.JOINT_SPEED_MARGIN * np.asarray(p.machine.velocity)[:3] * 60.0
+    moving = ell > 0
+    speed = dq[moving] * capped.block_feeds[moving, None] / ell[moving, None]
+    return np.all(speed <= vlim * (1 + 1e-9)), np.isclose(speed, vlim, rtol=1e-9).any()
+
+
+def test_capped_blocks_keep_every_linear_joint_within_its_share_of_the_limit(prog):
+    slow = dataclasses.replace(prog, machine=prog.machine.with_(velocity=np.r_[0.2, 0.2, 0.2, prog.machine.velocity[3:]]))
+    capped = pg.cap_joint_speed(slow)
+    within, at_cap = _capped_ok(slow, capped)
+    assert within and at_cap and capped.block_feeds.min() < slow.feed_mm_min
+
+
+def test_a_two_pose_program_is_capped_too(prog):
+    slow = dataclasses.replace(prog, machine=prog.machine.with_(velocity=np.r_[0.2, 0.2, 0.2, prog.machine.velocity[3:]]))
+    full = pg.cap_joint_speed(slow).block_feeds
+    k = int(np.argmin(full))
+    two = dataclasses.replace(slow, joints=slow.joints[k:k + 2], tips=slow.tips[k:k + 2],
+                              tool_axes=slow.tool_axes[k:k + 2], block_times=slow.block_times[k:k + 1],
+                              passes=slow.passes[k:k + 2], retract_before=np.array([True, False]))
+    assert pg.cap_joint_speed(two).block_feeds.tolist() == [full[k]]
+
+
+def test_a_block_whose_tip_does_not_move_keeps_the_cut_feed(prog):
+    tips = np.array(prog.tips)
+    tips[5] = tips[4]
+    still = dataclasses.replace(prog, tips=tips)
+    assert pg.cap_joint_speed(still).block_feeds[4] == prog.feed_mm_min
+
+
+def test_the_plans_own_lower_block_feeds_stay_an_upper_bound_of_the_cap(prog):
+    bf = np.full(prog.n_poses - 1, prog.feed_mm_min)
+    bf[[2, 9]] = 7.0
+    capped = pg.cap_joint_speed(dataclasses.replace(prog, block_feeds=bf))
+    free = pg.cap_joint_speed(prog).block_feeds
+    np.testing.assert_array_equal(capped.block_feeds, np.minimum(free, bf))
+    assert capped.block_feeds[2] == capped.block_feeds[9] == 7.0
+
+
+@pytest.mark.parametrize("name", ["fanuc-g43.4", "fanuc-g43.5", "siemens-traori"])
+def test_feed_words_have_three_decimals_and_are_written_where_the_feed_changes(prog, name):
+    # the dialects that write the shared G1 ... F<mm/min> cut and plunge words
+    lines = write_program(prog, name).splitlines()
+    g1 = [ln for ln in lines if re.search(r"\bG0?1\b", ln)]
+    feeds = [re.search(r"\bF(\S+)", ln).group(1) for ln in g1 if re.search(r"\bF", ln)]
+    assert feeds and all(re.fullmatch(r"\d+\.\d{3}", f) for f in feeds), (name, feeds)
+    # a plunge and the first cut after it per pass: the feed changes there and nowhere else
+    assert len(feeds) == 2 * len(np.unique(prog.passes)), (name, feeds)
+
+
+def test_a_tool_change_programs_motion_is_its_tools_parts_in_order_with_a_change_between(prog):
+    q = _with_tool_change(prog)
+    mo = build_motion(q)
+    first, second = (build_motion(seg) for _, seg in pg.tool_segments(q))
+    n1 = len(first.kind)
+    assert len(mo.kind) == n1 + 1 + len(second.kind)
+    assert mo.kind[n1] == pg.TOOL_CHANGE and mo.pose[n1] == -1
+    assert np.isnan(mo.joints[n1]).all() and np.isnan(mo.tips[n1]).all() and np.isnan(mo.time_s[n1])
+    for f in ("kind", "joints", "tips", "axes", "time_s"):
+        np.testing.assert_array_equal(getattr(mo, f)[:n1], getattr(first, f), err_msg=f)
+        np.testing.assert_array_equal(getattr(mo, f)[n1 + 1:], getattr(second, f), err_msg=f)
+    np.testing.assert_array_equal(mo.pose[:n1], first.pose)
+    np.testing.assert_array_equal(mo.pose[n1 + 1:], np.where(second.pose >= 0, second.pose + 8, -1))
+    assert mo.pose[n1 + 1:].max() == q.n_poses - 1 and (mo.pose[n1 + 1:] == 8).any()
+
+
+def test_the_start_rotates_to_the_first_poses_rotaries_and_stands_above_its_approach(prog):
+    mo = build_motion(prog)
+    assert mo.kind[:3].tolist() == [pg.START_LIFT, pg.START_ROTATE, pg.ABOVE]
+    np.testing.assert_array_equal(mo.joints[1, 3:], prog.joints[0, 3:])
+    tip, axis = (np.asarray(a).reshape(3) for a in prog.machine.forward(mo.joints[2][None]))
+    np.testing.assert_allclose(mo.tips[2], tip, atol=1e-12)
+    np.testing.assert_allclose(mo.axes[2], axis, atol=1e-12)
+
+
+def test_each_retract_leaves_along_the_axis_of_its_passes_last_pose(prog):
+    mo = build_motion(prog)
+    ends = np.append(prog.starts[1:] - 1, prog.n_poses - 1)
+    ret = np.flatnonzero(mo.kind == pg.RETRACT)
+    assert len(ret) == len(ends)
+    np.testing.assert_array_equal(mo.axes[ret], prog.tool_axes[ends])
+    np.testing.assert_allclose(mo.tips[ret], prog.tips[ends] + prog.retract * prog.tool_axes[ends], atol=1e-12)
+
+
+def test_a_planned_links_poses_are_reached_by_rapids(prog):
+    rb = np.zeros(prog.n_poses, bool)
+    rb[[3, 4, 12]] = True
+    mo = build_motion(dataclasses.replace(prog, rapid_before=rb))
+    for i in range(prog.n_poses):
+        (slot,) = np.flatnonzero(mo.pose == i)
+        if rb[i]:
+            assert mo.kind[slot] == pg.LINK and np.isnan(mo.time_s[slot]), i
+        else:
+            assert mo.kind[slot] in (pg.CUT, pg.PLUNGE) and np.isfinite(mo.time_s[slot]), i
