@@ -108,6 +108,76 @@ EXPLAINED = {
         "message only: the MachineError of a machine without limits is raised, its text is None",
     "orient_opt.feed.schedule.x__machine_limits__mutmut_14":
         "message only: the MachineError of a limit array of the wrong shape, text None",
+    'orient_opt.feed.schedule.x_block_profile_time__mutmut_3':
+        'equivalent: the block arrays without dtype float: schedule passes float arrays, and sqrt and / make floats of ints',
+    'orient_opt.feed.schedule.x_block_profile_time__mutmut_5':
+        'equivalent: the block arrays without dtype float: schedule passes float arrays, and sqrt and / make floats of ints',
+    'orient_opt.feed.schedule.x_block_profile_time__mutmut_71':
+        'equivalent: a numpy divide/invalid warning no longer silenced; the values are the same (masked by np.where)',
+    'orient_opt.feed.schedule.x_block_profile_time__mutmut_72':
+        'equivalent: a numpy divide/invalid warning no longer silenced; the values are the same (masked by np.where)',
+    'orient_opt.feed.schedule.x_block_profile_time__mutmut_73':
+        'equivalent: a numpy divide/invalid warning no longer silenced; the values are the same (masked by np.where)',
+    'orient_opt.feed.schedule.x_block_profile_time__mutmut_74':
+        'equivalent: a numpy divide/invalid warning no longer silenced; the values are the same (masked by np.where)',
+    'orient_opt.feed.schedule.x_block_profile_time__mutmut_88':
+        'equivalent: cruise >= 0: a zero cruise adds 0 / peak = 0 either way (peak 0 only for a zero-length block at rest, which schedule drops)',
+    'orient_opt.feed.schedule.x_schedule__mutmut_100':
+        'equivalent: the given stops without dtype bool: logical_or.at into the bool stop_v casts them by truth, the same stops',
+    'orient_opt.feed.schedule.x_schedule__mutmut_212':
+        'equivalent but for an exact tie: a block exactly 1e-12 of the longest (a duplicate has L = 0 < the threshold either way)',
+    'orient_opt.feed.schedule.x_schedule__mutmut_219':
+        "equivalent but for blocks of 1e-12 to 2e-12 mm on a path shorter than 2 mm: below any machine's resolution",
+    'orient_opt.feed.schedule.x_schedule__mutmut_27':
+        'equivalent: the placeholder tip of an empty path is never read (the ShapeError of no poses follows)',
+    'orient_opt.feed.schedule.x_schedule__mutmut_278':
+        'equivalent: a numpy divide/invalid warning no longer silenced; the values are the same (masked by np.where)',
+    'orient_opt.feed.schedule.x_schedule__mutmut_28':
+        'equivalent: the placeholder tip of an empty path is never read (the ShapeError of no poses follows)',
+    'orient_opt.feed.schedule.x_schedule__mutmut_302':
+        'equivalent: the fallback divisor of the elements the outer np.where masks; the kept values are the same',
+    'orient_opt.feed.schedule.x_schedule__mutmut_304':
+        'equivalent: the fallback divisor of the elements the outer np.where masks; the kept values are the same',
+    'orient_opt.feed.schedule.x_schedule__mutmut_322':
+        'equivalent: np.diff of the (5, m) array along its default last axis is axis=1',
+    'orient_opt.feed.schedule.x_schedule__mutmut_35':
+        'equivalent: finite=None is falsy like finite=False: inf (a rapid) is accepted',
+    'orient_opt.feed.schedule.x_schedule__mutmut_365':
+        'equivalent: the stop flags as float zeros: logical_or.at and np.where read them by truth, the same stops',
+    'orient_opt.feed.schedule.x_schedule__mutmut_367':
+        'equivalent: the stop flags as float zeros: logical_or.at and np.where read them by truth, the same stops',
+    'orient_opt.feed.schedule.x_schedule__mutmut_463':
+        'equivalent: the default fill of full() is never used by the calls that pass one',
+    'orient_opt.feed.schedule.x_schedule__mutmut_474':
+        'equivalent: a numpy divide/invalid warning no longer silenced; the values are the same (masked by np.where)',
+    'orient_opt.feed.schedule.x_schedule__mutmut_475':
+        'equivalent: a numpy divide/invalid warning no longer silenced; the values are the same (masked by np.where)',
+    'orient_opt.feed.schedule.x_schedule__mutmut_476':
+        'equivalent: a numpy divide/invalid warning no longer silenced; the values are the same (masked by np.where)',
+    'orient_opt.feed.schedule.x_schedule__mutmut_477':
+        'equivalent: a numpy divide/invalid warning no longer silenced; the values are the same (masked by np.where)',
+    'orient_opt.feed.schedule.x_schedule__mutmut_485':
+        'equivalent: a zero-time block is a dropped one with chord < 1e-12 mm, so chord / 1 * 60 is 0 (or < 6e-11 mm/min) as the 0 it replaces',
+    'orient_opt.feed.schedule.x_schedule__mutmut_495':
+        'equivalent: the fallback divisor of the elements the outer np.where masks; the kept values are the same',
+    'orient_opt.feed.schedule.x_schedule__mutmut_497':
+        'equivalent: the fallback divisor of the elements the outer np.where masks; the kept values are the same',
+    'orient_opt.feed.schedule.x_schedule__mutmut_51':
+        'equivalent: a scalar feed spread over n+1 blocks: only the first n-1 are read (f_s[blk], its minimum is the same)',
+    'orient_opt.feed.schedule.x_schedule__mutmut_517':
+        'equivalent: the fallback divisor of the elements the outer np.where masks; the kept values are the same',
+    'orient_opt.feed.schedule.x_schedule__mutmut_519':
+        'equivalent: the fallback divisor of the elements the outer np.where masks; the kept values are the same',
+    'orient_opt.feed.schedule.x_schedule__mutmut_53':
+        'equivalent: max(n - 1, 1) == n - 1 for n >= 2; a single pose returns before the feed is read',
+    'orient_opt.feed.schedule.x_schedule__mutmut_568':
+        "equivalent: full(peak) takes full's default fill 0.0, the 0.0 it drops",
+    'orient_opt.feed.schedule.x_schedule__mutmut_93':
+        'equivalent: the stop flags as float zeros: logical_or.at and np.where read them by truth, the same stops',
+    'orient_opt.feed.schedule.x_schedule__mutmut_95':
+        'equivalent: the stop flags as float zeros: logical_or.at and np.where read them by truth, the same stops',
+    'orient_opt.feed.schedule.x_schedule__mutmut_98':
+        'equivalent: the given stops without dtype bool: logical_or.at into the bool stop_v casts them by truth, the same stops',
     "orient_opt.planner.plan.xǁPlanǁwrite__mutmut_34":
         "equivalent: plan_data=None: write_plan_report computes the same plan.to_dict() itself",
     "orient_opt.planner.plan.xǁPlanǁwrite__mutmut_37": "equivalent: as _34, plan_data dropped",

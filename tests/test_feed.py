@@ -449,3 +449,211 @@ def test_explicit_tolerances_without_a_contour_widen_it_and_keep_the_default_ble
     job = _job(toolpath={"chord_tol": 0.01}, feed={"nonlinear_tol": 0.005})
     b = job.budget
     assert b.blend == pytest.approx(0.004) and b.contour == pytest.approx(0.019)
+
+
+# --- behaviours that pin the schedule's edges (found by mutation testing) -------------
+_FIELDS_N = ("times", "s", "path_speed", "junction_speed")
+_FIELDS_N1 = ("block_times", "block_feed_mm_min", "inverse_time", "block_length", "block_vmax",
+              "block_accel", "block_peak_speed")
+
+
+def test_a_single_pose_is_an_empty_schedule_at_rest():
+    q = np.array([[1.0, 2.0, 3.0, 0.1, 0.2]])
+    sc = schedule(sim_machine(), q, q[:, :3], 600.0, servo_period_s=0.002)
+    for name in _FIELDS_N:
+        assert isinstance(getattr(sc, name), np.ndarray) and getattr(sc, name).shape == (1,), name
+    for name in _FIELDS_N1:
+        assert isinstance(getattr(sc, name), np.ndarray) and getattr(sc, name).shape == (0,), name
+    assert sc.times[0] == 0.0 and sc.s[0] == 0.0 and sc.path_speed[0] == 0.0
+    assert sc.junction_speed[0] == np.inf
+    assert sc.cycle_time_s == 0.0 and isinstance(sc.cycle_time_s, float)
+    assert sc.servo_period_s == 0.002
+    np.testing.assert_array_equal(sc.joints, q)
+    t, joints = sc.sample(0.001)
+    np.testing.assert_array_equal(joints, q)
+
+
+def test_a_path_of_only_duplicate_poses_takes_no_time_and_every_block_is_dropped():
+    q = np.tile([[5.0, 0.0, 1.0, 0.2, 0.0]], (4, 1))
+    sc = schedule(sim_machine(), q, q[:, :3], 600.0, servo_period_s=0.003)
+    for name in _FIELDS_N:
+        assert isinstance(getattr(sc, name), np.ndarray) and getattr(sc, name).shape == (4,), name
+    for name in _FIELDS_N1:
+        assert isinstance(getattr(sc, name), np.ndarray) and getattr(sc, name).shape == (3,), name
+    np.testing.assert_array_equal(sc.times, 0.0)
+    np.testing.assert_array_equal(sc.s, 0.0)
+    np.testing.assert_array_equal(sc.path_speed, 0.0)
+    np.testing.assert_array_equal(sc.junction_speed, np.inf)
+    np.testing.assert_array_equal(sc.block_times, 0.0)
+    np.testing.assert_array_equal(sc.block_feed_mm_min, 0.0)
+    np.testing.assert_array_equal(sc.inverse_time, np.inf)
+    np.testing.assert_array_equal(sc.block_length, 0.0)
+    np.testing.assert_array_equal(sc.block_vmax, 0.0)
+    np.testing.assert_array_equal(sc.block_accel, 0.0)
+    np.testing.assert_array_equal(sc.block_peak_speed, 0.0)
+    assert sc.cycle_time_s == 0.0 and sc.servo_period_s == 0.003
+    np.testing.assert_array_equal(sc.joints, q)
+
+
+def test_a_duplicate_pose_inside_a_path_reports_a_dropped_block():
+    q = np.zeros((4, 5))
+    q[1:, 0] = [10.0, 10.0, 25.0]
+    sc = schedule(sim_machine(), q, q[:, :3], 600.0)
+    assert sc.block_vmax[1] == np.inf and sc.block_accel[1] == np.inf
+    assert sc.block_peak_speed[1] == 0.0 and sc.block_feed_mm_min[1] == 0.0
+    assert sc.inverse_time[1] == np.inf and sc.block_length[1] == 0.0
+    assert sc.junction_speed.dtype == float and sc.junction_speed[0] == np.inf
+    assert sc.junction_speed[-1] == np.inf
+    assert sc.path_speed[1] == sc.path_speed[2]       # the two poses are one vertex
+
+
+def test_achieved_feed_is_chord_over_block_time_for_short_and_long_blocks():
+    q = np.zeros((4, 5))
+    q[1:, 0] = [0.5, 40.0, 40.2]                      # blocks well under and over 1 s
+    sc = schedule(sim_machine(), q, q[:, :3], 900.0)
+    chord = np.abs(np.diff(q[:, 0]))
+    assert np.any(sc.block_times < 1.0) and np.any(sc.block_times > 1.0)
+    np.testing.assert_allclose(sc.block_feed_mm_min, chord / sc.block_times * 60.0, rtol=1e-12)
+
+
+def test_rapids_at_infinite_feed_run_at_the_axis_limits():
+    q = np.zeros((3, 5))
+    q[1, 0] = 50.0
+    q[2, 0] = 50.0
+    q[2, 3] = 0.4                                     # a rapid, then a pure rotary rapid
+    sc = schedule(sim_machine(), q, q[:, :3], np.inf, stops=[False, True, False])
+    want = trapezoid_time(50.0, VEL[0], ACC[0]) + trapezoid_time(0.4, VEL[3], ACC[3])
+    assert sc.cycle_time_s == pytest.approx(want, rel=1e-12)
+    # with no finite feed the reference feed is the slowest linear axis (not a rotary one)
+    f_ref = VEL[:3].min()
+    t_joint = np.array([50.0 / VEL[0], 0.4 / VEL[3]])
+    np.testing.assert_allclose(sc.block_length, np.hypot([50.0, 0.0], f_ref * t_joint), rtol=1e-12)
+
+
+def test_block_length_combines_the_chord_and_the_slowest_joint_time_at_the_lowest_feed():
+    vel = np.array([20.0, 10.0, 20.0, 0.5, 0.5])
+    q = np.zeros((3, 5))
+    q[1] = [4.0, 3.0, 0.0, 0.2, 0.0]
+    q[2] = [4.0, 3.0, 1.0, 0.2, 0.3]
+    tip = q[:, :3].copy()
+    sc = schedule(sim_machine(vel=vel), q, tip, [1200.0, 300.0])
+    f_ref = 300.0 / 60.0
+    t_joint = np.abs(np.diff(q, axis=0)) / vel
+    want = np.hypot(np.linalg.norm(np.diff(tip, axis=0), axis=1), f_ref * t_joint.max(axis=1))
+    np.testing.assert_allclose(sc.block_length, want, rtol=1e-12)
+    np.testing.assert_allclose(sc.s, np.concatenate(([0.0], np.cumsum(want))), rtol=1e-12)
+
+
+def test_a_short_pure_rotary_block_is_a_rotary_triangle_whatever_the_feed():
+    q = np.zeros((2, 5))
+    q[1, 3] = 0.0025                                  # triangle: peak 0.5 rad/s < 1 rad/s
+    m = sim_machine(vel=[20.0, 20.0, 20.0, 1.0, 1.0], acc=[300.0, 300.0, 300.0, 100.0, 100.0])
+    sc = schedule(m, q, np.zeros((2, 3)), 600.0)
+    assert sc.cycle_time_s == pytest.approx(2.0 * np.sqrt(0.0025 / 100.0), rel=1e-12)
+
+
+def test_a_start_speed_is_kept_when_the_first_block_allows_it():
+    q = np.zeros((3, 5))
+    q[1:, 0] = [200.0, 201.0]                         # long fast block, then a slow one
+    sc = schedule(sim_machine(vel=[1000.0, 1000, 1000, 1, 1], acc=[300.0, 300, 300, 3, 3]),
+                  q, q[:, :3], [6000.0, 600.0], start_speed=50.0)
+    assert sc.path_speed[0] == pytest.approx(50.0, rel=1e-12)
+    assert sc.block_vmax[0] > 50.0 > sc.block_vmax[1]
+
+
+def test_an_end_speed_is_kept_when_the_last_block_allows_it():
+    q = np.zeros((3, 5))
+    q[1:, 0] = [1.0, 201.0]                           # slow short block, then a long fast one
+    sc = schedule(sim_machine(vel=[1000.0, 1000, 1000, 1, 1], acc=[300.0, 300, 300, 3, 3]),
+                  q, q[:, :3], [600.0, 6000.0], end_speed=50.0)
+    assert sc.path_speed[-1] == pytest.approx(50.0, rel=1e-12)
+    assert sc.block_vmax[-1] > 50.0 > sc.block_vmax[0]
+
+
+@pytest.mark.parametrize("servo_period_s", [1e-3, 1.0])   # the servo bound, the half blocks' bound
+def test_junction_speed_at_each_corner_is_the_servo_or_the_half_blocks_bound(servo_period_s):
+    q = np.zeros((6, 5))
+    q[:, 0] = [0.0, 0.01, 0.01, 0.03, 0.03, 0.0]      # short blocks of different lengths
+    q[:, 1] = [0.0, 0.0, 0.02, 0.02, 0.05, 0.05]
+    sc = schedule(sim_machine(), q, q[:, :3], 600.0, servo_period_s=servo_period_s)
+    L = sc.block_length
+    qp = np.diff(q, axis=0) / L[:, None]
+    for k in range(1, 5):
+        r = np.max(np.abs(qp[k] - qp[k - 1]) / ACC)
+        want = min(sc.servo_period_s / r, np.sqrt(0.5 * (L[k - 1] + L[k]) / r))
+        assert sc.junction_speed[k] == pytest.approx(want, rel=1e-12), k
+    assert sc.junction_speed[0] == np.inf and sc.junction_speed[-1] == np.inf
+
+
+def test_the_machines_servo_period_sets_the_junction_model():
+    q = np.zeros((3, 5))
+    q[1, 0] = q[2, 0] = q[2, 1] = 10.0
+    m = sim_machine()
+    m.servo_period_s = 0.004
+    sc = schedule(m, q, q[:, :3], 600.0)
+    ref = schedule(sim_machine(), q, q[:, :3], 600.0, servo_period_s=0.004)
+    assert sc.servo_period_s == 0.004
+    assert sc.cycle_time_s == ref.cycle_time_s
+    assert sc.junction_speed[1] == ref.junction_speed[1]
+
+
+@pytest.mark.parametrize("L,v0,v1,vmax,alpha", [
+    (1.0, 1.0, 2.0, 10.0, 3.0),       # triangle between unequal speeds
+    (0.01, 0.0, 0.0, 10.0, 1.0),      # a tiny triangle from rest (peak 0.1)
+    (0.02, 0.05, 0.0, 10.0, 1.0),
+    (5.0, 2.0, 0.5, 2.5, 3.0),        # trapezoid
+])
+def test_block_profile_time_matches_a_hand_computed_profile(L, v0, v1, vmax, alpha):
+    from orient_opt.feed.schedule import block_profile_time
+
+    peak = min(np.sqrt(0.5 * (v0 * v0 + v1 * v1) + alpha * L), vmax)
+    d_acc = (peak ** 2 - v0 ** 2) / (2 * alpha)
+    d_dec = (peak ** 2 - v1 ** 2) / (2 * alpha)
+    want = (peak - v0) / alpha + (peak - v1) / alpha + (L - d_acc - d_dec) / peak
+    t, pk = block_profile_time([L], [v0], [v1], [vmax], [alpha])
+    assert pk[0] == pytest.approx(peak, rel=1e-12)
+    assert t[0] == pytest.approx(want, rel=1e-12)
+
+
+def test_a_feed_below_one_mm_min_is_accepted():
+    q = np.zeros((2, 5))
+    q[1, 0] = 0.01
+    sc = schedule(sim_machine(), q, q[:, :3], 0.5)
+    assert sc.cycle_time_s == pytest.approx(trapezoid_time(0.01, 0.5 / 60.0, ACC[0]), rel=1e-12)
+
+
+@pytest.mark.parametrize("kw,exc,match", [
+    (dict(feed_mm_min=[600.0, np.nan, 600.0]), InputError, r"feed_mm_min must be > 0.*nan at block 1"),
+    (dict(feed_mm_min=[0.5, 600.0, 0.0]), InputError, r"feed_mm_min.*received 0.0 at block 2"),
+    (dict(feed_mm_min="fast"), InputError, "feed_mm_min must be numeric"),
+    (dict(feed_mm_min=[600.0, 600.0]), ShapeError, r"feed_mm_min must be a scalar or have shape \(3,\)"),
+    (dict(stops=[True, False]), ShapeError, r"stops must have shape \(4,\)"),
+    (dict(start_speed=-1.0), InputError, "start_speed"),
+    (dict(end_speed=-1.0), InputError, "end_speed"),
+    (dict(servo_period_s=0.0), InputError, "servo_period_s"),
+])
+def test_bad_schedule_input_names_the_argument(kw, exc, match):
+    q = np.zeros((4, 5))
+    q[:, 0] = [0.0, 1.0, 2.0, 3.0]
+    args = dict(feed_mm_min=600.0)
+    args.update(kw)
+    f = args.pop("feed_mm_min")
+    with pytest.raises(exc, match=match):
+        schedule(sim_machine(), q, q[:, :3], f, **args)
+
+
+def test_no_poses_raise_a_shape_error_naming_the_joints():
+    with pytest.raises(ShapeError, match="joints must hold at least one pose"):
+        schedule(sim_machine(), np.zeros((0, 5)), np.zeros((0, 3)), 600.0)
+
+
+def test_a_block_below_1e_12_of_the_longest_is_dropped_as_a_duplicate():
+    q = np.zeros((3, 5))
+    q[1:, 0] = [1e6, 1e6 + 1e-7]                      # 1e-7 mm after a 1e6 mm block
+    sc = schedule(sim_machine(vel=[1e4, 1e4, 1e4, 1, 1]), q, q[:, :3], np.inf)
+    assert sc.block_times[1] == 0.0 and sc.block_length[0] > 0.0
+
+
+def test_no_poses_with_a_mismatched_tip_still_name_the_joints():
+    with pytest.raises(ShapeError, match="joints must hold at least one pose"):
+        schedule(sim_machine(), np.zeros((0, 5)), np.zeros((1, 3)), 600.0)
