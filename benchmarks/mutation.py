@@ -40,7 +40,8 @@ WORK = Path("/tmp/orient-opt-mutation")
 TARGETS = {
     "kinematics": (["orient_opt/kinematics/machine.py"],
                    ["tests/test_kinematics_machine.py", "tests/test_kinematics_validation.py",
-                    "tests/test_kinematics_oracles.py", "-k", "not linuxcnc"], None),
+                    "tests/test_kinematics_oracles.py", "tests/test_kinematics_branch.py",
+                    "tests/test_timing.py", "-k", "not linuxcnc"], None),
     # the 90 mutants of Machine.to_dict / with_ that the kinematics run above reached by
     # no selected test (plan.json's machine description and the copy helper)
     "kinematics-description": (["orient_opt/kinematics/machine.py"], ["tests/test_kinematics_machine.py"],
@@ -95,6 +96,58 @@ TARGETS = {
 #: surviving mutants read and found harmless: mutant -> why (a mutant not listed here
 #: is reported as unexplained)
 EXPLAINED = {
+    "orient_opt.kinematics.machine.xǁMachineǁ__init_subclass____mutmut_1":
+        "not reachable by a test: runs once per family class at import, before mutmut's per-test switch (a mutant that broke it would break every family)",
+    "orient_opt.kinematics.machine.xǁMachineǁ__init_subclass____mutmut_2":
+        "not reachable by a test: runs once per family class at import, before mutmut's per-test switch (a mutant that broke it would break every family)",
+    "orient_opt.kinematics.machine.xǁMachineǁ__init_subclass____mutmut_3":
+        "not reachable by a test: runs once per family class at import, before mutmut's per-test switch (a mutant that broke it would break every family)",
+    "orient_opt.kinematics.machine.xǁMachineǁ__init_subclass____mutmut_4":
+        "not reachable by a test: runs once per family class at import, before mutmut's per-test switch (a mutant that broke it would break every family)",
+    "orient_opt.kinematics.machine.xǁMachineǁ__init_subclass____mutmut_5":
+        "not reachable by a test: runs once per family class at import, before mutmut's per-test switch (a mutant that broke it would break every family)",
+    "orient_opt.kinematics.machine.xǁMachineǁ__repr____mutmut_1":
+        "message only: the repr text of a machine",
+    "orient_opt.kinematics.machine.xǁMachineǁ__repr____mutmut_2":
+        "message only: the repr text of a machine",
+    "orient_opt.kinematics.machine.xǁMachineǁ__repr____mutmut_3":
+        "message only: the repr text of a machine",
+    "orient_opt.kinematics.machine.xǁMachineǁ__post_init____mutmut_155":
+        "equivalent for every machine the presets and tests build: only a continuous axis whose range spans exactly 2 pi tells < from <=",
+    "orient_opt.kinematics.machine.xǁMachineǁ_geo__mutmut_1":
+        "equivalent: x / s equals x * s for a sense or sigma s = +1 or -1",
+    "orient_opt.kinematics.machine.xǁMachineǁ_geo__mutmut_4":
+        "equivalent: x / s equals x * s for a sense or sigma s = +1 or -1",
+    "orient_opt.kinematics.machine.xǁMachineǁaxis_derivatives__mutmut_50":
+        "equivalent: x / s equals x * s for a sense or sigma s = +1 or -1",
+    "orient_opt.kinematics.machine.xǁMachineǁaxis_derivatives__mutmut_55":
+        "equivalent: x / s equals x * s for a sense or sigma s = +1 or -1",
+    "orient_opt.kinematics.machine.xǁMachineǁaxis_derivatives__mutmut_62":
+        "equivalent: x / s equals x * s for a sense or sigma s = +1 or -1",
+    "orient_opt.kinematics.machine.xǁMachineǁaxis_derivatives__mutmut_85":
+        "equivalent: x / s equals x * s for a sense or sigma s = +1 or -1",
+    "orient_opt.kinematics.machine.xǁMachineǁaxis_derivatives__mutmut_86":
+        "equivalent: x / s equals x * s for a sense or sigma s = +1 or -1",
+    "orient_opt.kinematics.machine.xǁMachineǁbest_tilt__mutmut_38":
+        "equivalent: x / s equals x * s for a sense or sigma s = +1 or -1",
+    "orient_opt.kinematics.machine.xǁMachineǁbest_tilt__mutmut_4":
+        "equivalent: x / s equals x * s for a sense or sigma s = +1 or -1",
+    "orient_opt.kinematics.machine.xǁMachineǁaxis_hessian__mutmut_4":
+        "equivalent: order 1 or 2 (the default) gives the same Jacobian; the Hessian is order 2's, the default",
+    "orient_opt.kinematics.machine.xǁMachineǁaxis_jacobian__mutmut_4":
+        "equivalent: order 1 or 2 (the default) gives the same Jacobian; the Hessian is order 2's, the default",
+    "orient_opt.kinematics.machine.xǁMachineǁaxis_jacobian__mutmut_5":
+        "equivalent: order 1 or 2 (the default) gives the same Jacobian; the Hessian is order 2's, the default",
+    "orient_opt.kinematics.machine.xǁMachineǁbest_tilt__mutmut_6":
+        "equivalent: the array without dtype float; the products and trigonometry that follow make floats of ints",
+    "orient_opt.kinematics.machine.xǁMachineǁbest_tilt__mutmut_8":
+        "equivalent: the array without dtype float; the products and trigonometry that follow make floats of ints",
+    "orient_opt.kinematics.machine.xǁMachineǁforward_tip__mutmut_3":
+        "equivalent: the array without dtype float; the products and trigonometry that follow make floats of ints",
+    "orient_opt.kinematics.machine.xǁMachineǁforward_tip__mutmut_5":
+        "equivalent: the array without dtype float; the products and trigonometry that follow make floats of ints",
+    "orient_opt.kinematics.machine.xǁMachineǁrotary_from_axis__mutmut_54":
+        "equivalent: wrap(s (p + pi)) equals wrap(s (p - pi)), the two differ by 2 pi s",
     "orient_opt.job.xǁJobǁsetup_transform__mutmut_35":
         "equivalent: the origin as an array of the validated floats with dtype None is float",
     "orient_opt.job.xǁJobǁsetup_transform__mutmut_37":

@@ -357,3 +357,95 @@ def test_with_replaces_the_named_fields_and_keeps_the_rest():
     assert m.tool_length == 0.0 and m.name == "xyzac-trt-production"
     for f in ("position_min", "position_max", "velocity", "acceleration", "jerk", "offsets"):
         np.testing.assert_array_equal(getattr(n, f), getattr(m, f), err_msg=f)
+
+
+# ---- best_tilt, within_limits and select_branch against independent references ----------
+@pytest.mark.parametrize("sense", [(1, 1), (-1, 1), (1, -1), (-1, -1)])
+@pytest.mark.parametrize("name", ["xyzac-trt", "xyzbc-trt", "xyzac-hh", "xyzbc-ht"])
+def test_best_tilt_maximises_the_forward_axis_along_the_request(name, sense):
+    m = load_machine(name, rotary_sense=sense)
+    rng = np.random.default_rng(7)
+    k = rng.normal(size=(6, 3))
+    k[:, 2] = np.abs(k[:, 2]) + 0.3
+    k /= np.linalg.norm(k, axis=1, keepdims=True)
+    p = rng.uniform(-3.0, 3.0, 6)
+    t_best = m.best_tilt(k, p)
+    grid = np.linspace(-np.pi, np.pi, 7201)
+    for i in range(len(k)):
+        q = np.zeros((len(grid) + 1, 5))
+        q[:, 3] = np.r_[t_best[i], grid]
+        q[:, 4] = p[i]
+        axes = m.forward(q)[1]
+        dots = axes @ k[i]
+        assert dots[0] >= dots[1:].max() - 1e-9, (name, sense, i)
+
+
+def test_within_limits_includes_the_limits_themselves():
+    m = load_machine("xyzac-trt")
+    lo, hi = m.position_min, m.position_max
+    assert m.within_limits(np.vstack([lo, hi]), tol=0.0).tolist() == [True, True]
+
+
+def test_within_limits_excludes_a_joint_just_past_either_limit():
+    m = load_machine("xyzac-trt")
+    lo, hi = m.position_min, m.position_max
+    for j in range(5):
+        below, above = lo.copy(), hi.copy()
+        below[j] -= 1e-6
+        above[j] += 1e-6
+        assert m.within_limits(np.vstack([below, above])).tolist() == [False, False], j
+
+
+def test_within_limits_widens_by_its_tolerance_on_both_sides():
+    m = load_machine("xyzac-trt")
+    lo, hi = m.position_min, m.position_max
+    mid = (lo + hi) / 2
+    out_lo, out_hi = mid.copy(), mid.copy()
+    out_lo[0], out_hi[0] = lo[0] - 0.4, hi[0] + 0.4
+    assert m.within_limits(np.vstack([out_lo, out_hi]), tol=0.5).tolist() == [True, True]
+    assert m.within_limits(np.vstack([lo, hi]), tol=-0.5).tolist() == [False, False]
+    # the default tolerance is round-off sized, far below a micrometre
+    assert m.within_limits(np.vstack([hi + 5e-10, hi + 1e-7])).tolist() == [True, False]
+
+
+def _near_pole_pass(n=40):
+    """Tips along X, axes passing 2.5 deg from the pole (inside a 3 deg cone, outside 2)."""
+    s = np.linspace(-1, 1, n)
+    tilt = np.radians(np.hypot(2.5, 10 * s))
+    az = np.arctan2(10 * s, 2.5)
+    axis = np.stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)], axis=1)
+    tip = np.stack([10 * s, np.zeros(n), np.zeros(n)], axis=1)
+    return tip, axis
+
+
+def test_machine_select_branch_is_the_module_function_with_its_defaults():
+    from orient_opt.kinematics import select_branch
+    m = load_machine("xyzac-trt")
+    tip, axis = _near_pole_pass()
+    a, b = m.select_branch(tip, axis), select_branch(m, tip, axis)
+    np.testing.assert_array_equal(a.joints, b.joints)
+    wide = select_branch(m, tip, axis, singular_cone_deg=3.0)
+    assert not np.array_equal(wide.joints, a.joints)     # the default cone matters here
+
+
+def test_machine_select_branch_passes_cone_previous_breaks_and_options_on():
+    from orient_opt.kinematics import select_branch
+    m = load_machine("xyzac-trt")
+    tip, axis = _near_pole_pass()
+    prev = np.array([0.0, 0.0, 0.0, 0.0, 2 * np.pi + 0.3])
+    brk = np.zeros(len(tip), bool)
+    brk[20] = True                        # inside the cone: the blend does not cross it
+    for kw in (dict(singular_cone_deg=3.0, previous=prev, breaks=brk),
+               dict(singular_cone_deg=3.0, singular_mode="hold")):
+        a, b = m.select_branch(tip, axis, **kw), select_branch(m, tip, axis, **kw)
+        np.testing.assert_array_equal(a.joints, b.joints)
+        for drop in kw:                   # each argument changes the answer on this pass
+            other = select_branch(m, tip, axis, **{k: v for k, v in kw.items() if k != drop})
+            assert not np.array_equal(other.joints, a.joints), drop
+
+
+@pytest.mark.parametrize("bad", [[("joint_mode", "M429")], {"joint_mode": 429}, {1: "M429"}, "M429"])
+def test_a_controller_table_of_other_than_words_is_refused(bad):
+    m = load_machine("xyzac-trt")
+    with pytest.raises(MachineError, match="controller must be a table of program words"):
+        m.with_(controller=bad)
