@@ -119,8 +119,7 @@ class Plan:
                 *np.asarray(self.tip, float).T, *np.asarray(self.tool_axes, float).T,
                 *self.joints[:, :3].T, *np.degrees(self.joints[:, 3:]).T,
                 np.r_[0.0, self.block_times], np.r_[0.0, feeds]]
-        # one %-format per row rather than csv.writer on per-field f-strings: the same
-        # text (no field needs quoting), a few times faster on large plans
+        # one %-format per row: no field needs csv quoting, and a row is one C-level format
         row = ",".join(["%d"] * 4 + ["%.5f"] * 6 + ["%.7f"] * 3 + ["%.5f"] * (3 + n_rot)
                        + ["%.6f", "%.3f"]) + "\n"
         body = "".join(row % r for r in zip(*(c.tolist() for c in cols)))
