@@ -210,3 +210,72 @@ def test_running_out_of_iterations_just_short_of_the_tolerance_is_solved_inaccur
     np.testing.assert_allclose(short.x, ref.x, atol=1e-6)
     # far from the tolerances it stays a failure
     assert _solve(d, max_iter=3).status == "max_iter"
+
+
+def _start(d, **kw):
+    """The initial iterate of a solve of ``d`` (no iterations run)."""
+    from dataclasses import replace
+
+    from orient_opt.optimize.ipm_solve import DEFAULT_SETTINGS, Solve
+
+    qp = BandedQP(d["nv"], d["band"], d["p_rows"], d["p_cols"], d["a_rows"], d["a_cols"], d["m"])
+    x0, z0 = kw.pop("x0", None), kw.pop("z0", None)
+    return Solve(qp, d["Px"], d["q"], d["Ax"], d["l"], d["u"], x0, z0, replace(DEFAULT_SETTINGS, **kw))
+
+
+@pytest.mark.parametrize("seed", [0, 5, 12])
+def test_least_squares_start_reaches_the_optimum_of_the_unit_start(seed):
+    d = _banded_qp(seed=seed, x_shift=10.0 if seed else 1.0, cone=3.0 if seed else 0.3)
+    ls = _solve(d, screen_min_rows=0)
+    unit = _solve(d, screen_min_rows=0, least_squares_start=False)
+    ref = _osqp(d)
+    assert ls.status == unit.status == "solved"
+    assert abs(_objective(d, ls.x) - _objective(d, ref)) <= 1e-7 * abs(_objective(d, ref))
+    assert np.max(np.abs(ls.x - unit.x)) < 1e-6
+
+
+def test_least_squares_start_solves_the_normal_equations_and_is_shifted_inside():
+    d = _banded_qp(seed=5, x_shift=10.0, cone=3.0, rate=1.0, box=30.0)
+    st = _start(d, screen=False)
+    # every finite bound of A a row of G: upper rows G = A, lower rows G = -A
+    A = d["A"].toarray()
+    fu, fl = np.isfinite(d["u"]), np.isfinite(d["l"])
+    G = np.vstack([A[fu], -A[fl]])
+    h = np.concatenate([d["u"][fu], -d["l"][fl]])
+    x = np.linalg.solve(d["P"].toarray() + G.T @ G, G.T @ h - d["q"])
+    np.testing.assert_allclose(st.x, x, rtol=1e-9, atol=1e-9)
+    assert np.all(st.s > 0) and np.all(st.z > 0)
+    s_hat = (h - G @ x)[st.ws.idx]                          # in the working set's order
+    shift_s, shift_z = st.s - s_hat, st.z + s_hat          # z starts at -s_hat
+    # one shift for all rows: 1.5 times the most negative entry, then the centring term
+    np.testing.assert_allclose(shift_s, shift_s[0], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(shift_z, shift_z[0], rtol=1e-9, atol=1e-12)
+    d1 = max(-1.5 * np.min(s_hat), 0.0)
+    d2 = max(-1.5 * np.min(-s_hat), 0.0)
+    s1, z1 = s_hat + d1, -s_hat + d2
+    sz = s1 @ z1
+    assert shift_s[0] == pytest.approx(d1 + 0.5 * sz / z1.sum(), rel=1e-9)
+    assert shift_z[0] == pytest.approx(d2 + 0.5 * sz / s1.sum(), rel=1e-9)
+
+
+def test_a_given_starting_point_is_kept_and_the_multipliers_start_at_one():
+    d = _banded_qp(seed=5, x_shift=10.0, cone=3.0, rate=1.0, box=30.0)
+    x0 = np.random.default_rng(3).normal(scale=0.1, size=d["nv"])
+    st = _start(d, x0=x0, screen=False)
+    np.testing.assert_array_equal(st.x, x0)
+    np.testing.assert_array_equal(st.z, np.ones(st.z.size))
+
+
+def test_least_squares_start_off_starts_at_zero_with_unit_multipliers():
+    d = _banded_qp(seed=5)
+    st = _start(d, screen=False, least_squares_start=False)
+    np.testing.assert_array_equal(st.x, np.zeros(d["nv"]))
+    np.testing.assert_array_equal(st.z, np.ones(st.z.size))
+
+
+def test_least_squares_start_falls_back_to_the_unit_start_when_the_matrix_cannot_be_factored():
+    d = _banded_qp(seed=5)
+    d = dict(d, Px=-np.abs(d["Px"]) * 1e6)        # P far from positive definite
+    st = _start(d, screen=False)
+    np.testing.assert_array_equal(st.x, np.zeros(d["nv"]))
+    np.testing.assert_array_equal(st.z, np.ones(st.z.size))

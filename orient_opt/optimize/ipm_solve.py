@@ -48,6 +48,10 @@ class IPMSettings:
         Check the excluded rows every this many iterations (0: only at convergence).
     predict : bool
         Screen also at a predicted minimiser.
+    least_squares_start : bool
+        Without a starting point (``x0`` and ``z0`` both None), start at Mehrotra's
+        least-squares point (:meth:`Solve._least_squares_start`) instead of ``x = 0``,
+        ``z = 1``.
     gondzio : int
         At most this many Gondzio centrality correctors per iteration, tried only when
         the Mehrotra step length is below ``gondzio_below`` (off by default: they do not
@@ -68,6 +72,7 @@ class IPMSettings:
     predict: bool = True
     floor_adapt: float | None = 10.0
     warm_floor_min: float = 1e-6
+    least_squares_start: bool = True
     gondzio: int = 0
     gondzio_below: float = 1.0 / 0.995
 
@@ -147,12 +152,43 @@ class Solve:
         W = W[np.argsort(rs.C1[W], kind="stable")]
         self.ws = WorkSet(rs, Ax, h, W, self.diag_f, self.ld, nv)
         s = s0[W]
-        if zin is None:
-            self.s, self.z = np.maximum(s, 1e-4), np.ones(W.size)
-        else:
+        self.x_ref = self.x.copy()          # where the screening's slacks were taken
+        if zin is not None:
             self.s, self.z = np.maximum(s, f), np.maximum(zin[W], f)
-        self.x_ref = self.x.copy()
+        elif not (x0 is None and cfg.least_squares_start and self._least_squares_start()):
+            self.s, self.z = np.maximum(s, 1e-4), np.ones(W.size)
         self.qn = max(1.0, float(np.max(np.abs(self.q))) if self.q.size else 1.0)
+
+    def _least_squares_start(self) -> bool:
+        """Mehrotra's starting point (Nocedal & Wright, *Numerical Optimization*, 2nd ed.,
+        §14.2 and §16.6; the QP form of CVXOPT's ``coneqp``): ``x`` minimising
+        ``1/2 x^T P x + q^T x + 1/2 |G_W x - h_W|^2`` (a banded Cholesky of ``P + G_W^T G_W``),
+        ``s = h_W - G_W x``, ``z = -s``, each shifted into the interior by 1.5 times its most
+        negative entry, then by half of ``s^T z`` over the other's sum (from ``x = 0, z = 1``
+        the first steps are short while ``z`` finds the scale of ``q``).  Sets ``x, s, z``;
+        False (nothing set) when the point is not strictly interior or cannot be computed.
+        """
+        ws = self.ws
+        if not ws.m:
+            return False
+        try:
+            L = self._factor(np.ones(ws.m))
+        except LinAlgError:
+            return False
+        x, info = dpbtrs(L, ws.gt(ws.h) - self.q, lower=1)
+        if info != 0:
+            return False
+        s = ws.h - ws.g(x)
+        z = -s
+        s += max(-1.5 * float(np.min(s)), 0.0)
+        z += max(-1.5 * float(np.min(z)), 0.0)
+        sz, sum_s, sum_z = float(s @ z), float(np.sum(s)), float(np.sum(z))
+        s += 0.5 * sz / sum_z
+        z += 0.5 * sz / sum_s
+        if not (np.all(s > 0) and np.all(z > 0) and np.all(np.isfinite(x))):
+            return False
+        self.x, self.s, self.z = x, s, z
+        return True
 
     def _warm_floor(self, zin, s0) -> float:
         """The warm start's floor: lower for a warm start that is already nearly optimal
