@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -258,3 +259,46 @@ def test_tilt_side_keeps_the_first_passs_tilt_and_with_axis_its_lead(tmp_path, s
     assert (np.sign(back[0] @ along) == np.sign(fwd[0] @ along)) == lead_kept
     if lead_kept:
         np.testing.assert_allclose(back[0], fwd[0], atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def placed(tmp_path_factory):
+    """The one-way job with lifted links, its part turned and moved on the table (the
+    part frame is not the table frame)."""
+    return _job(tmp_path_factory.mktemp("placed"), ONEWAY + "[links]\ndirect = false\n"
+                "[setup]\norigin = [4.0, -3.0, 1.5]\nrotation_deg = [0.0, 0.0, 30.0]\n")
+
+
+def test_links_are_checked_with_the_plans_own_collision_checker(placed, monkeypatch):
+    from orient_opt import collision
+    built = []
+    init = collision.CollisionChecker.__init__
+
+    def counted(self, *a, **k):
+        built.append(1)
+        init(self, *a, **k)
+
+    monkeypatch.setattr(collision.CollisionChecker, "__init__", counted)
+    p = plan(placed, workers=1)
+    assert p.links["count"] > 0 and p.links["unchecked"] == 0 and p.links["kinds"]["lift"] > 0
+    assert len(built) == 1
+
+
+def test_links_against_the_plans_checker_equal_those_against_the_placed_part(placed):
+    """The plan's checker (part frame, the links' poses converted into it) and a checker
+    built on the part placed in the table frame find the same links."""
+    from orient_opt import parallel
+    from orient_opt.planner.job_plan import _plan_operation
+    from orient_opt.planner.join import join
+
+    (op,) = placed.operations()
+    with parallel.make_executor(workers=1) as ex, parallel.use(ex):
+        p, extra = _plan_operation(op, False, ex)
+        assert extra["collider"] is not None
+        own = join(placed, [(op, p, extra)], True, 0.0, time.perf_counter)
+        fresh = {k: v for k, v in extra.items() if k != "collider"}
+        built = join(placed, [(op, p, fresh)], True, 0.0, time.perf_counter)
+    assert own.links["records"] == built.links["records"]
+    assert own.links["kinds"]["lift"] > 0
+    np.testing.assert_array_equal(own.joints, built.joints)
+    np.testing.assert_array_equal(own.moves, built.moves)

@@ -229,11 +229,11 @@ def _expand_faces(ops) -> list:
 
 def _plan_operation(op, progress, executor=None):
     from .external import plan_external
-    from .run import plan as plan_surface
+    from .run import plan_and_collider
     if op.is_external:
         return plan_external(op.job, feed_given=op.feed_given, progress=progress)
-    p = plan_surface(op.job, progress=progress, executor=executor)
-    return p, {"block_feeds_mm_min": float(p.feed_mm_min)}
+    p, collider = plan_and_collider(op.job, progress=progress, executor=executor)
+    return p, {"block_feeds_mm_min": float(p.feed_mm_min), "collider": collider}
 
 
 # --- the job -------------------------------------------------------------------------------

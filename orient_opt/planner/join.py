@@ -53,8 +53,7 @@ def join(job, results, links_on: bool, t_ops: float, clock) -> JobPlan:
     for k, (op, p, extra) in enumerate(results):
         state.reasons += list(p.reasons) if single else [f"{op.name}: {r}" for r in p.reasons]
         if op.tool_number not in state.colliders:
-            state.colliders[op.tool_number] = (_link_collider(op.job, p, p.tool, p.machine)
-                                               if links_on else None)
+            state.colliders[op.tool_number] = _link_collider(op.job, p, extra) if links_on else None
         col = state.colliders[op.tool_number]
         starts = _pass_starts(p)
         ends = np.append(starts[1:] - 1, len(p.joints) - 1)
@@ -211,12 +210,17 @@ def _job_plan(job, results, seq, state, a, feeds, retract, bt, metrics, timings,
         _machines=tuple(state.machines), _gauges=tuple(state.gauges))
 
 
-def _link_collider(job, op_plan, tool, machine):
-    """A table-frame collision checker of ``tool`` against the operation's placed part and
-    the job's fixtures, for the links (None without a collision check)."""
+def _link_collider(job, op_plan, extra):
+    """The collision checker of the operation's tool against its part and the job's
+    fixtures, for the links (None without a collision check): the operation's own
+    (``extra["collider"]``: the part frame's checker, table-frame poses converted), else
+    one built on the placed part (an existing toolpath's operation)."""
     c = job.spec.collision
     if not c.enabled or op_plan.part_mesh is None:
         return None
+    if extra.get("collider") is not None:
+        return extra["collider"]
+    tool, machine = op_plan.tool, op_plan.machine
     frame = Frame.of_job(job)
     fixtures = tuple(frame.place(load_mesh(job.resolve(f), c.mesh_tol)) for f in c.fixtures)
     tess = c.part_mesh is None or job.resolve(c.part_mesh).suffix.lower() in (".step", ".stp")

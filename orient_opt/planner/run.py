@@ -35,7 +35,7 @@ from .plan import Plan
 from .replan import flags_at, plan_poses
 from .stages import make_toolpath, nominal_poses, operation_of_job, select_joints
 
-__all__ = ["plan"]
+__all__ = ["plan", "plan_and_collider"]
 
 
 class _Stages:
@@ -110,6 +110,14 @@ def plan(job, *, progress: bool = False, workers: int | None = None, cluster: st
         raises an :class:`~orient_opt.errors.OrientOptError`, the cheap checks
         (:meth:`~orient_opt.job.Job.preflight`) before any stage runs.
     """
+    return plan_and_collider(job, progress=progress, workers=workers, cluster=cluster, executor=executor)[0]
+
+
+def plan_and_collider(job, *, progress: bool = False, workers: int | None = None, cluster: str | None = None,
+                      executor=None) -> tuple[Plan, Collider | None]:
+    """:func:`plan`, also returning the plan's :class:`~orient_opt.planner.collide.Collider`
+    (None without a collision check): the links of a job are checked against it (the same
+    part, fixtures, tool, machine and margins), so the part's checker is built once."""
     job.preflight()                   # every cheap check before any work
     from .. import parallel
     if executor is not None:
@@ -119,7 +127,7 @@ def plan(job, *, progress: bool = False, workers: int | None = None, cluster: st
         return _plan(job, progress)
 
 
-def _plan(job, progress: bool) -> Plan:
+def _plan(job, progress: bool) -> tuple[Plan, Collider | None]:
     stage = _Stages(progress)
     with stage("surface"):
         frame = Frame.of_job(job)
@@ -168,7 +176,7 @@ def _plan(job, progress: bool) -> Plan:
                 metrics=metrics, baselines=base, timings=stage.close(), collision=info, series=series,
                 smoothing=planned.smoothing, warnings=notes, dialect=job.spec.output.dialect,
                 tool_number=job.spec.output.tool_number, program_options=op.program,
-                part_mesh=None if part is None else frame.place(part.mesh), baseline_poses=base_poses)
+                part_mesh=None if part is None else frame.place(part.mesh), baseline_poses=base_poses), collider
 
 
 def nominal_joint_poses(op, toolpath, frame, stage):
