@@ -216,7 +216,8 @@ def _start(d, **kw):
     """The initial iterate of a solve of ``d`` (no iterations run)."""
     from dataclasses import replace
 
-    from orient_opt.optimize.ipm_solve import DEFAULT_SETTINGS, Solve
+    from orient_opt.optimize.ipm_settings import DEFAULT_SETTINGS
+    from orient_opt.optimize.ipm_solve import Solve
 
     qp = BandedQP(d["nv"], d["band"], d["p_rows"], d["p_cols"], d["a_rows"], d["a_cols"], d["m"])
     x0, z0 = kw.pop("x0", None), kw.pop("z0", None)

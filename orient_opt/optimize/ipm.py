@@ -23,7 +23,8 @@ from dataclasses import replace
 import numpy as np
 
 from .ipm_rows import CSRPattern, RowSet
-from .ipm_solve import DEFAULT_SETTINGS, IPMResult, IPMSettings, Solve
+from .ipm_settings import DEFAULT_SETTINGS, IPMResult, IPMSettings
+from .ipm_solve import Solve
 
 __all__ = ["BandedQP", "IPMResult", "IPMSettings", "single_thread_blas"]
 

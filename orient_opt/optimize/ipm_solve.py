@@ -7,106 +7,17 @@ ARCHITECTURE.md (optimizer section).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import LinAlgError
 from scipy.linalg.lapack import dpbtrf, dpbtrs
 
 from .ipm_rows import WorkSet
+from .ipm_settings import DEFAULT_SETTINGS, IPMResult, IPMSettings
 
 __all__ = ["IPMSettings", "IPMResult", "DEFAULT_SETTINGS", "Solve"]
 
 _SOLVED = ("solved", "solved_inaccurate")
-
-
-@dataclass(frozen=True)
-class IPMSettings:
-    """Settings of :meth:`BandedQP.solve`.
-
-    Parameters
-    ----------
-    tol_p, tol_d, tol_mu : float
-        Stopping: max primal residual, max dual residual relative to ``max(1, |q|_inf)``,
-        mean complementarity.
-    max_iter : int
-    warm_floor : float
-        Floor of the warm start's slacks and multipliers ...
-    floor_adapt, warm_floor_min : float
-        ... lowered to ``floor_adapt`` times the warm start's complementarity gap (or
-        violation) when that is smaller, not below ``warm_floor_min``.
-    screen : bool
-        Working-set screening, for more than ``screen_min_rows`` inequality rows.
-    screen_tol : float
-        Normalised slack below which a row is in the working set from the start.
-    grow_tol : float or None
-        Normalised slack below which rows join when excluded rows are violated at
-        convergence (None: ``screen_tol``).
-    z_active : float
-        Relative warm-start multiplier counted as active.
-    grow_every : int
-        Check the excluded rows every this many iterations (0: only at convergence).
-    predict : bool
-        Screen also at a predicted minimiser.
-    least_squares_start : bool
-        Without a starting point (``x0`` and ``z0`` both None), start at Mehrotra's
-        least-squares point (:meth:`Solve._least_squares_start`) instead of ``x = 0``,
-        ``z = 1``.
-    gondzio : int
-        At most this many Gondzio centrality correctors per iteration, tried only when
-        the Mehrotra step length is below ``gondzio_below`` (off by default: they do not
-        pay for their solves on the smoothing QPs).
-    """
-
-    tol_p: float = 1e-9
-    tol_d: float = 1e-7
-    tol_mu: float = 1e-11
-    max_iter: int = 80
-    warm_floor: float = 1e-3
-    screen: bool = True
-    screen_tol: float = 0.05
-    screen_min_rows: int = 2000
-    grow_tol: float | None = None
-    z_active: float = 1e-6
-    grow_every: int = 2
-    predict: bool = True
-    floor_adapt: float | None = 10.0
-    warm_floor_min: float = 1e-6
-    least_squares_start: bool = True
-    gondzio: int = 0
-    gondzio_below: float = 1.0 / 0.995
-
-
-#: The default settings.
-DEFAULT_SETTINGS = IPMSettings()
-
-
-@dataclass(eq=False)
-class IPMResult:
-    """The outcome of :meth:`BandedQP.solve`.
-
-    Attributes
-    ----------
-    status : str
-        ``"solved"``; ``"solved_inaccurate"`` (out of iterations within 1e3 times the
-        tolerances); ``"max_iter"``, ``"primal_infeasible"``, ``"numerical_error"``.
-    x : (nv,) float
-    iterations : int
-        All interior-point iterations of the call.
-    primal_residual, dual_residual, mu : float
-    z : (m,) float
-        Signed multipliers per row of ``A`` (positive at the upper bound, negative at
-        the lower; zero for rows with both bounds infinite and for rows left out of the
-        working set), so that ``P x + q + A^T z = 0`` at the optimum.
-    """
-
-    status: str
-    x: np.ndarray
-    iterations: int
-    primal_residual: float
-    dual_residual: float
-    mu: float
-    z: np.ndarray
 
 
 class Solve:
