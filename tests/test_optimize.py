@@ -160,6 +160,41 @@ def test_cone_cut_curvature_through_the_axis_map_ends_the_sqp_superlinearly():
     assert full.objective["total"] <= flat.objective["total"] * (1 + 1e-9)
 
 
+def near_coincident_pass(seed=0):
+    """A pass whose middle holds 17 poses a few hundredths of a mm apart, 2 mm from their
+    neighbours, their nominal C 5 deg off the trend (as CAM programs write them): the
+    smoothness curvature there is ~1e13 times the deviation's."""
+    rng = np.random.default_rng(seed)
+    ds = np.concatenate([np.full(15, 0.5), [2.3], rng.uniform(0.035, 0.13, 17), [1.8], np.full(15, 0.5)])
+    s = np.concatenate([[0.0], np.cumsum(ds)])
+    cluster = np.zeros(len(s), bool)
+    cluster[16:34] = True
+    A = np.radians(-71.0 + 0.5 * np.sin(s / 5.0))
+    C = np.radians(-17.0 - 0.6 * s + np.where(cluster, -5.0, 0.0))
+    r0 = np.stack([A, C], axis=1)
+    return SmoothingProblem(r0, axis_formula(r0), s, MACHINE, weights=W(velocity=10.0, jerk=10.0, length_scale=4.0),
+                            max_deviation_deg=10.0)
+
+
+def test_near_coincident_poses_keep_the_sqp_steps_above_step_tol_without_the_stall_test():
+    res = smooth(near_coincident_pass(), backend="banded-ipm", options={"stall_iterations": 0})
+    assert res.status == "max_iter"
+    steps = np.array([h["step"] for h in res.solver_info["history"]])
+    assert np.all(steps[-20:] > 1e-8) and np.all(steps[-20:] < 1e-4)
+
+
+def test_sqp_ends_optimal_where_its_small_steps_stop_shrinking():
+    pb = near_coincident_pass()
+    res = smooth(pb, backend="banded-ipm")
+    long = smooth(pb, backend="banded-ipm", options={"stall_iterations": 0})
+    assert res.status == "optimal" and res.iterations < 30
+    assert res.solver_info["history"][-1]["stalled"] == 5
+    assert np.all(res.deviation_deg <= 10.0 + 1e-6)
+    # stopping there loses nothing the 80 iterations after it find
+    assert abs(res.objective["total"] - long.objective["total"]) <= 1e-6 * long.objective["total"]
+    assert np.degrees(np.abs(res.joints - long.joints)).max() < 1e-3
+
+
 def test_a_step_jump_with_the_cut_curvature_is_rejected_and_the_qp_solved_without_it(monkeypatch):
     # a model with the cut curvature that sends the step far away (here: a corrupted
     # gradient) must not be followed: the step is rejected, the QP solved again with

@@ -241,7 +241,12 @@ class SQPOptions:
         over three steps below ``objective_step`` (rad) ...
     superlinear_step : float
         ... or a step below this (rad) is 100 times shorter than the one before ...
-        (or, third test, below the engine's ``step_tol``).
+        (or, third test, below the engine's ``step_tol``) ...
+    stall_iterations : int
+        ... or (fourth test) this many consecutive steps below ``superlinear_step`` make
+        no new smallest step: the iterate moves only by the QPs' own accuracy, which
+        poses a few hundredths of a mm apart (smoothness curvature ~1e13 times the
+        deviation's) hold above ``step_tol``.  0: off.
     trust_region : float or None
         Largest change of a joint per SQP step (rad); None: off.
     verify_tol : float
@@ -274,6 +279,7 @@ class SQPOptions:
     objective_tol: float = 1e-7
     objective_step: float = 1e-3
     superlinear_step: float = 1e-5
+    stall_iterations: int = 5
     trust_region: float | None = None
     verify_tol: float = DEFAULT_TOL
     banded_start: bool = False
@@ -294,6 +300,7 @@ class SQPOptions:
         _validate(self, "", {
             "engine": _choice("ipm", "osqp"), "max_sqp": _integer(1), "shrink_rounds": _integer(0),
             "objective_tol": nonneg, "objective_step": nonneg, "superlinear_step": nonneg,
+            "stall_iterations": _integer(0),
             "trust_region": _number(0.0, lo_open=True, none=True), "verify_tol": nonneg,
             "banded_start": _flag, "hessian": _choice("exact", "projected"), "exact_below": nonneg,
             "cone_curvature_below": nonneg, "jump_factor": _number(1.0), "fallback_ipm": _flag,

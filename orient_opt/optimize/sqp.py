@@ -4,7 +4,8 @@ Each iteration linearises the problem at the iterate (:class:`~.assembly.QPAssem
 solves the QP with an engine (:mod:`~.engines`) and takes the full step; the SQP has
 converged when the step is below the engine's ``step_tol``, or a small step is 100
 times shorter than the one before (superlinear convergence), or the objective has
-stopped changing over three small steps -- and the exact verification then passes.
+stopped changing over three small steps, or the small steps have stopped shrinking
+(the QPs' own accuracy is reached) -- and the exact verification then passes.
 Poses whose exact cone or half-space is still violated (the linearisation error left
 at the fixed point) get their bounds tightened and the SQP goes on.  An infeasible QP
 away from the start is first met by pulling the iterate into the cone (restoration);
@@ -75,7 +76,9 @@ class SQPState:
     loose: bool                 # the next QP may be solved inexactly
     it: int = 0
     step_prev: float = np.inf
+    step_min: float = np.inf
     flat: int = 0               # consecutive small steps without objective change
+    stalled: int = 0            # consecutive small steps without a new smallest step
     qp_model: int = PROJECTED   # second-order model of the QP just loaded ...
     model_cap: int = EXACT_WITH_CUT   # ... and the most the step-jump guard still allows
     y_qp: np.ndarray | None = None
@@ -320,7 +323,13 @@ def _converged(state: SQPState, step: float, opts: SQPOptions) -> bool:
     # superlinear: the error left is ~ step^2 / previous step, far below the QP's accuracy
     superlinear = step < opts.superlinear_step and step < 0.01 * state.step_prev
     state.step_prev = step
-    if not (step < opts.step_tol or state.flat >= 3 or superlinear):
+    # at the QPs' accuracy the small steps wander instead of shrinking
+    state.stalled = 0 if step < state.step_min or step >= opts.superlinear_step else state.stalled + 1
+    state.step_min = min(state.step_min, step)
+    stalled = 0 < opts.stall_iterations <= state.stalled
+    if stalled:
+        state.history[-1]["stalled"] = state.stalled
+    if not (step < opts.step_tol or state.flat >= 3 or superlinear or stalled):
         return False
     pb = asm.problem
     ver = verify(pb, np.clip(state.lin.r, pb.rotary_min, pb.rotary_max), tol=0.0)
