@@ -216,9 +216,14 @@ class LinksSpec(_Model):
     sample_mm: float = Field(_LINKS.sample_mm, gt=0)
     sample_deg: float = Field(_LINKS.sample_deg, gt=0)
     safe_z: float | None = _LINKS.safe_z
+    #: ``safe-plane``: the program starts from anywhere (lift, rotate, traverse); ``home``:
+    #: the machine stands at ``home`` (joints X Y Z mm, then the rotaries in deg) at cycle
+    #: start and one checked rapid takes it to the first approach point.
+    start: Literal["safe-plane", "home"] = "safe-plane"
+    home: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
 
     def to_options(self) -> LinkOptions:
-        return LinkOptions(**self.model_dump(exclude={"enabled"}))
+        return LinkOptions(**self.model_dump(exclude={"enabled", "start", "home"}))
 
 
 class SourceSpec(_Model):

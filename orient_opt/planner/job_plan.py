@@ -253,8 +253,8 @@ def plan(job, *, progress: bool = False, workers: int | None = None, cluster: st
     Returns
     -------
     Plan
-        A :class:`JobPlan`, except for a single surface operation with links off
-        (then :func:`orient_opt.planner.run.plan` as it is).
+        A :class:`JobPlan`, except for a single surface operation with links off and
+        the safe-plane start (then :func:`orient_opt.planner.run.plan` as it is).
     """
     from .. import parallel
     from .join import join          # join builds JobPlan: imported here, not at the top
@@ -265,7 +265,7 @@ def plan(job, *, progress: bool = False, workers: int | None = None, cluster: st
     t0 = time.perf_counter()
     ops = _expand_faces(job.operations())
     links_on = job.spec.links.enabled
-    if len(ops) == 1 and not ops[0].is_external and not links_on:
+    if len(ops) == 1 and not ops[0].is_external and not links_on and job.spec.links.start == "safe-plane":
         return plan_surface(ops[0].job, progress=progress, executor=executor)
     with parallel.use(executor):
         results = [(op, *_plan_operation(op, progress, executor)) for op in ops]

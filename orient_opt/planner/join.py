@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..links import CUT, LINK_KINDS, TRAVERSE, Link, plan_links
+from .start import start_link, start_options
 from .collide import Collider, Part, load_mesh
 from .frame import Frame
 from .job_plan import JobPlan
@@ -81,6 +82,10 @@ def join(job, results, links_on: bool, t_ops: float, clock) -> JobPlan:
     t_link = clock() - t0
     links = _links_summary(state.link_records, a, bt)
     state.reasons += links.pop("reasons")
+    if job.spec.links.start != "safe-plane":
+        op0, p0, extra0 = results[0]
+        col0 = state.colliders.get(op0.tool_number) or _link_collider(op0.job, p0, extra0)
+        links["start"] = start_link(job, p0.machine, col0, a["joints"][0])
     ops_records, totals = operation_records(results, a, bt, state.link_records)
     metrics = total_metrics(results, totals, sched, links)
     timings = {"operations": t_ops, "links": t_link, "total": t_ops + (clock() - t0)}
@@ -204,7 +209,8 @@ def _job_plan(job, results, seq, state, a, feeds, retract, bt, metrics, timings,
         {"operations": [r[1].smoothing for r in results]},
         dialect=job.spec.output.dialect, tool_number=results[0][0].tool_number, part_mesh=first.part_mesh,
         moves=a["moves"], operation_index=a["op"], block_feeds=feeds, operations=tuple(ops_records),
-        links=links, tool_changes=tuple(state.tool_changes), program_options=dict(first.program_options),
+        links=links, tool_changes=tuple(state.tool_changes),
+        program_options={**first.program_options, **start_options(links.get("start"))},
         warnings=list(dict.fromkeys(w if single else f"{op.name}: {w}"
                                     for op, p, _ in results for w in getattr(p, "warnings", []))),
         _machines=tuple(state.machines), _gauges=tuple(state.gauges))

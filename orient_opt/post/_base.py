@@ -108,6 +108,11 @@ def header_text(program: ProgramData, dialect) -> list[str]:
         f"feed: {fmt(p.feed_mm_min, 1)} mm/min; retract {fmt(p.retract, 3)} mm along the tool axis; "
         f"safe Z {fmt(p.safe_z, 3)} mm (machine)",
     ]
+    if p.start_joints is not None:
+        q = np.r_[p.start_joints[:3], np.degrees(p.start_joints[3:])]
+        where = " ".join(f"{a}{fmt(v, 3)}" for a, v in zip(p.machine.axis_names, q))
+        lines.append(f"start: THE MACHINE MUST STAND AT {where} (machine joints) AT CYCLE START: "
+                     "the first move is one rapid from there to the first approach point")
     if p.spindle_rpm is not None:
         lines.append(f"spindle: {fmt(p.spindle_rpm, 0)} rpm {p.spindle_direction.upper()} "
                      f"(M{SPINDLE_DIRECTIONS[p.spindle_direction]}), {fmt(p.spin_up_s, 1)} s spin-up")
@@ -195,6 +200,7 @@ class Dialect:
         START_LIFT   -> joint_mode, lift         clearance plane in machine coordinates
         START_ROTATE -> rotate, spindle_start, contour_mode
         ABOVE        -> above (default: tcp_on, rapid)
+        START_AT     -> start_at (default: joint_mode, spindle_start, contour_mode, tcp_on)
         APPROACH / RETRACT -> rapid
         PLUNGE       -> plunge                   along the tool axis at the plunge feed
         CUT          -> cut
@@ -262,6 +268,8 @@ class Dialect:
                 out += self.rotate(st, mv) + self.spindle_start(st) + self.contour_mode(st)
             elif k == pg.ABOVE:
                 out += self.above(st, mv)
+            elif k == pg.START_AT:
+                out += self.start_at(st)
             elif k == pg.PLUNGE:
                 out += self.plunge(st, mv)
             elif k == pg.CUT:
@@ -348,6 +356,12 @@ class Dialect:
     def above(self, st: RenderState, mv: Move) -> list[str]:
         """Tool centre point control on, then the rapid above the first approach point."""
         return self.tcp_on(st) + self.rapid(st, mv)
+
+    def start_at(self, st: RenderState) -> list[str]:
+        """The start where the machine stands (``ProgramData.start_joints``): its
+        kinematics mode, spindle, contour mode and tool centre point control; the next
+        move is the rapid to the first approach point."""
+        return self.joint_mode(st) + self.spindle_start(st) + self.contour_mode(st) + self.tcp_on(st)
 
     def tcp_off(self, st: RenderState) -> list[str]:
         return []

@@ -15,6 +15,9 @@ model is documented once here:
   coolant start and the spindle gets ``spin_up_s`` to reach its speed, tool centre
   point control (where the dialect has it) comes on, the tool moves horizontally
   (constant machine Z) above the first approach point, then down to it.
+  With ``start_joints`` (the machine is known to stand there at cycle start, e.g.
+  homed) the spindle, coolant and tool centre point control come on where it stands
+  and one rapid takes it to the first approach point (the planner checks that move).
 * **Approach / plunge.**  The approach point of pose *i* is ``tips[i] + retract *
   tool_axes[i]`` with pose *i*'s orientation; the plunge from it to pose *i* is a
   feed move at ``plunge_mm_min`` along the tool axis.
@@ -161,6 +164,10 @@ class ProgramData:
         True where pose i is reached by a rapid (a planned link's lift or traverse).
     tool_changes : tuple of ToolCall
         Tools taking over at later poses (the first tool is ``tool_number``...).
+    start_joints : (5,) float or None
+        Machine joints (mm, rad) the machine stands at when the program starts: one
+        rapid from there to the first approach point instead of the safe start's
+        lift, rotation and traverse.  None: the safe start (from anywhere).
     block_feeds : (N-1,) float or None
         Tip feed of each cut block for the TCP dialects, mm/min (``feed_mm_min`` or
         less, :func:`cap_joint_speed`); None: ``feed_mm_min`` everywhere.
@@ -195,6 +202,7 @@ class ProgramData:
     block_feeds: np.ndarray | None = None
     rapid_before: np.ndarray | None = None
     tool_changes: tuple = ()
+    start_joints: np.ndarray | None = None
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -294,6 +302,8 @@ class ProgramData:
             raise InputError(f"tool_changes must be ToolCall values at increasing retract_before poses in "
                              f"1..{n - 1}; received poses {poses}")
         set_("tool_changes", calls)
+        if self.start_joints is not None:
+            set_("start_joints", readonly(as_float_array("start_joints", self.start_joints, shape=(5,))))
 
     @property
     def n_poses(self) -> int:
@@ -312,10 +322,11 @@ class ProgramData:
 #: (rotaries to the first pose, no TCP), ABOVE, APPROACH, RETRACT, END_LIFT.
 #: Feed moves: PLUNGE (approach point -> pose), CUT (pose -> pose).
 #: LINK (rapid onto a pose of a planned link) and TOOL_CHANGE (no motion: the next
-#: tool, then its own START_LIFT, START_ROTATE, ABOVE) are rapids too.
-START_LIFT, START_ROTATE, ABOVE, APPROACH, PLUNGE, CUT, RETRACT, END_LIFT, LINK, TOOL_CHANGE = range(10)
+#: tool, then its own START_LIFT, START_ROTATE, ABOVE) are rapids too.  START_AT (no
+#: motion: the machine at ``start_joints``) replaces START_LIFT, START_ROTATE, ABOVE.
+START_LIFT, START_ROTATE, ABOVE, APPROACH, PLUNGE, CUT, RETRACT, END_LIFT, LINK, TOOL_CHANGE, START_AT = range(11)
 KIND_NAMES = ("start-lift", "start-rotate", "above", "approach", "plunge", "cut", "retract", "end-lift",
-              "link", "tool-change")
+              "link", "tool-change", "start-at")
 FEED_KINDS = (PLUNGE, CUT)
 
 
@@ -374,8 +385,9 @@ def tool_segments(program: ProgramData) -> list[tuple[int, ProgramData]]:
     for k, (a, b) in enumerate(zip(cuts[:-1], cuts[1:])):
         sl, bl = slice(a, b), slice(a, b - 1)
         c = p.tool_changes[k - 1] if k else None
+        # after a tool change the machine stands where the change left it: the safe start
         extra = {} if c is None else {"tool_number": c.tool_number, "tool": c.tool,
-                                      "tool_length": c.tool_length, "machine": c.machine}
+                                      "tool_length": c.tool_length, "machine": c.machine, "start_joints": None}
         out.append((a, dataclasses.replace(
             p, joints=p.joints[sl], tips=p.tips[sl], tool_axes=p.tool_axes[sl], block_times=p.block_times[bl],
             passes=p.passes[sl], retract_before=p.retract_before[sl],
@@ -425,13 +437,14 @@ def build_motion(program: ProgramData) -> Motion:
     above_j = np.array([app_j[0, 0], app_j[0, 1], p.safe_z, j0[3], j0[4]])
     above_tip, above_axis = (np.asarray(a, float).reshape(1, 3) for a in m.forward(above_j[None]))
 
-    # Sequence: [lift, rotate, above] + per pass k: [retract(k-1) if k>0, approach(k), plunge(k),
-    # cuts (starts[k]+1 .. ends[k])] + [retract(last), end lift].
+    # Sequence: [lift, rotate, above] (or [start-at]) + per pass k: [retract(k-1) if k>0,
+    # approach(k), plunge(k), cuts (starts[k]+1 .. ends[k])] + [retract(last), end lift].
+    head = 3 if p.start_joints is None else 1
     npass = len(starts)
     cuts_per_pass = ends - starts                        # poses after the plunge pose
     group = 3 + cuts_per_pass                            # retract/approach/plunge + cuts (first has no retract)
     group[0] -= 1
-    total = 3 + int(group.sum()) + 2
+    total = head + int(group.sum()) + 2
     kind = np.empty(total, dtype=np.int64)
     joints = np.full((total, 5), np.nan)
     tips = np.full((total, 3), np.nan)
@@ -439,11 +452,15 @@ def build_motion(program: ProgramData) -> Motion:
     pose = np.full(total, -1, dtype=np.int64)
     time_s = np.full(total, np.nan)
 
-    kind[:3] = (START_LIFT, START_ROTATE, ABOVE)
-    joints[0], joints[1], joints[2] = lift_j, rot_j, above_j
-    tips[2], axes[2] = above_tip[0], above_axis[0]
+    if p.start_joints is None:
+        kind[:3] = (START_LIFT, START_ROTATE, ABOVE)
+        joints[0], joints[1], joints[2] = lift_j, rot_j, above_j
+        tips[2], axes[2] = above_tip[0], above_axis[0]
+    else:
+        kind[0], joints[0] = START_AT, p.start_joints
+        tips[0], axes[0] = (np.asarray(a, float).reshape(3) for a in m.forward(p.start_joints[None]))
 
-    offs = 3 + np.concatenate(([0], np.cumsum(group)[:-1]))   # first slot of each pass group
+    offs = head + np.concatenate(([0], np.cumsum(group)[:-1]))   # first slot of each pass group
     has_ret = np.arange(npass) > 0
     ret_slot = offs[has_ret]
     app_slot = offs + has_ret

@@ -112,7 +112,19 @@ def world_runs(program: ProgramData, mode: str, start=None, stops=None) -> tuple
     p = program
     mo = build_motion(p)
     q0 = np.zeros(5) if start is None else np.asarray(start, float).reshape(5)
-    lift_z = mo.joints[0, 2]
+    lift_z = mo.joints[-1, 2]
+    dwell = p.spin_up_s if p.spindle_rpm is not None else 0.0
+    if p.start_joints is not None:
+        # the program starts where the machine stands: one rapid to the first approach point
+        runs, first, start_j = [], 1, np.asarray(p.start_joints, float)
+    else:
+        runs, first, start_j = _safe_start(p, mo, q0, lift_z, mode)
+    return _body_runs(p, mo, runs, first, start_j, lift_z, mode, stops), dwell
+
+
+def _safe_start(p, mo, q0, lift_z, mode):
+    """The runs of the safe start (lift, rotation, in TCP mode the move above), the
+    first motion slot after them and the joints there."""
     pts = [q0.copy()]
     cur = q0.copy()
     cur[2] = lift_z
@@ -123,8 +135,6 @@ def world_runs(program: ProgramData, mode: str, start=None, stops=None) -> tuple
     head = _Run(coords=np.round(_deg(np.array(pts)), _DECIMALS), v_request=np.full(2, np.inf),
                 exact_stop=np.zeros(2, bool), pose=np.full(2, -1), tips=np.full((3, 3), np.nan),
                 world="joint", joints=np.array(pts))
-    dwell = p.spin_up_s if p.spindle_rpm is not None else 0.0
-
     runs = [head]
     first = 2                                               # ABOVE
     start_j = rot
@@ -135,6 +145,12 @@ def world_runs(program: ProgramData, mode: str, start=None, stops=None) -> tuple
                          v_request=np.full(1, np.inf), exact_stop=np.zeros(1, bool), pose=np.full(1, -1),
                          tips=np.full((2, 3), np.nan), world="joint", joints=np.array([rot, above])))
         first, start_j = 3, above
+    return runs, first, start_j
+
+
+def _body_runs(p, mo, runs, first, start_j, lift_z, mode, stops):
+    """``runs`` and the program's runs from motion slot ``first`` (joints ``start_j``
+    before it) to the end lift."""
     body = slice(first, len(mo.kind) - 1)                   # .. the final RETRACT
     kind, joints, tips = mo.kind[body], mo.joints[body], mo.tips[body]
     pose, t = mo.pose[body], mo.time_s[body]
@@ -182,8 +198,8 @@ def world_runs(program: ProgramData, mode: str, start=None, stops=None) -> tuple
                       exact_stop=np.r_[cut.exact_stop, tail.exact_stop], pose=np.r_[cut.pose, tail.pose],
                       tips=np.vstack([cut.tips, tail.tips[1:]]), world="joint",
                       joints=np.vstack([cut.joints, tail.joints[1:]]))
-        return runs + [merged], dwell
-    return runs + [cut, tail], dwell
+        return runs + [merged]
+    return runs + [cut, tail]
 
 
 def _machine_forward(machine):
