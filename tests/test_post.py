@@ -840,6 +840,29 @@ def test_tcp_program_merges_poses_on_a_straight_line_and_keeps_the_others():
     assert len(fm) == len(kept)
 
 
+def test_tcp_program_keeps_a_pose_where_the_block_feed_changes():
+    # a straight line whose second half is capped at a quarter of the feed: merged across
+    # the change, the fast half would run at the slow feed
+    from orient_opt.post.program import merge_collinear
+
+    m = load_machine("xyzac-trt", tool_length=50.0)
+    n = 21
+    tips = np.c_[np.linspace(-20, 20, n), np.full(n, 5.0), np.full(n, 3.0)]
+    rot = np.c_[np.full(n, np.radians(-20.0)), np.linspace(0.2, 0.4, n)]
+    feeds = np.where(np.arange(n - 1) < 10, 1000.0, 250.0)
+    seg = np.linalg.norm(np.diff(tips, axis=0), axis=1)
+    p = ProgramData(job_name="line", machine=m, tool="t", tool_number=1, tool_length=50.0,
+                    joints=m.joints_from_rotary(tips, rot), tips=tips, tool_axes=m.axis_from_rotary(rot),
+                    block_times=seg / feeds * 60.0, feed_mm_min=1000.0, passes=np.zeros(n),
+                    retract_before=np.zeros(n, bool), path_tol=0.002, block_feeds=feeds)
+    q = merge_collinear(p)
+    np.testing.assert_array_equal(q.tips, tips[[0, 10, n - 1]])
+    np.testing.assert_array_equal(q.block_feeds, [1000.0, 250.0])
+    # each merged block at its feed takes what its blocks took
+    np.testing.assert_allclose(np.linalg.norm(np.diff(q.tips, axis=0), axis=1) / q.block_feeds * 60.0,
+                               q.block_times)
+
+
 def test_program_timing_counts_the_spin_up_dwell_and_is_longer_than_the_path_exact_schedule(prog):
     from orient_opt.post.timing import program_timing
 

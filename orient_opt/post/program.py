@@ -528,8 +528,9 @@ def merge_collinear(program: ProgramData) -> ProgramData:
     cutter centre (``cutter_radius`` up the interpolated axis) are within ``path_tol``
     of the planned ones and the interpolated axis within ``orientation_tol_deg``.
     Greedy along each pass: each block is extended (doubling, then bisecting) while
-    every pose it skips fits.  Pass starts and ends are kept; the block times of merged
-    blocks add up.
+    every pose it skips fits.  Pass starts and ends are kept, and so is every pose where
+    ``block_feeds`` changes (a block merged across it would run its faster part at the
+    slower feed); the block times of merged blocks add up.
     """
     p = program
     if p.path_tol <= 0 or p.n_poses < 3:
@@ -557,6 +558,8 @@ def merge_collinear(program: ProgramData) -> ProgramData:
         centre = (at + R * ax) - (mid + R * axes[i + 1:k])
         return bool(np.all(np.sum(centre ** 2, axis=1) <= p.path_tol ** 2))
 
+    if p.block_feeds is not None:
+        keep[1:-1] |= p.block_feeds[1:] != p.block_feeds[:-1]
     if p.rapid_before is not None:                   # a planned link's poses stay as they are
         r = np.flatnonzero(p.rapid_before)
         keep[np.clip(np.r_[r - 1, r, r + 1], 0, p.n_poses - 1)] = True
@@ -581,8 +584,8 @@ def merge_collinear(program: ProgramData) -> ProgramData:
     t = np.concatenate(([0.0], np.cumsum(p.block_times)))
     import dataclasses
     feeds = None
-    if p.block_feeds is not None:                    # a merged block: its slowest feed
-        feeds = np.minimum.reduceat(p.block_feeds, idx[:-1])
+    if p.block_feeds is not None:                    # a merged block: one feed throughout
+        feeds = p.block_feeds[idx[:-1]]
     new = {int(i): k for k, i in enumerate(idx)}
     calls = tuple(dataclasses.replace(c, pose=new[c.pose]) for c in p.tool_changes)
     return dataclasses.replace(p, joints=p.joints[idx], tips=p.tips[idx], tool_axes=p.tool_axes[idx],
