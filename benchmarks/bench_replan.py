@@ -170,8 +170,12 @@ def executed_cut(samples: Path, machine, first_tip, last_tip) -> dict | None:
     tips, _ = machine.forward(qr)
     i0 = int(np.argmin(np.linalg.norm(tips - first_tip, axis=1)))
     i1 = int(np.argmin(np.linalg.norm(tips - last_tip, axis=1)))
+    moving = np.flatnonzero(np.any(np.abs(np.diff(q, axis=0)) > 1e-7, axis=1))
     return {"cut_s": (i1 - i0) * 1e-3, "joint_speed_max_cut": _joint_speed(q[i0:i1 + 1]),
-            "rotary_jerk_max_cut": _rotary_jerk(q[i0:i1 + 1])}
+            "rotary_jerk_max_cut": _rotary_jerk(q[i0:i1 + 1]),
+            # the non-cutting part: from the first motion to the first tip, from the last tip to rest
+            "before_cut_s": (i0 - int(moving[0])) * 1e-3 if moving.size else None,
+            "after_cut_s": (int(moving[-1]) + 1 - i1) * 1e-3 if moving.size else None}
 
 
 def executed_joint_speed(samples: Path, window_ms: int = 10) -> list | None:
@@ -214,13 +218,29 @@ def executed_deviation(samples: Path, machine, src_tips: np.ndarray) -> float | 
     return float(best.max())
 
 
-def make_job(program: Path, first: int, last: int, feed: float | None, name: str):
+#: The simulator's joints after homing: where a program with ``links.start = "home"`` starts.
+SIM_HOME = [0.0, 0.0, 0.0, 0.0, 0.0]
+
+
+def make_job(program: Path, first: int, last: int, feed: float | None, name: str, *, cone: float | None = None,
+             start: str = "safe-plane"):
+    """The re-plan job (``cone``: ``orientation.max_deviation_deg``, the source default when
+    None; ``start``: ``links.start``, from the simulator's home for ``"home"``)."""
     from orient_opt.job import parse_job
     data = {"job": {"name": name}, "source": {"gcode": str(program), "form": "tcp", "lines": [first, last]},
-            "tool": TOOL, "collision": {"enabled": False}, "machine": {"preset": "xyzac-trt"}}
+            "tool": TOOL, "collision": {"enabled": False}, "machine": {"preset": "xyzac-trt"},
+            "links": {"start": start, "home": SIM_HOME}}
     if feed is not None:
         data["feed"] = {"feed_mm_min": feed}
+    if cone is not None:
+        data["orientation"] = {"max_deviation_deg": cone}
     return parse_job(data, base_dir=Path.cwd())
+
+
+#: The re-plans: name -> (feed or None for the source's own, cone or None, links.start).
+PLANS = {"f1000": (1000.0, None, "safe-plane"), "own_feeds": (None, None, "safe-plane"),
+         "f1000_home": (1000.0, None, "home"), "f1000_home_c5": (1000.0, 5.0, "home"),
+         "f1000_home_c10": (1000.0, 10.0, "home"), "own_feeds_home": (None, None, "home")}
 
 
 def plan_figures(p) -> dict:
@@ -237,6 +257,7 @@ def plan_figures(p) -> dict:
             "collision_note": op["collision"].get("note"),
             "optimized": {k: m.get(k) for k in keys}, "source": {k: b.get(k) for k in keys},
             "jerk_ratio_a": m["a_jerk_max"] / b["a_jerk_max"], "jerk_ratio_c": m["c_jerk_max"] / b["c_jerk_max"],
+            "smoothing_status": (p.smoothing or {}).get("status"), "start": (p.links or {}).get("start"),
             "plan_time_s": p.timings.get("total")}
 
 
@@ -251,8 +272,8 @@ def bench_source(args, d: Path, rec: dict) -> None:
     out = rec["source"] = {"program": str(args.program), "lines": [first, last], "machine": "xyzac-trt",
                            "tool": TOOL}
     plans = {}
-    for key, feed in (("f1000", 1000.0), ("own_feeds", None)):
-        p = orient_opt.plan(make_job(args.program, first, last, feed, f"impeller-{key}"))
+    for key, (feed, cone, start) in PLANS.items():
+        p = orient_opt.plan(make_job(args.program, first, last, feed, f"impeller-{key}", cone=cone, start=start))
         plans[key] = p
         out[key] = plan_figures(p)
         print(key, json.dumps({k: out[key][k] for k in ("status", "tip_deviation_max_mm", "axis_deviation_max_deg",
@@ -265,6 +286,11 @@ def bench_source(args, d: Path, rec: dict) -> None:
         "replan_f1000_tcp": (plans["f1000"].program("linuxcnc-tcp")[0], "M429"),
         "replan_f1000_joint": (plans["f1000"].program("linuxcnc-joint")[0], "M428"),
         "replan_own_joint": (plans["own_feeds"].program("linuxcnc-joint")[0], "M428"),
+        # from the simulator's home: one rapid to the first approach point (no part: unchecked)
+        "replan_f1000_tcp_home": (plans["f1000_home"].program("linuxcnc-tcp")[0], "M429"),
+        "replan_f1000_tcp_home_c5": (plans["f1000_home_c5"].program("linuxcnc-tcp")[0], "M429"),
+        "replan_f1000_tcp_home_c10": (plans["f1000_home_c10"].program("linuxcnc-tcp")[0], "M429"),
+        "replan_own_tcp_home": (plans["own_feeds_home"].program("linuxcnc-tcp")[0], "M429"),
     }
     for name, (prog, _) in progs.items():
         (d / f"{name}.ngc").write_text(prog)
@@ -289,7 +315,7 @@ def bench_source(args, d: Path, rec: dict) -> None:
     for name, r in s.items():              # figures of runs from before a --rerun, from their samples
         f = d / name / "samples.txt"
         if r.get("complete", True) and f.is_file():
-            if "cut_s" not in r:
+            if "before_cut_s" not in r:
                 r.update(executed_cut(f, m0, src.tips[keep][0], src.tips[keep][-1]) or {})
             r.setdefault("joint_speed_max", executed_joint_speed(f))
             r.setdefault("executed_rotary_jerk_max", executed_rotary_jerk(f))
@@ -300,6 +326,10 @@ def bench_source(args, d: Path, rec: dict) -> None:
     pairs = {"f1000_tcp_vs_source": ("replan_f1000_tcp", "source_f1000"),
              "f1000_joint_vs_source": ("replan_f1000_joint", "source_f1000"),
              "own_feeds_joint_vs_source": ("replan_own_joint", "source_own"),
+             "f1000_tcp_home_vs_source": ("replan_f1000_tcp_home", "source_f1000"),
+             "f1000_tcp_home_c5_vs_source": ("replan_f1000_tcp_home_c5", "source_f1000"),
+             "f1000_tcp_home_c10_vs_source": ("replan_f1000_tcp_home_c10", "source_f1000"),
+             "own_feeds_tcp_home_vs_source": ("replan_own_tcp_home", "source_own"),
              "rotary_frozen_vs_source": ("source_f1000_rotary_frozen", "source_f1000")}
     out["ratios"] = {k: ratio(*v) for k, v in pairs.items()}
     out["cut_ratios"] = {k: ratio(*v, key="cut_s") for k, v in pairs.items()}
@@ -470,6 +500,34 @@ def _jerk_ratio(sim: dict, key: str) -> str:
     return "–" if not a or not b else f"{a[key] / b[key]:.3f} ({a[key]:.3g} / {b[key]:.3g} °/s³)"
 
 
+def _home_rows(s: dict, b: dict, rt, ct) -> list[str]:
+    """README rows of the programs that start from the simulator's home, per cone."""
+    r = s.get("ratios", {})
+    cr = s.get("cut_ratios", {})
+    pre = lambda k: _f(b.get(k, {}).get("before_cut_s"), "{:.1f}")      # noqa: E731
+    post = lambda k: _f(b.get(k, {}).get("after_cut_s"), "{:.1f}")      # noqa: E731
+    rows = [f"| | non-cutting part at F1000 (first motion to the first source tip; last tip to rest): source / "
+            f"re-opt TCP safe start / re-opt TCP from home | {pre('source_f1000')}, {post('source_f1000')} / "
+            f"{pre('replan_f1000_tcp')}, {post('replan_f1000_tcp')} / {pre('replan_f1000_tcp_home')}, "
+            f"{post('replan_f1000_tcp_home')} s | ≤ source's |"]
+    for name, key, plan in (("replan_f1000_tcp_home", "f1000_tcp_home_vs_source", "f1000_home"),
+                            ("replan_f1000_tcp_home_c5", "f1000_tcp_home_c5_vs_source", "f1000_home_c5"),
+                            ("replan_f1000_tcp_home_c10", "f1000_tcp_home_c10_vs_source", "f1000_home_c10")):
+        pf = s.get(plan)
+        if not pf or name not in b:
+            continue
+        rows.append(f"| | from the sim's home (`links.start = \"home\"`, unchecked: no part mesh), F1000, cone "
+                    f"{pf['cone_deg']:g}°: sim runtime, cutting part vs the source's (plan: axes, A; C jerk / source's) | "
+                    f"{rt(name)} s ({_f(r.get(key), '{:.3f}')}×), {ct(name)} s ({_f(cr.get(key), '{:.3f}')}×) ({pf['axis_deviation_max_deg']:.3f}°, "
+                    f"{pf['jerk_ratio_a']:.4f}; {pf['jerk_ratio_c']:.3f}) | ≤ 0.8× |")
+    if "replan_own_tcp_home" in b:
+        rows.append(f"| | source's own feeds, re-opt TCP from the sim's home: sim runtime, cutting part | "
+                    f"{rt('source_own')} / {rt('replan_own_tcp_home')} s ({_f(r.get('own_feeds_tcp_home_vs_source'), '{:.3f}')}×); "
+                    f"{ct('source_own')} / {ct('replan_own_tcp_home')} s ({_f(cr.get('own_feeds_tcp_home_vs_source'), '{:.3f}')}×) "
+                    f"| ≤ 1× |")
+    return rows
+
+
 def _speeds(run) -> str:
     v = (run or {}).get("joint_speed_max_cut")
     return "–" if not v else " ".join(f"{x:.1f}" for x in v)
@@ -502,6 +560,7 @@ def readme_table(rec: dict) -> str:
             f"| | sim runtime, source's own feeds: source / re-opt joint | {rt('source_own')} / {rt('replan_own_joint')} s "
             f"({_f(r.get('own_feeds_joint_vs_source'))}×); cutting part {ct('source_own')} / {ct('replan_own_joint')} s "
             f"({_f(cr.get('own_feeds_joint_vs_source'))}×) | ≤ 1× |",
+            *_home_rows(s, b, rt, ct),
             f"| | executed rotary jerk in the cutting part (10 ms means of the samples), A; C, re-opt TCP / source "
             f"at F1000 | {_jerk_ratio(b, 'a_deg_s3')}; {_jerk_ratio(b, 'c_deg_s3')} | ≤ 0.3 |",
             f"| | largest joint speed in the cutting part, X Y Z (mm/s) A C (°/s), source / re-opt TCP at F1000 "
@@ -509,7 +568,7 @@ def readme_table(rec: dict) -> str:
             f"{_speeds(b.get('source_f1000'))} / {_speeds(b.get('replan_f1000_tcp'))} | ≤ limits |",
             f"| | executed tips vs the source's (source F1000 / re-opt TCP / joint / own) | {ed('source_f1000')} / "
             f"{ed('replan_f1000_tcp')} / {ed('replan_f1000_joint')} / {ed('replan_own_joint')} mm | – |",
-            f"| | controller errors (all six runs) | {sum((v.get('errors') or 0) for v in b.values()) if b else '–'} | 0 |",
+            f"| | controller errors (all {len(b)} runs) | {sum((v.get('errors') or 0) for v in b.values()) if b else '–'} | 0 |",
         ]
     c = rec.get("cl")
     if c:
