@@ -71,13 +71,14 @@ TOOL = {"type": "ball", "diameter": 3.0, "flute_length": 10.0, "overall_length":
         "shank_diameter": 3.0, "gauge_length": 50.0}
 
 
-def source_part(text: str, first: int, last: int, *, feed: float | None, freeze_rotary: bool = False) -> str:
+def source_part(text: str, first: int, last: int, *, feed: float | None, freeze_rotary: bool = False,
+                blend: float | None = None) -> str:
     """The source's header (the lines before its first motion) with ``G43 H1`` before its
     ``M428`` (the controller then holds the same tool length as for the re-optimised
     programs; on a table-table machine it only shifts the Z joint), a rapid to the first
     point of lines ``first..last``, then those lines. ``feed`` given: G93 becomes G94,
     every F word goes and ``F<feed>`` is on the first G1; ``freeze_rotary``: every A and
-    C word takes the first one's value."""
+    C word takes the first one's value; ``blend``: ``G64 P<blend>`` after the feed mode."""
     lines = text.splitlines()
     head = next(i for i, ln in enumerate(lines) if re.match(r"\s*G[01]\b", ln))
     lines = [("G43 H1\n" + ln if re.match(r"\s*M428\b", ln) else ln) for ln in lines[:head]] + lines[head:]
@@ -91,7 +92,7 @@ def source_part(text: str, first: int, last: int, *, feed: float | None, freeze_
     for ln in body:
         if feed is not None:
             if ln.strip() == "G93":
-                ln = "G94"
+                ln = "G94" + (f"\nG64 P{blend:.4f}" if blend is not None else "")
             ln = re.sub(r"F\s*[0-9.]+", "", ln)
             if first_g1 and re.match(r"\s*G1\b", ln):
                 ln, first_g1 = ln + f" F{feed:g}", False
@@ -240,7 +241,8 @@ def make_job(program: Path, first: int, last: int, feed: float | None, name: str
 #: The re-plans: name -> (feed or None for the source's own, cone or None, links.start).
 PLANS = {"f1000": (1000.0, None, "safe-plane"), "own_feeds": (None, None, "safe-plane"),
          "f1000_home": (1000.0, None, "home"), "f1000_home_c5": (1000.0, 5.0, "home"),
-         "f1000_home_c10": (1000.0, 10.0, "home"), "own_feeds_home": (None, None, "home")}
+         "f1000_home_c10": (1000.0, 10.0, "home"), "f1000_home_c15": (1000.0, 15.0, "home"),
+         "f1000_home_c20": (1000.0, 20.0, "home"), "own_feeds_home": (None, None, "home")}
 
 
 def plan_figures(p) -> dict:
@@ -290,6 +292,10 @@ def bench_source(args, d: Path, rec: dict) -> None:
         "replan_f1000_tcp_home": (plans["f1000_home"].program("linuxcnc-tcp")[0], "M429"),
         "replan_f1000_tcp_home_c5": (plans["f1000_home_c5"].program("linuxcnc-tcp")[0], "M429"),
         "replan_f1000_tcp_home_c10": (plans["f1000_home_c10"].program("linuxcnc-tcp")[0], "M429"),
+        "replan_f1000_tcp_home_c15": (plans["f1000_home_c15"].program("linuxcnc-tcp")[0], "M429"),
+        "replan_f1000_tcp_home_c20": (plans["f1000_home_c20"].program("linuxcnc-tcp")[0], "M429"),
+        # the source at the re-optimised programs' blend tolerance (it has no G64 P of its own)
+        "source_f1000_p4": (source_part(text, first, last, feed=1000.0, blend=0.004), "M429"),
         "replan_own_tcp_home": (plans["own_feeds_home"].program("linuxcnc-tcp")[0], "M429"),
     }
     for name, (prog, _) in progs.items():
@@ -329,6 +335,9 @@ def bench_source(args, d: Path, rec: dict) -> None:
              "f1000_tcp_home_vs_source": ("replan_f1000_tcp_home", "source_f1000"),
              "f1000_tcp_home_c5_vs_source": ("replan_f1000_tcp_home_c5", "source_f1000"),
              "f1000_tcp_home_c10_vs_source": ("replan_f1000_tcp_home_c10", "source_f1000"),
+             "f1000_tcp_home_c15_vs_source": ("replan_f1000_tcp_home_c15", "source_f1000"),
+             "f1000_tcp_home_c20_vs_source": ("replan_f1000_tcp_home_c20", "source_f1000"),
+             "f1000_tcp_home_c20_vs_source_p4": ("replan_f1000_tcp_home_c20", "source_f1000_p4"),
              "own_feeds_tcp_home_vs_source": ("replan_own_tcp_home", "source_own"),
              "rotary_frozen_vs_source": ("source_f1000_rotary_frozen", "source_f1000")}
     out["ratios"] = {k: ratio(*v) for k, v in pairs.items()}
@@ -512,7 +521,9 @@ def _home_rows(s: dict, b: dict, rt, ct) -> list[str]:
             f"{post('replan_f1000_tcp_home')} s | ≤ source's |"]
     for name, key, plan in (("replan_f1000_tcp_home", "f1000_tcp_home_vs_source", "f1000_home"),
                             ("replan_f1000_tcp_home_c5", "f1000_tcp_home_c5_vs_source", "f1000_home_c5"),
-                            ("replan_f1000_tcp_home_c10", "f1000_tcp_home_c10_vs_source", "f1000_home_c10")):
+                            ("replan_f1000_tcp_home_c10", "f1000_tcp_home_c10_vs_source", "f1000_home_c10"),
+                            ("replan_f1000_tcp_home_c15", "f1000_tcp_home_c15_vs_source", "f1000_home_c15"),
+                            ("replan_f1000_tcp_home_c20", "f1000_tcp_home_c20_vs_source", "f1000_home_c20")):
         pf = s.get(plan)
         if not pf or name not in b:
             continue
@@ -520,6 +531,12 @@ def _home_rows(s: dict, b: dict, rt, ct) -> list[str]:
                     f"{pf['cone_deg']:g}°: sim runtime, cutting part vs the source's (plan: axes, A; C jerk / source's) | "
                     f"{rt(name)} s ({_f(r.get(key), '{:.3f}')}×), {ct(name)} s ({_f(cr.get(key), '{:.3f}')}×) ({pf['axis_deviation_max_deg']:.3f}°, "
                     f"{pf['jerk_ratio_a']:.4f}; {pf['jerk_ratio_c']:.3f}) | ≤ 0.8× |")
+    if "source_f1000_p4" in b:
+        rows.append(f"| | the source at the same `G64 P0.004` (it has none: LinuxCNC then rounds its corners freely): "
+                    f"sim runtime, cutting part, executed tips vs its own; re-opt from home at 20° against it | "
+                    f"{rt('source_f1000_p4')} s, {ct('source_f1000_p4')} s, "
+                    f"{_f(b['source_f1000_p4'].get('executed_tip_deviation_max_mm'), '{:.4f}')} mm; "
+                    f"{_f(r.get('f1000_tcp_home_c20_vs_source_p4'), '{:.3f}')}× | ≤ 0.8× |")
     if "replan_own_tcp_home" in b:
         rows.append(f"| | source's own feeds, re-opt TCP from the sim's home: sim runtime, cutting part | "
                     f"{rt('source_own')} / {rt('replan_own_tcp_home')} s ({_f(r.get('own_feeds_tcp_home_vs_source'), '{:.3f}')}×); "
