@@ -504,6 +504,52 @@ EXPLAINED = {
         "not caught when run (no program with planned links' rapids); killed since by test_a_planned_links_poses_are_reached_by_rapids (not re-run)",
     'orient_opt.post.program.x_build_motion__mutmut_263':
         "as _262 (the LINK kind and NaN time of a link's pose dropped)",
+    'orient_opt.collision.avoid.x_avoid__mutmut_132':
+        'equivalent: contacts=None is falsy like contacts=False (no contact points computed)',
+    'orient_opt.collision.avoid.x_avoid__mutmut_140':
+        'equivalent: the colliding pose numbers are python ints, so the array is int64 anyway; an empty one (float) is only tested for length',
+    'orient_opt.collision.avoid.x_avoid__mutmut_142':
+        'equivalent: as _140, dtype dropped',
+    'orient_opt.collision.avoid.x_avoid__mutmut_226':
+        "equivalent: a cap's offset is cos(beta) with 0 < beta <= half a grid step, inside [-1, 1]: no clip bound binds",
+    'orient_opt.collision.avoid.x_avoid__mutmut_227':
+        'equivalent: as _226 (the upper clip bound)',
+    'orient_opt.collision.avoid.x_avoid__mutmut_232':
+        'equivalent: as _226 (lower bound -2)',
+    'orient_opt.collision.avoid.x_avoid__mutmut_233':
+        'equivalent: as _226 (upper bound 2)',
+    'orient_opt.collision.avoid.x_avoid__mutmut_240':
+        "equivalent: as _226, for the new cap's offset",
+    'orient_opt.collision.avoid.x_avoid__mutmut_241':
+        'equivalent: as _240 (the upper clip bound)',
+    'orient_opt.collision.avoid.x_avoid__mutmut_246':
+        'equivalent: as _240 (lower bound -2)',
+    'orient_opt.collision.avoid.x_avoid__mutmut_247':
+        'equivalent: as _240 (upper bound 2)',
+    'orient_opt.collision.avoid.x_avoid__mutmut_51':
+        'equivalent: the initial report is never read (max_iter >= 0 is validated, so the loop runs and sets it before any return)',
+    'orient_opt.collision.avoid.x_avoid__mutmut_52':
+        'equivalent: as _51, the initial tips and axes',
+    'orient_opt.collision.avoid.x_avoid__mutmut_53':
+        'equivalent: as _51, the initial round number',
+    'orient_opt.collision.avoid.x_avoid__mutmut_54':
+        'equivalent: as _53',
+    'orient_opt.collision.avoid.x_avoid__mutmut_95':
+        'equivalent: the loop breaks at it == max_iter, so a longer range is never reached',
+    'orient_opt.planner.evaluate.x_verify__mutmut_12':
+        'equivalent: distances=None is falsy like distances=False',
+    'orient_opt.planner.evaluate.x_verify__mutmut_15':
+        "equivalent: distances=False is check's default",
+    'orient_opt.planner.evaluate.x_verify__mutmut_16':
+        "equivalent: the pose report's clearances are computed but never read (only its collisions); it costs time only",
+    'orient_opt.planner.evaluate.x_verify__mutmut_35':
+        'equivalent: contacts=None is falsy like contacts=False',
+    'orient_opt.planner.evaluate.x_verify__mutmut_44':
+        'equivalent: min_clearance() returns a float array already',
+    'orient_opt.planner.evaluate.x_verify__mutmut_46':
+        'equivalent: as _44, dtype dropped',
+    'orient_opt.planner.evaluate.x_verify__mutmut_48':
+        'equivalent: the distance query gives every checked non-cutter component a finite clearance, so a non-empty series is never all NaN, and an empty one fails both tests',
 }
 DISABLED = ["string.lower", "string.upper", "string.wrap", "string.method.swap"]
 

@@ -276,3 +276,248 @@ def test_ball_inside_material_is_unreachable_without_grid_search(wall_checker):
     (u,) = adm.unreachable
     assert u.pose == 0 and u.components == ("cutter",) and "ball" in u.reason
     assert np.isfinite(adm.axes[1]).all()
+
+
+# --- the loop's rounds, levels and result fields, each against a recomputation from
+# find_admissible / cap_halfspace / the checker (the independent pieces avoid composes)
+
+class Recorder:
+    """A plan_fn that ignores its constraints: returns ``out`` (or ``out(k)``) and records
+    the half-spaces of every call."""
+
+    def __init__(self, out):
+        self.out, self.calls = out, []
+
+    def __call__(self, halfspaces):
+        self.calls.append(list(halfspaces))
+        return self.out(len(self.calls) - 1) if callable(self.out) else self.out
+
+
+def same_halfspaces(got, want, atol=1e-12):
+    assert [h.pose for h in got] == [h.pose for h in want]
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(g.normal, w.normal, rtol=0, atol=atol)
+        np.testing.assert_allclose(g.offset, w.offset, rtol=0, atol=atol)
+
+
+def same_report(got, want):
+    assert got.components == want.components
+    for name in ("in_collision", "contained", "penetration", "contact_points", "checked"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+
+
+def search(checker, tips, nominal, poses, mode, *, pivot_z=R, cone_deg=10.0, steps=8, refine=4,
+           **kw):
+    """find_admissible as avoid documents its call: avoid's pivots and nominal, the pose's mode."""
+    return find_admissible(checker, tips, nominal, poses=poses, nominal=nominal,
+                           pivots=tips + pivot_z * nominal, pivot_z=pivot_z, cone_deg=cone_deg,
+                           steps=steps, refine=refine, mode=mode, **kw)
+
+
+WALL_TIP = np.array([[9.5, 0.0, 0.0]])   # the holder touches the wall upright
+
+
+def test_a_pose_that_keeps_colliding_gets_an_escape_then_a_cap_then_caps_halved_each_round(wall_checker):
+    plan = Recorder(up(1))                       # never follows its constraints
+    res = avoid(plan, wall_checker, up(1), tips=WALL_TIP)           # the documented defaults
+    esc = search(wall_checker, WALL_TIP, up(1), [0], "escape")
+    cap = search(wall_checker, WALL_TIP, up(1), [0], "cap")
+    a_star = cap.axes[0]
+    np.testing.assert_array_equal(a_star, esc.axes[0])
+    assert len(plan.calls) == 7                  # max_iter = 6 tightening rounds by default
+    assert plan.calls[0] == []
+    same_halfspaces(plan.calls[1], esc.halfspaces)
+    same_halfspaces(plan.calls[2], cap.halfspaces)
+    # round k >= 2 halves the last cap's radius k - 1 times, a* staying on the rim
+    beta = np.arccos(cap.halfspaces[0].offset)
+    betas = [beta]
+    for k, calls in enumerate(plan.calls[3:], start=2):
+        beta = beta * 0.5 ** (k - 1)
+        betas.append(beta)
+        centre, offset = cap_halfspace(a_star, up(1), beta)
+        same_halfspaces(calls, [AxisHalfSpace(pose=0, normal=centre[0], offset=float(offset[0]))])
+        (hs,) = calls
+        np.testing.assert_allclose(hs.normal @ a_star, hs.offset, rtol=0, atol=1e-12)
+    assert np.all(np.diff(betas) < 0) and betas[-1] > 0           # narrowing, never to nothing
+
+
+def test_the_rounds_exhausted_result_holds_the_last_plan_constraints_and_checks(wall_checker):
+    plan = Recorder(up(1))
+    res = avoid(plan, wall_checker, up(1), tips=WALL_TIP, max_iter=3)
+    assert res.status == "infeasible"
+    assert res.reasons == ["still 1 colliding poses after 3 tightening rounds: [0]"]
+    assert res.iterations == len(plan.calls) == 4
+    same_halfspaces(res.halfspaces, plan.calls[-1])   # the constraints of the last optimisation
+    assert res.unreachable == []
+    np.testing.assert_array_equal(res.axes, up(1))
+    np.testing.assert_array_equal(res.tips, WALL_TIP)
+    final = wall_checker.check(WALL_TIP, up(1), contacts=False)
+    same_report(res.report, final)
+    assert res.history == [{"iteration": k, "colliding_poses": [0], "counts": final.counts()}
+                           for k in range(4)]
+
+
+def test_the_rounds_exhausted_reason_names_the_first_ten_still_colliding_poses(wall_checker):
+    tips = np.c_[np.full(12, 9.5), np.linspace(-11, 11, 12), np.zeros(12)]
+    res = avoid(Recorder(up(12)), wall_checker, up(12), tips=tips, max_iter=1)
+    assert res.reasons == [f"still 12 colliding poses after 1 tightening rounds: {list(range(10))}"]
+
+
+def test_an_unreachable_pose_is_not_still_colliding_and_its_reason_follows(slot_checker):
+    # pose 0 in the slot (unreachable), pose 1 beside the right wall (an ignored escape)
+    tips = np.array([[0.0, 0.0, 0.0], [40.0, 0.0, 0.0]])
+    res = avoid(Recorder(up(2)), slot_checker, up(2), tips=tips, cone_deg=10.0, steps=4, max_iter=2)
+    (u,) = search(slot_checker, tips, up(2), [0, 1], "escape", steps=4).unreachable
+    assert res.status == "infeasible"
+    assert res.reasons == ["still 1 colliding poses after 2 tightening rounds: [1]", u.reason]
+    assert res.unreachable == [u]
+    assert [h.pose for h in res.halfspaces] == [1]
+    assert [e["colliding_poses"] for e in res.history] == [[0, 1]] * 3
+
+
+def test_a_clean_exit_reports_every_round_and_counts_the_plan_fn_calls(wall_checker):
+    x = np.linspace(0.0, 10.0, 21)
+    tips = np.c_[x, np.zeros_like(x), np.zeros_like(x)]
+    inner = project_plan(up(len(x)))
+    plans = []
+
+    def plan(halfspaces):
+        plans.append((list(halfspaces), inner(halfspaces)))
+        return plans[-1][1]
+
+    res = avoid(plan, wall_checker, up(len(x)), tips=tips, cone_deg=10.0, steps=8)
+    assert res.status == "ok" and res.reasons == [] and res.unreachable == []
+    assert res.iterations == len(plans) >= 2
+    same_halfspaces(res.halfspaces, plans[-1][0])
+    np.testing.assert_array_equal(res.axes, plans[-1][1])
+    assert len(res.history) == len(plans)
+    for k, (entry, (_, axes)) in enumerate(zip(res.history, plans)):
+        rep = wall_checker.check(tips + R * up(len(x)) - R * axes, axes, contacts=False)
+        assert entry == {"iteration": k, "colliding_poses": rep.colliding_poses.tolist(),
+                         "counts": rep.counts()}
+    assert res.history[-1]["colliding_poses"] == [] and res.history[0]["colliding_poses"]
+    same_report(res.report, wall_checker.check(res.tips, res.axes, contacts=False))
+
+
+def test_nothing_left_to_tighten_ends_after_the_round_that_found_it(slot_checker):
+    tips = np.array([[0.0, 0.0, 0.0]])
+    plan = Recorder(up(1))
+    res = avoid(plan, slot_checker, up(1), tips=tips, cone_deg=10.0, steps=4)
+    assert res.status == "infeasible"
+    assert res.iterations == len(plan.calls) == 1 and res.halfspaces == []
+    (u,) = search(slot_checker, tips, up(1), [0], "escape", steps=4).unreachable
+    assert res.unreachable == [u] and res.reasons == [u.reason]
+    final = slot_checker.check(tips, up(1), contacts=False)
+    assert res.history == [{"iteration": 0, "colliding_poses": [0], "counts": final.counts()}]
+    same_report(res.report, final)
+
+
+def test_tips_from_plan_fn_are_checked_as_given_and_the_search_keeps_avoids_pivots(wall_checker):
+    # a plan that keeps the tip (not the ball centre) and leans 2 deg toward the wall;
+    # the search turns the tool about avoid's pivots, around avoid's nominal axes
+    lean = np.radians(2.0)
+    axes = np.array([[np.sin(lean), 0.0, np.cos(lean)]])
+    plan = Recorder((WALL_TIP.tolist(), axes.tolist()))
+    res = avoid(plan, wall_checker, up(1), tips=WALL_TIP, max_iter=1)
+    assert res.tips.dtype == np.float64 and res.axes.dtype == np.float64
+    np.testing.assert_array_equal(res.tips, WALL_TIP)
+    same_report(res.report, wall_checker.check(WALL_TIP, axes, contacts=False))
+    want = search(wall_checker, WALL_TIP, up(1), [0], "escape")
+    same_halfspaces(plan.calls[1], want.halfspaces)
+    moved = find_admissible(wall_checker, WALL_TIP, axes, poses=[0], cone_deg=10.0, steps=8)
+    assert abs(moved.halfspaces[0].offset - want.halfspaces[0].offset) > 1e-6   # it matters
+
+
+def test_axes_of_any_length_are_planned_as_unit_axes_with_tips_by_the_pivot_rule(wall_checker):
+    res = avoid(Recorder(2.0 * up(1)), wall_checker, up(1), tips=WALL_TIP, max_iter=0)
+    np.testing.assert_allclose(np.linalg.norm(res.axes, axis=1), 1.0, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(res.tips, WALL_TIP + R * up(1) - R * res.axes, rtol=0, atol=1e-12)
+    same_report(res.report, wall_checker.check(WALL_TIP, up(1), contacts=False))
+
+
+@pytest.mark.parametrize("kw", [{"pivot_z": 0.0}, {"cone_deg": 12.0, "steps": 6}, {"refine": 2},
+                                {"feed_dirs": np.array([[1.0, 1.0, 0.0]]) / np.sqrt(2)}],
+                         ids=["pivot_z", "cone-steps", "refine", "feed_dirs"])
+def test_the_search_arguments_reach_the_search(wall_checker, kw):
+    plan = Recorder(up(1))
+    res = avoid(plan, wall_checker, up(1), tips=WALL_TIP, max_iter=1, **kw)
+    want = search(wall_checker, WALL_TIP, up(1), [0], "escape", **kw)
+    same_halfspaces(plan.calls[1], want.halfspaces)
+    default = search(wall_checker, WALL_TIP, up(1), [0], "escape")
+    assert abs(default.halfspaces[0].offset - want.halfspaces[0].offset) > 1e-6  # it matters
+    pz = kw.get("pivot_z", R)
+    np.testing.assert_allclose(res.tips, WALL_TIP + pz * up(1) - pz * res.axes, rtol=0, atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def post_checker():
+    # the wall of wall_checker and a post 0.5 mm from the shank on the other side: every
+    # tilt within 10 deg hits the wall (holder) or the post (shank)
+    floor = box((-60, -60, -10), (60, 60, 0))
+    wall = box((20, -60, 0), (30, 60, 40))
+    post = box((5.2, -5, 14), (6.0, 5, 26))
+    return CollisionChecker(floor, ball_tool(), fixtures=(wall, post), clearance=1.0, gouge_tol=0.02)
+
+
+def test_components_limit_both_the_check_and_the_search(post_checker):
+    every = avoid(project_plan(up(1)), post_checker, up(1), tips=WALL_TIP, max_iter=2)
+    assert every.status == "infeasible" and [u.pose for u in every.unreachable] == [0]
+    res = avoid(project_plan(up(1)), post_checker, up(1), tips=WALL_TIP, max_iter=2,
+                components=("holder",))
+    assert res.status == "ok", res.reasons
+    assert res.report.checked.tolist() == [c == "holder" for c in post_checker.components]
+    assert not post_checker.check(res.tips, res.axes, components=("holder",)).in_collision.any()
+    assert post_checker.check(res.tips, res.axes).counts()["shank"] == 1      # not checked
+
+
+@pytest.mark.parametrize("case, field", [
+    ({"tips": np.zeros((2, 3))}, "tips"),
+    ({"tips": None}, "pivots"),
+    ({"pivots": np.zeros((2, 3))}, "pivots"),
+    ({"nominal_axes": np.array([0.0, 0.0, 1.0])}, "nominal_axes"),
+    ({"plan": up(2)}, "plan_fn axes"),
+    ({"plan": np.array([0.0, 0.0, 1.0])}, "plan_fn axes"),
+    ({"max_iter": -1}, "max_iter"),
+    ({"max_iter": 1.5}, "max_iter"),
+], ids=["tips-length", "neither", "pivots-length", "nominal-shape", "plan-length", "plan-shape",
+        "max_iter-negative", "max_iter-fraction"])
+def test_bad_input_is_refused_naming_its_field(wall_checker, case, field):
+    from orient_opt.errors import InputError
+    kw = {"tips": WALL_TIP, "nominal_axes": up(1), "plan": up(1)}
+    kw.update(case)
+    plan, nominal = kw.pop("plan"), kw.pop("nominal_axes")
+    with pytest.raises(InputError) as err:
+        avoid(Recorder(plan), wall_checker, nominal, **kw)
+    assert field in str(err.value)
+    if case.get("tips", 0) is None:
+        assert "tips" in str(err.value)
+
+
+def test_max_iter_zero_plans_once_and_tightens_nothing(wall_checker):
+    plan = Recorder(up(1))
+    res = avoid(plan, wall_checker, up(1), tips=WALL_TIP, max_iter=0)
+    assert res.iterations == len(plan.calls) == 1 and res.halfspaces == []
+    assert res.reasons == ["still 1 colliding poses after 0 tightening rounds: [0]"]
+
+
+def test_a_poses_grid_is_searched_once_across_the_rounds(wall_checker):
+    searched = []
+
+    class Watching:
+        def __getattr__(self, name):
+            return getattr(wall_checker, name)
+
+        def check(self, tips, axes, *a, first_hit=False, **k):
+            if first_hit:               # a search's check; the grid's first candidate is a0
+                searched.append(bool(np.any(np.all(np.asarray(axes) == up(1)[0], axis=1))))
+            return wall_checker.check(tips, axes, *a, first_hit=first_hit, **k)
+
+    res = avoid(Recorder(up(1)), Watching(), up(1), tips=WALL_TIP, max_iter=4)
+    assert res.iterations == 5
+    assert sum(searched) == 1 and len(searched) > 1
+
+
+def test_integer_tips_and_axes_from_plan_fn_give_float_results(wall_checker):
+    res = avoid(Recorder(([[9, 0, 0]], [[0, 0, 1]])), wall_checker, up(1), tips=[[9.0, 0.0, 0.0]])
+    assert res.status == "ok" and res.tips.dtype == np.float64 and res.axes.dtype == np.float64
+    np.testing.assert_array_equal(res.tips, [[9.0, 0.0, 0.0]])

@@ -104,6 +104,46 @@ def test_a_given_pose_report_is_used_instead_of_checking_again(demo):
     assert ver.counts["collisions"] == 2
 
 
+def test_verification_samples_every_planned_pose_when_there_are_fewer_than_its_budget(demo, monkeypatch):
+    p = demo["plan"]
+    planned = np.flatnonzero(~np.asarray(p.inserted))
+    monkeypatch.setattr(evaluate, "CLEARANCE_POSES", len(planned) + 5)
+    ver = _verify(demo, p.tip)
+    np.testing.assert_array_equal(ver.clearance_index, planned)
+
+
+def test_the_clearance_of_a_colliding_plan_is_the_exact_distance_check_of_its_samples(demo, monkeypatch):
+    # every planned pose sampled, two of them pushed into the part past the cutter: the
+    # series is the checker's distance query of those poses (contacts off: a colliding
+    # body at clearance 0, not at its penetration depth)
+    p = demo["plan"]
+    planned = np.flatnonzero(~np.asarray(p.inserted))
+    monkeypatch.setattr(evaluate, "CLEARANCE_POSES", len(planned))
+    tips = _pushed(p, planned[[10, 30]], 15.0)
+    ver = _verify(demo, tips)
+    axes = np.asarray(p.tool_axes)
+    want = demo["collider"].check(tips[planned], axes[planned], distances=True, contacts=False)
+    np.testing.assert_array_equal(ver.clearance_mm, want.min_clearance())
+    assert ver.counts["min_clearance_mm"] == np.nanmin(want.min_clearance()) == 0
+    deep = demo["collider"].check(tips[planned], axes[planned], distances=True, contacts=True)
+    assert np.nanmin(deep.min_clearance()) < 0                 # the depth would count with contacts
+    for k, name in enumerate(want.components):
+        np.testing.assert_array_equal(ver.clearance_components[name], want.clearance[:, k])
+
+
+def test_verification_lists_each_colliding_component_of_the_first_200_colliding_poses(demo):
+    p = demo["plan"]
+    idx = np.arange(5, 5 + 205)
+    assert len(p.joints) > idx[-1]
+    tips = _pushed(p, idx, 2.0)
+    ver = _verify(demo, tips)
+    rep = demo["collider"].check(tips, p.tool_axes, distances=False)
+    assert ver.counts["collisions"] == 205
+    want = [{"index": int(i), "pass": None, "component": name, "clearance_mm": None, "resolved": False}
+            for i in idx[:200] for k, name in enumerate(rep.components) if rep.in_collision[i, k]]
+    assert ver.poses == want
+
+
 def test_no_collider_verifies_nothing():
     ver = evaluate.verify(None, np.zeros((3, 3)), np.tile([0, 0, 1.0], (3, 1)), np.zeros((3, 5)),
                           np.zeros(3, bool), np.zeros(3, bool))

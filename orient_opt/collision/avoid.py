@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validate import as_float_array, positive
-from ..errors import ShapeError
+from ..errors import InputError, ShapeError
 from ..optimize.halfspaces import AxisHalfSpace
 
 __all__ = ["AxisHalfSpace", "Unreachable", "AdmissibleResult", "AvoidResult",
@@ -467,6 +467,8 @@ def avoid(plan_fn, checker, nominal_axes, *, tips=None, pivots=None, pivot_z=Non
     """
     nominal_axes = as_float_array("nominal_axes", nominal_axes, shape=(None, 3))
     N = len(nominal_axes)
+    if not isinstance(max_iter, (int, np.integer)) or max_iter < 0:
+        raise InputError(f"max_iter must be an integer >= 0; received {max_iter!r}")
     h = checker.ball_radius if pivot_z is None else float(pivot_z)
     if pivots is None:
         if tips is None:
@@ -497,10 +499,11 @@ def avoid(plan_fn, checker, nominal_axes, *, tips=None, pivots=None, pivot_z=Non
         if isinstance(out, tuple):
             cur_tips, cur_axes = (np.asarray(o, dtype=np.float64) for o in out)
         else:
-            cur_axes = np.asarray(out, dtype=np.float64)
-            cur_tips = pivots - h * cur_axes
+            cur_tips, cur_axes = None, out
         cur_axes = as_float_array("plan_fn axes", cur_axes, shape=(N, 3))
         cur_axes = cur_axes / np.linalg.norm(cur_axes, axis=1, keepdims=True)
+        if cur_tips is None:    # the pivot rule on the unit axes
+            cur_tips = pivots - h * cur_axes
         rep = checker.check(cur_tips, cur_axes, components=components, contacts=False)
         bad = np.array([p for p in rep.colliding_poses if int(p) not in lost], dtype=np.int64)
         history.append({"iteration": it, "colliding_poses": rep.colliding_poses.tolist(),
