@@ -39,6 +39,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from ._json import dumps_indented
 from .errors import InconsistentOutputError, MissingFileError, OutputError
 
 __all__ = ["atomic_write", "check_output_dir", "write_output_set", "verify_output_set",
@@ -239,7 +240,7 @@ def write_output_set(out_dir, write_files, manifest: dict) -> dict[str, Path]:
         names = sorted(p.name for p in staging.iterdir() if p.is_file())
         data = dict(manifest)
         data[MANIFEST_KEY] = {n: file_record(staging / n) for n in names}
-        atomic_write(staging / "plan.json", json.dumps(data, indent=1))
+        atomic_write(staging / "plan.json", dumps_indented(data, indent=1))   # json.dumps(data, indent=1)
         written["plan.json"] = staging / "plan.json"
         _fsync_tree(staging)
         if target.is_dir():

@@ -84,6 +84,10 @@ def jsonable(x):
     if isinstance(x, dict):
         return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
+        if len(x) > 8 and set(map(type, x)) == {float}:
+            total = sum(x)
+            if total - total == 0:                  # a finite sum: every value finite
+                return list(x)
         return [jsonable(v) for v in x]
     if isinstance(x, np.ndarray):
         if x.dtype.kind in "biu" or (x.dtype.kind == "f" and np.isfinite(x).all()):

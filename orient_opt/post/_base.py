@@ -51,6 +51,65 @@ def fmt_sig(value: float, significant: int = 9, min_decimals: int = 4) -> str:
     return fmt(v, decimals)
 
 
+def _exact_by_percent(values: np.ndarray, decimals) -> np.ndarray:
+    """Where C-level ``%.Nf`` text equals :func:`fmt`'s: finite values, but for the
+    negative ones that round to zero (``fmt`` writes no negative zero).
+
+    ``round(x, N)`` is the double nearest the decimal ``D`` that ``x`` rounds to (both
+    round the exact binary value half to even); ``x`` itself lies within half a unit
+    of ``D``, so that nearest double does too and formats back to ``D`` (at a tie, to
+    the even ``D`` again): ``fmt(x)`` is ``%.Nf`` of ``x`` itself.
+    """
+    unit = 10.0 ** -np.asarray(decimals, float)
+    with np.errstate(invalid="ignore"):
+        neg_zero = np.signbit(values) & (values > -unit)
+    return np.isfinite(values) & ~neg_zero
+
+
+def format_rows(values, words, signed: bool = False) -> list[str]:
+    """``" ".join(prefix + fmt(v, decimals))`` of every row of ``values`` at once.
+
+    Parameters
+    ----------
+    values : (N, K) float
+    words : sequence of K ``(prefix, decimals)``
+        The letter (or ``"A3="``) and decimals of each column.
+    signed : bool
+        :func:`fmt_signed` instead of :func:`fmt` (an explicit ``+``).
+
+    Returns
+    -------
+    list of N str
+        Equal to the per-value :func:`fmt` text: a row is one C-level ``%``-format,
+        and the rows holding a value :func:`_exact_by_percent` cannot vouch for
+        (a negative zero, a non-finite value) are written value by value with :func:`fmt`.
+    """
+    a = np.asarray(values, float).reshape(-1, len(words))
+    sign = "+" if signed else ""
+    row = " ".join(f"{p.replace('%', '%%')}%{sign}.{d}f" for p, d in words)
+    out = [row % tuple(r) for r in a.tolist()]
+    bad = np.flatnonzero(~_exact_by_percent(a, [d for _, d in words]).all(axis=1))
+    one = fmt_signed if signed else fmt
+    for i in bad.tolist():
+        out[i] = " ".join(p + one(v, d) for (p, d), v in zip(words, a[i].tolist()))
+    return out
+
+
+def format_sig_values(values, significant: int = 9, min_decimals: int = 4) -> list[str]:
+    """:func:`fmt_sig` of every value of a 1-D array, each a C-level ``%.*f`` (a
+    non-finite value raises as :func:`fmt_sig` does)."""
+    v = np.asarray(values, float).ravel()
+    out = [None] * len(v)
+    vals = v.tolist()
+    floor, log10 = math.floor, math.log10
+    dec = [max(min_decimals, significant - 1 - (floor(log10(abs(x))) if x != 0 else 0))
+           if x - x == 0 else min_decimals for x in vals]
+    ok = _exact_by_percent(v, dec)
+    for i, (x, d, good) in enumerate(zip(vals, dec, ok.tolist())):
+        out[i] = "%.*f" % (d, x) if good else fmt_sig(x, significant, min_decimals)
+    return out
+
+
 def format_metric(value) -> str:
     """Text of one header metric value (floats to 6 significant digits)."""
     if isinstance(value, (bool, np.bool_)):
@@ -183,6 +242,17 @@ class RenderState:
     program: ProgramData
     letters: tuple
     modal: dict = field(default_factory=dict)
+    #: The whole move sequence (:func:`~orient_opt.post.program.build_motion`).
+    motion: object = None
+    _rows: dict = field(default_factory=dict, repr=False)
+
+    def rows(self, name: str, make) -> list:
+        """``make(motion)`` -- e.g. every move's coordinate words, formatted at once --
+        computed on first use and kept for the rest of this program; index it with
+        ``Move.index``."""
+        if name not in self._rows:
+            self._rows[name] = make(self.motion)
+        return self._rows[name]
 
 
 class Dialect:
@@ -248,7 +318,7 @@ class Dialect:
             verify_consistency(program)
         program = self.prepare(program)
         motion = build_motion(program)
-        st = RenderState(program=program, letters=tuple(program.machine.axis_names))
+        st = RenderState(program=program, letters=tuple(program.machine.axis_names), motion=motion)
         out = list(self.begin(st))
         out += [self.comment(t) for t in header_text(program, self)]
         out += self.safe_start(st)
@@ -259,10 +329,13 @@ class Dialect:
         next_tools = [dataclasses.replace(program, tool_number=c.tool_number, tool=c.tool,
                                           tool_length=c.tool_length, machine=c.machine, tool_changes=())
                       for c in program.tool_changes]
-        for i, (k, j, tip, ax, t, pose) in enumerate(zip(motion.kind, motion.joints, motion.tips,
-                                                         motion.axes, motion.time_s, motion.pose)):
+        kinds, times, poses = (np.asarray(a).tolist() for a in (motion.kind, motion.time_s, motion.pose))
+        for i, (k, j, tip, ax, t, pose) in enumerate(zip(kinds, motion.joints, motion.tips,
+                                                         motion.axes, times, poses)):
             mv = Move(int(k), j, tip, ax, float(t), i, int(pose))
-            if k == pg.START_LIFT:
+            if k == pg.CUT:
+                out += self.cut(st, mv)
+            elif k == pg.START_LIFT:
                 out += self.joint_mode(st) + self.lift(st, mv)
             elif k == pg.START_ROTATE:
                 out += self.rotate(st, mv) + self.spindle_start(st) + self.contour_mode(st)
@@ -272,8 +345,6 @@ class Dialect:
                 out += self.start_at(st)
             elif k == pg.PLUNGE:
                 out += self.plunge(st, mv)
-            elif k == pg.CUT:
-                out += self.cut(st, mv)
             elif k == pg.END_LIFT:
                 out += self.tcp_off(st) + self.lift(st, mv) + self.spindle_stop(st)
             elif k == pg.TOOL_CHANGE:
@@ -423,7 +494,11 @@ class Dialect:
         """``G1`` at the cut feed -- the block's own where ``block_feeds`` lowers it --
         with an F word where the feed changes (F is modal)."""
         p = st.program
-        f = fmt(p.feed_mm_min if p.block_feeds is None else p.block_feeds[mv.pose - 1], 3)
+        if p.block_feeds is None:
+            f = st.rows("cut_feed", lambda m: fmt(p.feed_mm_min, 3))
+        else:
+            f = st.rows("cut_feeds", lambda m: format_rows(
+                np.asarray(p.block_feeds, float)[np.maximum(m.pose, 1) - 1], [("", 3)]))[mv.index]
         line = f"G1 {self.motion_words(st, mv)}"
         if st.modal.get("feed") != f:
             st.modal["feed"] = f

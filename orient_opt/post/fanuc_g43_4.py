@@ -33,7 +33,7 @@ Assumptions
 from __future__ import annotations
 
 from ._base import MM_DECIMALS, Dialect, fmt, paren_comment
-from .linuxcnc_tcp import tcp_words
+from .linuxcnc_tcp import tcp_words, tcp_words_rows
 
 
 def fanuc_warning_block(program, comment) -> list[str]:
@@ -67,6 +67,10 @@ class FanucG434(Dialect):
     def words(self, letters, tip, axis, joints_row) -> str:
         return tcp_words(letters, tip, joints_row)
 
+    def words_rows(self, letters, tips, axes, joints) -> list[str]:
+        """:meth:`words` of every move, formatted at once."""
+        return tcp_words_rows(letters, tips, joints)
+
     def begin(self, st):
         name = "".join(c for c in st.program.job_name.upper() if c.isalnum() or c in "-_ ")[:32]
         return ["%", f"O{st.program.program_number:04d} ({name})"]
@@ -88,7 +92,7 @@ class FanucG434(Dialect):
         return ["G05.1 Q1"]
 
     def motion_words(self, st, mv):
-        return self.words(st.letters, mv.tip, mv.axis, mv.joints)
+        return st.rows("words", lambda m: self.words_rows(st.letters, m.tips, m.axes, m.joints))[mv.index]
 
     def rapid(self, st, mv):
         w = self.motion_words(st, mv)

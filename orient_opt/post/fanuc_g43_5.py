@@ -24,7 +24,9 @@ Assumptions
 
 from __future__ import annotations
 
-from ._base import MM_DECIMALS, VEC_DECIMALS, fmt
+import numpy as np
+
+from ._base import MM_DECIMALS, VEC_DECIMALS, fmt, format_rows
 from .fanuc_g43_4 import FanucG434
 
 
@@ -44,6 +46,10 @@ class FanucG435(FanucG434):
         xyz = " ".join(f"{a}{fmt(v, MM_DECIMALS)}" for a, v in zip(letters[:3], tip))
         ijk = " ".join(f"{a}{fmt(v, VEC_DECIMALS)}" for a, v in zip("IJK", axis))
         return f"{xyz} {ijk}"
+
+    def words_rows(self, letters, tips, axes, joints) -> list[str]:
+        cols = np.column_stack([np.asarray(tips, float), np.asarray(axes, float)])
+        return format_rows(cols, [(a, MM_DECIMALS) for a in letters[:3]] + [(a, VEC_DECIMALS) for a in "IJK"])
 
 
 DIALECT = FanucG435()

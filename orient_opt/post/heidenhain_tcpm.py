@@ -32,13 +32,26 @@ import re
 
 import numpy as np
 
-from ._base import DEG_DECIMALS, MM_DECIMALS, Dialect, fmt, fmt_signed, semicolon_comment
+from ._base import DEG_DECIMALS, MM_DECIMALS, Dialect, fmt, fmt_signed, format_rows, semicolon_comment
 
 
 def heidenhain_words(letters, tip, joints_row) -> str:
     vals = [fmt_signed(v, MM_DECIMALS) for v in tip] + \
            [fmt_signed(v, DEG_DECIMALS) for v in np.degrees(joints_row[3:])]
     return " ".join(f"{a}{v}" for a, v in zip(letters, vals))
+
+
+def heidenhain_words_rows(letters, tips, joints) -> list[str]:
+    """:func:`heidenhain_words` of every row of ``tips`` (M, 3) and ``joints`` (M, 5), at once."""
+    j = np.asarray(joints, float)
+    cols = np.column_stack([np.asarray(tips, float), np.degrees(j[:, 3:])])
+    k = min(len(letters), cols.shape[1])
+    return format_rows(cols[:, :k], [(a, MM_DECIMALS if i < 3 else DEG_DECIMALS)
+                                     for i, a in enumerate(letters[:k])], signed=True)
+
+
+def _words_at(st, mv) -> str:
+    return st.rows("words", lambda m: heidenhain_words_rows(st.letters, m.tips, m.joints))[mv.index]
 
 
 def program_name(job_name: str) -> str:
@@ -105,13 +118,14 @@ class HeidenhainTCPM(Dialect):
         return ["FUNCTION TCPM F TCP AXIS POS PATHCTRL AXIS"]
 
     def rapid(self, st, mv):
-        return [f"L {heidenhain_words(st.letters, mv.tip, mv.joints)} R0 FMAX"]
+        return [f"L {_words_at(st, mv)} R0 FMAX"]
 
     def plunge(self, st, mv):
-        return [f"L {heidenhain_words(st.letters, mv.tip, mv.joints)} R0 F{fmt(st.program.plunge_mm_min, 3)}"]
+        return [f"L {_words_at(st, mv)} R0 F{fmt(st.program.plunge_mm_min, 3)}"]
 
     def cut(self, st, mv):
-        return [f"L {heidenhain_words(st.letters, mv.tip, mv.joints)} R0 F{fmt(st.program.feed_mm_min, 3)}"]
+        f = st.rows("cut_feed", lambda m: fmt(st.program.feed_mm_min, 3))
+        return [f"L {_words_at(st, mv)} R0 F{f}"]
 
     def tcp_off(self, st):
         return ["FUNCTION RESET TCPM"]

@@ -40,7 +40,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import PostError
-from ._base import DEG_DECIMALS, MM_DECIMALS, Dialect, fmt, fmt_sig
+from ._base import DEG_DECIMALS, MM_DECIMALS, Dialect, fmt, fmt_sig, format_rows, format_sig_values
 
 #: Predicted corner rounding the joint program allows, as a share of its blend
 #: tolerance: room for the model's error against the controller's rounding
@@ -57,6 +57,31 @@ def joint_words(letters, joints_row) -> str:
     vals = [fmt(v, MM_DECIMALS) for v in joints_row[:3]] + \
            [fmt(v, DEG_DECIMALS) for v in np.degrees(joints_row[3:])]
     return " ".join(f"{a}{v}" for a, v in zip(letters, vals))
+
+
+def joint_words_rows(letters, joints) -> list[str]:
+    """:func:`joint_words` of every row of ``joints`` (M, 5), formatted at once."""
+    j = np.asarray(joints, float)
+    k = min(len(letters), j.shape[1])
+    cols = np.column_stack([j[:, :3], np.degrees(j[:, 3:])])[:, :k]
+    return format_rows(cols, [(a, MM_DECIMALS if i < 3 else DEG_DECIMALS)
+                              for i, a in enumerate(letters[:k])])
+
+
+def inverse_time_words(motion) -> list:
+    """The G93 ``F`` value ``fmt_sig(60 / time_s)`` of every move with a positive
+    finite time (None for the others)."""
+    t = np.asarray(motion.time_s, float)
+    idx = np.flatnonzero(np.isfinite(t) & (t > 0))
+    out = [None] * len(t)
+    for i, w in zip(idx.tolist(), format_sig_values(60.0 / t[idx])):
+        out[i] = w
+    return out
+
+
+def _joint_words_at(st, mv) -> str:
+    """:func:`joint_words` of ``mv``, from the program's words formatted at once."""
+    return st.rows("joint_words", lambda m: joint_words_rows(st.letters, m.joints))[mv.index]
 
 
 def warning_block(program, comment) -> list[str]:
@@ -213,7 +238,10 @@ class LinuxCNCJoint(LinuxCNCBase):
         if not st.modal.get("g93"):
             out.append("G93")
             st.modal["g93"] = True
-        return out + [f"G1 {joint_words(st.letters, mv.joints)} F{fmt_sig(60.0 / mv.time_s)}"]
+        f = st.rows("g93_feed", inverse_time_words)[mv.index]
+        if f is None:
+            f = fmt_sig(60.0 / mv.time_s)
+        return out + [f"G1 {_joint_words_at(st, mv)} F{f}"]
 
     def _feed_stopping(self, st, mv):
         return self._stopped(st, mv, self._feed(st, mv))
@@ -221,7 +249,7 @@ class LinuxCNCJoint(LinuxCNCBase):
     plunge = cut = _feed_stopping
 
     def motion_words(self, st, mv):
-        return joint_words(st.letters, mv.joints)
+        return _joint_words_at(st, mv)
 
     def lift(self, st, mv):
         out = []

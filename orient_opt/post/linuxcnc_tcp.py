@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._base import DEG_DECIMALS, MM_DECIMALS, fmt
+from ._base import DEG_DECIMALS, MM_DECIMALS, fmt, format_rows
 from .linuxcnc_joint import LinuxCNCBase, joint_words
 from .program import cap_joint_speed, merge_collinear
 
@@ -48,6 +48,15 @@ def tcp_words(letters, tip, joints_row) -> str:
     """``X.. Y.. Z.. A.. C..``: tip (workpiece) then the rotary joints in degrees."""
     vals = [fmt(v, MM_DECIMALS) for v in tip] + [fmt(v, DEG_DECIMALS) for v in np.degrees(joints_row[3:])]
     return " ".join(f"{a}{v}" for a, v in zip(letters, vals))
+
+
+def tcp_words_rows(letters, tips, joints) -> list[str]:
+    """:func:`tcp_words` of every row of ``tips`` (M, 3) and ``joints`` (M, 5), at once."""
+    j = np.asarray(joints, float)
+    cols = np.column_stack([np.asarray(tips, float), np.degrees(j[:, 3:])])
+    k = min(len(letters), cols.shape[1])
+    return format_rows(cols[:, :k], [(a, MM_DECIMALS if i < 3 else DEG_DECIMALS)
+                                     for i, a in enumerate(letters[:k])])
 
 
 class LinuxCNCTCP(LinuxCNCBase):
@@ -94,7 +103,7 @@ class LinuxCNCTCP(LinuxCNCBase):
         return self._switch(st, "joint") + ["G49"]
 
     def motion_words(self, st, mv):
-        return tcp_words(st.letters, mv.tip, mv.joints)
+        return st.rows("tcp_words", lambda m: tcp_words_rows(st.letters, m.tips, m.joints))[mv.index]
 
     def plunge(self, st, mv):
         return self._stopped(st, mv, super().plunge(st, mv))

@@ -33,13 +33,21 @@ Assumptions
 
 from __future__ import annotations
 
-from ._base import MM_DECIMALS, VEC_DECIMALS, Dialect, fmt, semicolon_comment
+import numpy as np
+
+from ._base import MM_DECIMALS, VEC_DECIMALS, Dialect, fmt, format_rows, semicolon_comment
 
 
 def vector_words(tip, axis) -> str:
     xyz = " ".join(f"{a}{fmt(v, MM_DECIMALS)}" for a, v in zip("XYZ", tip))
     vec = " ".join(f"{a}={fmt(v, VEC_DECIMALS)}" for a, v in zip(("A3", "B3", "C3"), axis))
     return f"{xyz} {vec}"
+
+
+def vector_words_rows(tips, axes) -> list[str]:
+    """:func:`vector_words` of every row of ``tips`` and ``axes`` (M, 3), at once."""
+    cols = np.column_stack([np.asarray(tips, float), np.asarray(axes, float)])
+    return format_rows(cols, [(a, MM_DECIMALS) for a in "XYZ"] + [(f"{a}=", VEC_DECIMALS) for a in ("A3", "B3", "C3")])
 
 
 class SiemensTraori(Dialect):
@@ -77,7 +85,7 @@ class SiemensTraori(Dialect):
         return f"G4 F{fmt(seconds, 3)}"
 
     def motion_words(self, st, mv):
-        return vector_words(mv.tip, mv.axis)
+        return st.rows("vector_words", lambda m: vector_words_rows(m.tips, m.axes))[mv.index]
 
     def contour_mode(self, st):
         p = st.program

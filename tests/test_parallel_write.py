@@ -1,0 +1,163 @@
+"""The fast writers write the same bytes as the value-by-value ones (s17-start's).
+
+Number words (``format_rows``, ``format_sig_values``) against ``fmt`` / ``fmt_sig`` on
+random values, ties, negative zeros and huge values; every dialect's program against
+the per-move reference (``write_reference``); ``plan.json`` text against
+``json.dumps(indent=1)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from decimal import Decimal
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from orient_opt._json import dumps_indented
+from orient_opt._validate import jsonable
+from orient_opt.post import DIALECTS, write_program
+from orient_opt.post._base import fmt, fmt_sig, fmt_signed, format_rows, format_sig_values
+from test_post import _with_tool_change, make_program
+from write_reference import reference_program
+
+
+def _awkward_values(rng, decimals: int) -> np.ndarray:
+    """Random values of every magnitude, exact and near decimal ties, zeros of both
+    signs, values rounding to zero from below, huge values and non-finite ones."""
+    unit = 10.0 ** -decimals
+    k = rng.integers(-10**6, 10**6, 400)
+    ties = [float(Decimal(int(x)) * Decimal(10) ** -decimals + Decimal(5) * Decimal(10) ** (-decimals - 1))
+            for x in k]                                              # the double nearest each tie
+    exact_ties = [x / 2 ** 8 for x in rng.integers(-2**20, 2**20, 200)]   # binary fractions: true ties
+    near = np.concatenate([np.nextafter(ties, np.inf), np.nextafter(ties, -np.inf)])
+    mags = 10.0 ** rng.uniform(-12, 17, 600) * rng.choice([-1, 1], 600)
+    special = [0.0, -0.0, -1e-300, -unit / 2, -unit / 2 * (1 - 1e-15), -unit * 0.49, unit / 2, -unit,
+               2.0**52, -2.0**52, 2.0**53 + 2, 1e9 + 0.5, 5e11 + 1 / 2**13, 4.5e15 + 0.5, 1e300, -1e300,
+               math.inf, -math.inf, math.nan, -math.nan]
+    return np.concatenate([ties, exact_ties, near, mags, special, rng.normal(0, 200, 400)])
+
+
+@pytest.mark.parametrize("decimals", [0, 1, 3, 4, 6, 9])
+@pytest.mark.parametrize("signed", [False, True])
+def test_format_rows_equals_fmt_on_ties_negative_zeros_and_huge_values(decimals, signed):
+    v = _awkward_values(np.random.default_rng(decimals), decimals)
+    one = fmt_signed if signed else fmt
+    got = format_rows(v[:, None], [("X", decimals)], signed=signed)
+    assert got == ["X" + one(x, decimals) for x in v.tolist()]
+
+
+def test_format_rows_mixes_prefixes_and_decimals_per_column():
+    rng = np.random.default_rng(3)
+    a = rng.normal(0, 50, (500, 5))
+    a[::7, 2] = -1e-7                                   # rounds to zero from below
+    a[::11, 4] = np.nan
+    words = [("X", 4), ("Y", 4), ("A3=", 6), ("%B", 2), ("", 3)]
+    want = [" ".join(p + fmt(x, d) for (p, d), x in zip(words, row)) for row in a.tolist()]
+    assert format_rows(a, words) == want
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(allow_nan=True, allow_infinity=True), st.integers(0, 9))
+def test_format_rows_equals_fmt_for_any_float(x, decimals):
+    assert format_rows([[x]], [("", decimals)]) == [fmt(x, decimals)]
+    assert format_rows([[x]], [("", decimals)], signed=True) == [fmt_signed(x, decimals)]
+
+
+def test_format_sig_values_equals_fmt_sig_at_powers_of_ten_and_ties():
+    rng = np.random.default_rng(5)
+    p10 = 10.0 ** np.arange(-9, 16)
+    v = np.concatenate([p10, np.nextafter(p10, 0), np.nextafter(p10, np.inf), -p10,
+                        10.0 ** rng.uniform(-8, 14, 2000), _awkward_values(rng, 4), [0.0, -0.0]])
+    v = v[np.isfinite(v)]
+    assert format_sig_values(v) == [fmt_sig(x) for x in v.tolist()]
+    assert format_sig_values(v, 6, 2) == [fmt_sig(x, 6, 2) for x in v.tolist()]
+    for bad in (math.inf, math.nan):
+        with pytest.raises((ValueError, OverflowError)) as want:
+            fmt_sig(bad)
+        with pytest.raises(want.type):
+            format_sig_values([1.0, bad])
+
+
+@pytest.fixture(scope="module")
+def programs():
+    """Programs that exercise every writer path: near-zero negative words, huge and
+    tiny block times, per-block feeds (a link's lowered feed), a tool change."""
+    p = make_program(n_per_pass=40, passes=4)
+    tips, joints = p.tips.copy(), p.joints.copy()
+    tips[3, 0] = joints[3, 0] = -1e-9
+    bt = p.block_times.copy()
+    bt[5], bt[9] = 1e-7, 3e5
+    feeds = np.full(p.n_poses - 1, p.feed_mm_min)
+    feeds[20:30] = p.feed_mm_min / 3
+    return [p, dataclasses.replace(p, tips=tips, joints=joints, block_times=bt),
+            dataclasses.replace(p, block_feeds=feeds), make_program(n_per_pass=3, passes=1)]
+
+
+@pytest.mark.parametrize("dialect", list(DIALECTS))
+def test_every_dialect_writes_the_reference_bytes(programs, dialect):
+    for p in programs:
+        assert write_program(p, dialect, verify=False) == reference_program(p, dialect, verify=False)
+
+
+def test_a_program_with_a_tool_change_writes_the_reference_bytes(programs):
+    q = _with_tool_change(make_program())
+    for d in DIALECTS:
+        assert write_program(q, d) == reference_program(q, d), d
+
+
+_scalars = st.one_of(st.none(), st.booleans(), st.integers(-2**70, 2**70),
+                     st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8))
+_json = st.recursive(_scalars, lambda inner: st.one_of(
+    st.lists(inner, max_size=6), st.tuples(inner, inner),
+    st.dictionaries(st.one_of(st.text(max_size=6), st.integers(-5, 5), st.floats(allow_nan=False),
+                              st.booleans(), st.none()), inner, max_size=5)), max_leaves=40)
+
+
+@settings(max_examples=400, deadline=None)
+@given(_json, st.integers(0, 4))
+def test_indented_json_equals_json_dumps(obj, indent):
+    assert dumps_indented(obj, indent) == json.dumps(obj, indent=indent)
+
+
+def test_indented_json_refuses_what_json_dumps_refuses():
+    for bad in ({"a": [1, object()]}, {(1, 2): 3}, [{"x": {1j: 2}}]):
+        with pytest.raises(TypeError):
+            json.dumps(bad, indent=1)
+        with pytest.raises(TypeError):
+            dumps_indented(bad, 1)
+    loop = {"a": []}
+    loop["a"].append(loop)
+    with pytest.raises(ValueError, match="Circular"):
+        dumps_indented(loop, 1)
+
+
+@pytest.fixture(scope="module")
+def demo_plan():
+    from test_planner import demo_job
+
+    from orient_opt import plan
+    return plan(demo_job())
+
+
+def test_plan_json_of_a_plan_equals_json_dumps(demo_plan, tmp_path):
+    written = demo_plan.write(tmp_path / "out", report=False)
+    text = written["plan.json"].read_text()
+    assert text == json.dumps(json.loads(text), indent=1)
+    d = demo_plan.to_dict()
+    assert dumps_indented(d, 1) == json.dumps(d, indent=1)
+
+
+def test_jsonable_float_lists_keep_values_and_turn_non_finite_into_none():
+    big = [1e308] * 20                                  # a sum that overflows: still all finite
+    assert jsonable(big) == big
+    vals = [float(x) for x in np.random.default_rng(1).normal(size=50)]
+    assert jsonable(tuple(vals)) == vals and jsonable(vals) is not vals
+    for bad in (math.nan, math.inf, -math.inf):
+        assert jsonable(vals[:20] + [bad]) == vals[:20] + [None]
+    mixed = vals[:10] + [True, 3, np.float64(0.5)]
+    assert jsonable(mixed) == vals[:10] + [True, 3, 0.5] and type(jsonable(mixed)[-1]) is float
