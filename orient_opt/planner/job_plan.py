@@ -194,7 +194,6 @@ def order_faces(centres: np.ndarray, ends: np.ndarray | None = None) -> list[int
 
 def _expand_faces(ops) -> list:
     """One operation per face of a face list, in :func:`order_faces` order."""
-    from ..io import read_step
     from ..operations import OperationDef
     out = []
     for op in ops:
@@ -202,6 +201,7 @@ def _expand_faces(ops) -> list:
         if s is None or not isinstance(s.face, list):
             out.append(op)
             continue
+        from ..io import read_step           # OpenCascade's reader: only for a list of STEP faces
         path = op.job._existing("surface.step", s.step)
         faces = read_step(path)
         picked = []
@@ -228,9 +228,9 @@ def _expand_faces(ops) -> list:
 
 
 def _plan_operation(op, progress, executor=None):
-    from .external import plan_external
     from .run import plan_and_collider
     if op.is_external:
+        from .external import plan_external      # the CL and G-code readers: only for a source
         return plan_external(op.job, feed_given=op.feed_given, progress=progress)
     p, collider = plan_and_collider(op.job, progress=progress, executor=executor)
     return p, {"block_feeds_mm_min": float(p.feed_mm_min), "collider": collider}
