@@ -91,12 +91,12 @@ class Collider:
     @classmethod
     def build(cls, part: Part, tool, machine, frame, spec) -> "Collider":
         """The checker of ``tool`` against ``part`` with the job's ``CollisionSpec`` margins."""
-        from ..collision import CollisionChecker
+        from ..collision.cache import cached_checker
         # A tessellation lies up to mesh_tol off the true surface, so the cutter's gouge
         # allowance against a tessellated surface includes it.
         gouge = spec.gouge_tol + (spec.mesh_tol if part.tessellated else 0.0)
-        checker = CollisionChecker(part.mesh, tool, fixtures=list(part.fixtures),
-                                   clearance=spec.clearance, gouge_tol=gouge)
+        # a re-planned job (same part, tool and margins) gets the checker built before
+        checker = cached_checker(part.mesh, tool, part.fixtures, clearance=spec.clearance, gouge_tol=gouge)
         from ..parallel import current
         if current().parallel:   # checks split over the workers, each with its own copy
             from ..parallel.work import shared_checker
