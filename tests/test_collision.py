@@ -507,7 +507,17 @@ def test_compiled_grid_bound_equals_the_distance_field(bumpy_checkers):
     f = fast.field
     pts = np.random.default_rng(36).uniform(part.bounds[0] - 10, part.bounds[1] + 10, (3000, 3))
     got = [fast._sph._grid_lower_bound(f.origin, float(f.h), f.lower, f.aabb, *p) for p in pts]
-    np.testing.assert_array_equal(got, f.lower_bound(pts))
+    np.testing.assert_array_equal(got, f._lower_bound_numpy(pts))
+
+
+def test_distance_field_bound_of_point_arrays_equals_its_numpy_path(bumpy_checkers):
+    fast, _, part = bumpy_checkers
+    f = fast.field
+    pts = np.random.default_rng(37).uniform(part.bounds[0] - 10, part.bounds[1] + 10, (500, 7, 3))
+    got = f.lower_bound(pts)
+    assert got.shape == (500, 7)
+    np.testing.assert_array_equal(got, f._lower_bound_numpy(pts))
+    assert np.all(got[:, 0] == f.lower_bound(pts[:, 0]))
 
 
 # ------------------------------------------------------------------ side propagation

@@ -271,6 +271,8 @@ def placed(tmp_path_factory):
 
 def test_links_are_checked_with_the_plans_own_collision_checker(placed, monkeypatch):
     from orient_opt import collision
+    from orient_opt.collision.cache import clear_checkers
+    clear_checkers()                        # a checker kept from another test's plan of this part
     built = []
     init = collision.CollisionChecker.__init__
 

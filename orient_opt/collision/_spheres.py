@@ -27,7 +27,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["CLEAR", "HIT", "UNDECIDED", "build_tree", "classify", "decide_pairs", "inside"]
+__all__ = ["CLEAR", "HIT", "UNDECIDED", "build_tree", "classify", "decide_pairs", "grid_lower_bounds",
+           "inside"]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 _LEAF = 4
@@ -239,27 +240,36 @@ def classify(lo, hi, child, first, count, tris, centres, r_in, r_out, out):
                                centres[m, 2], r_in[m], r_out[m], stack)
 
 
+@numba.njit(**_JIT, inline="always")
+def _grid_axis(p, o, h, n, a0, a1):
+    """One coordinate of :func:`_grid_lower_bound`: node index, whether it is in the
+    grid, squared gap to the node, squared distance outside the AABB."""
+    i = np.int64(np.rint((p - o) / h))
+    ok = 0 <= i < n
+    i = min(max(i, 0), n - 1)
+    g = p - (o + i * h)
+    e = max(a0 - p, 0.0) + max(p - a1, 0.0)
+    return i, ok, g * g, e * e
+
+
 @numba.njit(**_JIT)
 def _grid_lower_bound(origin, h, lower, aabb, px, py, pz):
     """:meth:`.field.DistanceField.lower_bound` of one point, the same operations."""
-    inside = True
-    gap2 = 0.0
-    ix = np.empty(3, np.int64)
-    d2 = 0.0
-    for k in range(3):
-        p = px if k == 0 else (py if k == 1 else pz)
-        i = np.int64(np.rint((p - origin[k]) / h))
-        n = lower.shape[k]
-        if i < 0 or i >= n:
-            inside = False
-        i = min(max(i, 0), n - 1)
-        ix[k] = i
-        g = p - (origin[k] + i * h)
-        gap2 += g * g
-        e = max(aabb[0, k] - p, 0.0) + max(p - aabb[1, k], 0.0)
-        d2 += e * e
-    grid = lower[ix[0], ix[1], ix[2]] - np.sqrt(gap2) if inside else -np.inf
+    nx, ny, nz = lower.shape
+    i, okx, gx, ex = _grid_axis(px, origin[0], h, nx, aabb[0, 0], aabb[1, 0])
+    j, oky, gy, ey = _grid_axis(py, origin[1], h, ny, aabb[0, 1], aabb[1, 1])
+    k, okz, gz, ez = _grid_axis(pz, origin[2], h, nz, aabb[0, 2], aabb[1, 2])
+    gap2 = ((0.0 + gx) + gy) + gz
+    d2 = ((0.0 + ex) + ey) + ez
+    grid = lower[i, j, k] - np.sqrt(gap2) if (okx and oky and okz) else -np.inf
     return max(grid, np.sqrt(d2))
+
+
+@numba.njit(**_JIT)
+def grid_lower_bounds(origin, h, lower, aabb, points, out):
+    """:meth:`.field.DistanceField.lower_bound` of ``points (n, 3)`` into ``out (n,)``."""
+    for i in range(points.shape[0]):
+        out[i] = _grid_lower_bound(origin, h, lower, aabb, points[i, 0], points[i, 1], points[i, 2])
 
 
 @numba.njit(**_JIT)

@@ -102,6 +102,15 @@ class DistanceField:
             ``max(L_g - |p - x_g|, d_AABB(p))`` inside the grid, ``d_AABB(p)`` outside.
         """
         points = np.asarray(points, dtype=np.float64)
+        kern = _compiled()
+        if kern is not None and points.ndim >= 1 and points.shape[-1] == 3:
+            flat = np.ascontiguousarray(points.reshape(-1, 3))
+            out = np.empty(len(flat))
+            kern.grid_lower_bounds(self.origin, float(self.h), self.lower, self.aabb, flat, out)
+            return out.reshape(points.shape[:-1])
+        return self._lower_bound_numpy(points)
+
+    def _lower_bound_numpy(self, points: np.ndarray) -> np.ndarray:
         idx, inside, gap = self._nearest(points)
         grid_lb = self.lower[idx[..., 0], idx[..., 1], idx[..., 2]] - gap
         grid_lb = np.where(inside, grid_lb, -np.inf)
@@ -116,6 +125,16 @@ class DistanceField:
         out = np.where(known, self.side_grid[ix, iy, iz], 0).astype(np.int8)
         out[self.aabb_distance(points) > 0.0] = 1
         return out
+
+
+def _compiled():
+    """:mod:`._spheres` (its compiled per-point bound, the same operations), or None
+    without numba."""
+    try:
+        from . import _spheres
+    except ImportError:
+        return None
+    return _spheres
 
 
 def build_field(mesh, *, cell: float | None = None, max_nodes: int = 300_000,
