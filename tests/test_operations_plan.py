@@ -304,3 +304,22 @@ def test_links_against_the_plans_checker_equal_those_against_the_placed_part(pla
     assert own.links["kinds"]["lift"] > 0
     np.testing.assert_array_equal(own.joints, built.joints)
     np.testing.assert_array_equal(own.moves, built.moves)
+
+
+def test_links_of_a_plan_on_two_workers_are_checked_with_its_shared_checker(placed, monkeypatch):
+    from orient_opt import collision
+    from orient_opt.collision.cache import clear_checkers
+    init = collision.CollisionChecker.__init__
+
+    def small_blocks(self, *a, **k):      # checks of more than 64 poses go to the workers
+        k.setdefault("block", 64)
+        init(self, *a, **k)
+
+    monkeypatch.setattr(collision.CollisionChecker, "__init__", small_blocks)
+    clear_checkers()
+    p = plan(placed, workers=2)
+    one = plan(placed, workers=1)
+    clear_checkers()
+    assert p.links["count"] > 0 and p.links["unchecked"] == 0 and p.links["colliding"] == 0
+    assert p.links["records"] == one.links["records"]
+    np.testing.assert_array_equal(p.joints, one.joints)

@@ -121,6 +121,10 @@ def plan_and_collider(job, *, progress: bool = False, workers: int | None = None
     job.preflight()                   # every cheap check before any work
     from .. import parallel
     if executor is not None:
+        if parallel.current() is executor:
+            # inside the caller's use of it (a job's operations): the checker the workers
+            # share lives until the caller's scope ends, after the links are checked
+            return _plan(job, progress)
         with parallel.use(executor):
             return _plan(job, progress)
     with parallel.make_executor(workers=workers, cluster=cluster) as ex, parallel.use(ex):
