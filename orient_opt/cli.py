@@ -147,6 +147,8 @@ def _plan_and_write(job, out, args) -> int:
 
     job.preflight(args.dialect)
     result = plan(job, progress=not args.quiet, workers=args.workers, cluster=args.cluster)
+    from .collision.cache import clear_checkers
+    clear_checkers()                                  # one plan per command: its checker freed before writing
     _Interrupts.check()                               # nothing written after a swallowed Ctrl-C
     result.write(out, dialect=args.dialect, allow_infeasible=args.allow_infeasible,
                  report=not args.no_report)

@@ -75,3 +75,23 @@ def test_a_kept_checker_answers_as_a_new_one_after_other_queries():
     assert again.pose_in_collision.any() and not again.pose_in_collision.all()
     np.testing.assert_array_equal(again.in_collision, fresh.in_collision)
     np.testing.assert_array_equal(again.clearance, fresh.clearance)
+
+
+def test_the_plan_command_frees_its_checker_before_writing(tmp_path, monkeypatch):
+    from job_texts import tiny_saddle
+    from orient_opt import cli
+    from orient_opt.planner.plan import Plan
+    job = tmp_path / "tiny.toml"
+    job.write_text(tiny_saddle(tail=""))                    # collision checking on
+    kept = []
+    write = Plan.write
+
+    def spy(self, *a, **k):
+        kept.append(len(cache._CHECKERS))
+        return write(self, *a, **k)
+
+    monkeypatch.setattr(Plan, "write", spy)
+    assert cli.main(["plan", str(job), "--out", str(tmp_path / "out"), "--quiet", "--no-report",
+                     "--workers", "1"]) == 0
+    assert kept == [0]
+    assert (tmp_path / "out" / "plan.json").is_file()
