@@ -26,7 +26,13 @@ write the programs; and run on the simulator (``/work/shared/lcnc/run.sh`` under
   capped by them (``linuxcnc-joint``, G93 block times);
 * the source's part at ``G94 F1000`` with A and C frozen at their first values: the
   trajectory planner's time for those tips when no block moves a rotary axis (a bound,
-  not a program to run).
+  not a program to run); and at the re-optimised programs' ``G64 P0.004`` (it has none);
+* the re-optimised TCP program from the simulator's home (``links.start = "home"``: one
+  rapid to the first approach point instead of the safe start; unchecked, no part) at
+  the cones 3, 5, 10, 15 and 20 deg, and at the source's own feeds.
+
+Every run's non-cutting part is measured too: from its first motion to the first source
+tip and from the last source tip to rest.
 
 ``cl``: a one-way saddle job planned, written as APT CL (``JobPlan.cl``) and re-planned
 from that file without smoothing (tips, axes and cycle time against the plan), and
