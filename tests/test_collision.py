@@ -520,6 +520,16 @@ def test_distance_field_bound_of_point_arrays_equals_its_numpy_path(bumpy_checke
     assert np.all(got[:, 0] == f.lower_bound(pts[:, 0]))
 
 
+def test_distance_field_sides_of_point_arrays_equal_its_numpy_path():
+    from orient_opt.collision import build_field
+    f = build_field(trimesh.creation.icosphere(subdivisions=3, radius=20.0))
+    pts = np.random.default_rng(38).uniform(-35, 35, (4000, 3, 3))
+    got = f.side(pts)
+    assert got.shape == (4000, 3) and got.dtype == np.int8
+    assert set(np.unique(got).tolist()) == {-1, 0, 1}
+    np.testing.assert_array_equal(got, f._side_numpy(pts))
+
+
 # ------------------------------------------------------------------ side propagation
 def _runs_reference(touch, side):
     """Every non-touching component of a run of adjacent non-touching components takes

@@ -28,7 +28,7 @@ import numba
 import numpy as np
 
 __all__ = ["CLEAR", "HIT", "UNDECIDED", "build_tree", "classify", "decide_pairs", "grid_lower_bounds",
-           "inside"]
+           "grid_sides", "inside"]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 _LEAF = 4
@@ -263,6 +263,20 @@ def _grid_lower_bound(origin, h, lower, aabb, px, py, pz):
     d2 = ((0.0 + ex) + ey) + ez
     grid = lower[i, j, k] - np.sqrt(gap2) if (okx and oky and okz) else -np.inf
     return max(grid, np.sqrt(d2))
+
+
+@numba.njit(**_JIT)
+def grid_sides(origin, h, lower, side_grid, aabb, points, out):
+    """:meth:`.field.DistanceField.side` of ``points (n, 3)`` into ``out (n,)`` int8."""
+    nx, ny, nz = lower.shape
+    for q in range(points.shape[0]):
+        px, py, pz = points[q, 0], points[q, 1], points[q, 2]
+        i, okx, gx, ex = _grid_axis(px, origin[0], h, nx, aabb[0, 0], aabb[1, 0])
+        j, oky, gy, ey = _grid_axis(py, origin[1], h, ny, aabb[0, 1], aabb[1, 1])
+        k, okz, gz, ez = _grid_axis(pz, origin[2], h, nz, aabb[0, 2], aabb[1, 2])
+        gap = np.sqrt(((0.0 + gx) + gy) + gz)
+        s = side_grid[i, j, k] if (okx and oky and okz and lower[i, j, k] - gap > 0.0) else 0
+        out[q] = 1 if np.sqrt(((0.0 + ex) + ey) + ez) > 0.0 else s
 
 
 @numba.njit(**_JIT)

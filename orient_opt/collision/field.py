@@ -119,6 +119,15 @@ class DistanceField:
     def side(self, points: np.ndarray) -> np.ndarray:
         """+1 outside the material, -1 inside, 0 unknown, for ``points (..., 3)``; int8."""
         points = np.asarray(points, dtype=np.float64)
+        kern = _compiled()
+        if kern is not None and points.ndim >= 1 and points.shape[-1] == 3:
+            flat = np.ascontiguousarray(points.reshape(-1, 3))
+            out = np.empty(len(flat), np.int8)
+            kern.grid_sides(self.origin, float(self.h), self.lower, self.side_grid, self.aabb, flat, out)
+            return out.reshape(points.shape[:-1])
+        return self._side_numpy(points)
+
+    def _side_numpy(self, points: np.ndarray) -> np.ndarray:
         idx, inside, gap = self._nearest(points)
         ix, iy, iz = idx[..., 0], idx[..., 1], idx[..., 2]
         known = inside & (self.lower[ix, iy, iz] - gap > 0.0)
