@@ -550,6 +550,116 @@ EXPLAINED = {
         'equivalent: as _44, dtype dropped',
     'orient_opt.planner.evaluate.x_verify__mutmut_48':
         'equivalent: the distance query gives every checked non-cutter component a finite clearance, so a non-empty series is never all NaN, and an empty one fails both tests',
+    'orient_opt.replay.sweep.x__interpolate__mutmut_28':
+        'equivalent but for antipodal end vectors (a 180 deg vector move): the cosine of two unit vectors is below -1 only by rounding there',
+    'orient_opt.replay.sweep.x__interpolate__mutmut_40':
+        'equivalent: as _28 (lower bound -2)',
+    'orient_opt.replay.sweep.x__interpolate__mutmut_47':
+        'equivalent but for an angle of exactly 1e-9 rad between the end vectors',
+    'orient_opt.replay.sweep.x__interpolate__mutmut_50':
+        'equivalent: sw divides only the great-circle branch, which np.where discards for the small-angle moves',
+    'orient_opt.replay.sweep.x__interpolate__mutmut_56':
+        'equivalent: as _50',
+    'orient_opt.replay.sweep.x__interpolate__mutmut_67':
+        'equivalent: the linear branch runs only for end vectors within 1e-9 rad, where any positive combination normalises to the same axis',
+    'orient_opt.replay.sweep.x__interpolate__mutmut_68':
+        'equivalent: as _67',
+    'orient_opt.replay.sweep.x__interpolate__mutmut_81':
+        'equivalent: the great-circle combination of unit vectors is unit already (and the small-angle one within 1e-9): the norm only removes rounding',
+    'orient_opt.replay.sweep.x__targets__mutmut_18':
+        'equivalent: vec_rot is read only for vector blocks and is reassigned whenever there are any',
+    'orient_opt.replay.sweep.x__targets__mutmut_4':
+        'equivalent: the None entries become NaN when a row is stored into the float Q',
+    'orient_opt.replay.sweep.x__targets__mutmut_41':
+        "equivalent for motions whose rotaries turn less than 180 deg between anchors (a plan's per-block steps are small): solving every vector block in sequence picks the same solutions",
+    'orient_opt.replay.sweep.x__targets__mutmut_43':
+        'equivalent: as _41 (anchors from the first 32 vector blocks)',
+    'orient_opt.replay.sweep.x__targets__mutmut_44':
+        'equivalent: as _41 (step dropped: every block an anchor)',
+    'orient_opt.replay.sweep.x__targets__mutmut_63':
+        'equivalent: as _41 (anchors every 33 blocks)',
+    'orient_opt.replay.sweep.x_axis_rotations__mutmut_9':
+        'equivalent: an axis with a_z = 0 is far from both poles, where either construction is an exact rotation taking +Z to it',
+    'orient_opt.replay.sweep.x_axis_rotations__mutmut_25':
+        'equivalent: a / F equals a * F for F = (1, -1, -1)',
+    'orient_opt.replay.sweep.x_axis_rotations__mutmut_37':
+        'equivalent: v = z x b has v_z = 0, so the entries +-v_z of K are 0 and writing them anywhere (or with either sign) changes nothing',
+    'orient_opt.replay.sweep.x_axis_rotations__mutmut_38':
+        'equivalent: as _37',
+    'orient_opt.replay.sweep.x_axis_rotations__mutmut_41':
+        'equivalent: as _37',
+    'orient_opt.replay.sweep.x_axis_rotations__mutmut_45':
+        'equivalent: as _37',
+    'orient_opt.replay.sweep.x_axis_rotations__mutmut_46':
+        'equivalent: as _37',
+    'orient_opt.replay.sweep.x_axis_rotations__mutmut_4':
+        'equivalent: float axes are float already; integer ones are promoted by the arithmetic',
+    'orient_opt.replay.sweep.x_axis_rotations__mutmut_6':
+        'equivalent: as _4',
+    'orient_opt.replay.sweep.x_fcl_mesh__mutmut_3':
+        "equivalent: the mesh's vertices are float64 already",
+    'orient_opt.replay.sweep.x_fcl_mesh__mutmut_5':
+        'equivalent: as _3',
+    'orient_opt.replay.sweep.x_fcl_mesh__mutmut_8':
+        'equivalent: python-fcl converts the face indices itself',
+    'orient_opt.replay.sweep.x_fcl_mesh__mutmut_10':
+        'equivalent: as _8',
+    'orient_opt.replay.sweep.x_fcl_mesh__mutmut_14':
+        "equivalent: BVHModel.beginModel's counts only reserve memory",
+    'orient_opt.replay.sweep.x_fcl_mesh__mutmut_15':
+        'equivalent: as _14',
+    'orient_opt.replay.sweep.x_fcl_mesh__mutmut_29':
+        'equivalent: the default transform of a CollisionObject is the identity',
+    'orient_opt.replay.sweep.x_fcl_mesh__mutmut_31':
+        'equivalent: as _29',
+    'orient_opt.replay.sweep.x_run__mutmut_164':
+        'equivalent: the list holds one (possibly empty) array per move, so concatenating it gives the same empty array',
+    'orient_opt.replay.sweep.x_run__mutmut_224':
+        'equivalent: samples is 0 before the moves are counted, so = and += agree',
+    'orient_opt.replay.sweep.x_run__mutmut_35':
+        "equivalent within rotary_for_axis's 1e-12: without the program's own vector a vector block keeps the axis of its solved rotaries",
+    'orient_opt.replay.sweep.xǁCheckerǁ__init____mutmut_7':
+        'equivalent: the default transform of a CollisionObject is the identity, and every use sets one first',
+    'orient_opt.replay.sweep.xǁCheckerǁ__init____mutmut_9':
+        'equivalent: as _7',
+    'orient_opt.replay.sweep.xǁCheckerǁ__init____mutmut_12':
+        'equivalent: as _7, the grown bounds',
+    'orient_opt.replay.sweep.xǁCheckerǁ__init____mutmut_14':
+        'equivalent: as _12',
+    'orient_opt.replay.sweep.xǁCheckerǁ__init____mutmut_15':
+        'equivalent: python-fcl takes a None request as its default request, the same as CollisionRequest()',
+    'orient_opt.replay.sweep.xǁCheckerǁ__init____mutmut_16':
+        'equivalent: as _15, DistanceRequest()',
+    'orient_opt.replay.sweep.xǁCheckerǁ_closer_than__mutmut_5':
+        'equivalent: as Checker.__init__ _15 (a None distance request is the default one)',
+    'orient_opt.replay.sweep.xǁCheckerǁ_closer_than__mutmut_6':
+        'equivalent: fcl.distance returns the distance whatever result object it fills',
+    'orient_opt.replay.sweep.xǁCheckerǁ_closer_than__mutmut_10':
+        'equivalent: as _6',
+    'orient_opt.replay.sweep.xǁCheckerǁ_closer_than__mutmut_11':
+        'equivalent but for a distance exactly equal to the clearance',
+    'orient_opt.replay.sweep.xǁCheckerǁ_touches__mutmut_15':
+        'equivalent: as Checker.__init__ _15 (a None collision request is the default one)',
+    'orient_opt.replay.sweep.xǁCheckerǁ_touches__mutmut_16':
+        'equivalent: fcl.collide returns the contact count whatever result object it fills',
+    'orient_opt.replay.sweep.xǁCheckerǁ_touches__mutmut_20':
+        'equivalent: as _16',
+    'orient_opt.replay.sweep.xǁCheckerǁcheck_many__mutmut_36':
+        'equivalent: None is falsy like False',
+    'orient_opt.replay.sweep.xǁCheckerǁcheck_many__mutmut_51':
+        'equivalent: _closer_than does not read its pieces argument (the transforms are already set)',
+    'orient_opt.replay.sweep.xǁCheckerǁdistances__mutmut_27':
+        'equivalent: as Checker._closer_than _5',
+    'orient_opt.replay.sweep.xǁCheckerǁdistances__mutmut_28':
+        'equivalent: as Checker._closer_than _6',
+    'orient_opt.replay.sweep.xǁCheckerǁdistances__mutmut_32':
+        'equivalent: as Checker._closer_than _6',
+    'orient_opt.replay.sweep.x__interpolate__mutmut_70':
+        'equivalent: the great-circle combination times instead of over sin w > 0 has the same direction, and it is normalised',
+    'orient_opt.replay.sweep.x_run__mutmut_173':
+        'equivalent: with no move samples (rep empty) every interpolated array has zero rows whatever s holds',
+    'orient_opt.replay.sweep.x_run__mutmut_59':
+        "not equivalent, harmless: the travel estimate from 17 chords instead of 16 (both short of an arc by < 0.2 %) changes a move's sample count only where the estimate crosses a multiple of the step, by one sample",
 }
 DISABLED = ["string.lower", "string.upper", "string.wrap", "string.method.swap"]
 

@@ -96,18 +96,20 @@ class Sweep:
 
 def axis_rotations(axes: np.ndarray) -> np.ndarray:
     """Rotations ``(N, 3, 3)`` taking +Z to each unit axis ``(N, 3)`` (any such rotation
-    will do: the solids are round): Rodrigues about ``z x a``, a half turn about X for -Z."""
+    will do: the solids are round): Rodrigues about ``z x a``; an axis below the XY plane
+    is first turned a half turn about X (``F = diag(1, -1, -1)``, ``R = F R_b`` with
+    ``b = F a``), since Rodrigues' ``1 / (1 + a_z)`` loses all precision near -Z."""
     a = np.atleast_2d(np.asarray(axes, float))
-    c = a[:, 2]
-    v = np.column_stack([-a[:, 1], a[:, 0], np.zeros(len(a))])       # z x a
-    K = np.zeros((len(a), 3, 3))
+    flip = a[:, 2] < 0
+    F = np.array([1.0, -1.0, -1.0])
+    b = np.where(flip[:, None], a * F, a)                             # b_z >= 0
+    v = np.column_stack([-b[:, 1], b[:, 0], np.zeros(len(b))])       # z x b
+    K = np.zeros((len(b), 3, 3))
     K[:, 0, 1], K[:, 0, 2] = -v[:, 2], v[:, 1]
     K[:, 1, 0], K[:, 1, 2] = v[:, 2], -v[:, 0]
     K[:, 2, 0], K[:, 2, 1] = -v[:, 1], v[:, 0]
-    flip = c < -1 + 1e-12
-    f = np.where(flip, 1.0, 1.0 / np.where(flip, 1.0, 1.0 + c))
-    R = np.eye(3)[None] + K + (K @ K) * f[:, None, None]
-    R[flip] = np.diag([1.0, -1.0, -1.0])
+    R = np.eye(3)[None] + K + (K @ K) / (1.0 + b[:, 2])[:, None, None]
+    R[flip] = F[None, :, None] * R[flip]                              # F @ R_b
     return R
 
 
