@@ -2,7 +2,8 @@
 
 Each run plans one job in a fresh interpreter (this tree on ``PYTHONPATH``) with
 ``plan(job, workers=N)`` (or on a local two-worker Dask cluster, ``--cluster``), then
-writes ``plan.json`` and ``toolpath.csv`` as ``orient-opt plan --no-report`` does.
+writes ``plan.json``, the program and ``toolpath.csv`` as ``orient-opt plan --no-report``
+does (``Plan.write(workers=N)``).
 Runs alternate between the worker counts (1, 2, 1, 2, ...) so a change of the
 machine's load falls on both; medians and the ratio of medians are reported, with
 the load average before every run. The plans of every run of a job are compared
@@ -78,7 +79,7 @@ job = load_case_job(case, overrides={"job": {"name": over["name"]}, "toolpath": 
 t1 = time.perf_counter()
 p = plan(job, workers=int(workers), cluster=None if cluster == "-" else cluster)
 t2, c2 = time.perf_counter(), time.process_time()
-p.write(out, report=False)
+p.write(out, report=False, workers=int(workers) if cluster == "-" else 1)
 t3, c3 = time.perf_counter(), time.process_time()
 np.savez(os.path.join(out, "arrays.npz"), **{k: np.asarray(getattr(p, k)) for k in
          ("joints", "tip", "tool_axes", "cc_points", "block_times", "pass_index", "retract_before", "inserted")})
@@ -161,9 +162,10 @@ def scaling_model(run: dict, workers=(1, 2, 4, 8, 16, 32, 64)) -> dict:
     """Predicted plan CPU-bound time at ``workers`` from a 1-worker run's per-stage CPU seconds.
 
     A stage of ``k`` independent tasks takes ``t / min(n, k)`` on ``n`` workers
-    (perfect balance, no transfer cost: a lower bound); the metrics stage is bounded
-    below by its largest method task (measured). The serial stages and the writing
-    of the outputs stay as measured.
+    (perfect balance, no transfer cost: a lower bound); the metrics stage (its four
+    method tasks, the plan's own started first beside the baselines' chunked poses and
+    collision checks) takes ``t / n``, but no less than its largest method task
+    (measured). The serial stages and the writing of the outputs stay as measured.
     """
     cpu = run["stages_main_cpu_s"]
     tasks = {"collision": -(-run["poses"] // 8192), "verify": -(-run["poses"] // 8192),
@@ -175,7 +177,7 @@ def scaling_model(run: dict, workers=(1, 2, 4, 8, 16, 32, 64)) -> dict:
         t = run["write_cpu_s"] + sum(serial.values())
         for st, c in cpu.items():
             if st == "metrics":
-                t += max(c / min(n, 4), biggest)
+                t += max(c / n, biggest)
             elif st in tasks:
                 t += c / min(n, tasks[st])
         out[str(n)] = round(t, 2)

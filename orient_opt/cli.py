@@ -150,8 +150,9 @@ def _plan_and_write(job, out, args) -> int:
     from .collision.cache import clear_checkers
     clear_checkers()                                  # one plan per command: its checker freed before writing
     _Interrupts.check()                               # nothing written after a swallowed Ctrl-C
+    from .parallel import resolve_workers
     result.write(out, dialect=args.dialect, allow_infeasible=args.allow_infeasible,
-                 report=not args.no_report)
+                 report=not args.no_report, workers=1 if args.cluster else resolve_workers(args.workers))
     if not args.quiet:
         m = result.metrics
         print(f"{job.name}: status={result.status} poses={len(result.joints)} "

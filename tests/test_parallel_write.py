@@ -161,3 +161,58 @@ def test_jsonable_float_lists_keep_values_and_turn_non_finite_into_none():
         assert jsonable(vals[:20] + [bad]) == vals[:20] + [None]
     mixed = vals[:10] + [True, 3, np.float64(0.5)]
     assert jsonable(mixed) == vals[:10] + [True, 3, 0.5] and type(jsonable(mixed)[-1]) is float
+
+
+# ----------------------------------------------------------------------------- submit, and writing beside
+def _pid_after(seconds):
+    import os
+    import time
+    time.sleep(seconds)
+    return os.getpid()
+
+
+def _fail(x):
+    raise ValueError(f"failed {x}")
+
+
+def test_serial_submit_runs_now_and_raises_at_result():
+    from orient_opt import parallel
+    ex = parallel.serial()
+    t = ex.submit(_pid_after, 0.0)
+    assert t.done() and t.result() == __import__("os").getpid()
+    bad = ex.submit(_fail, 1)
+    with pytest.raises(ValueError, match="failed 1"):
+        bad.result()
+
+
+def test_a_submitted_task_keeps_its_process_and_map_runs_beside_it():
+    import os
+
+    from orient_opt.parallel import ProcessExecutor
+    with ProcessExecutor(2) as ex:
+        long = ex.submit(_pid_after, 2.0)
+        pids = ex.map(_pid_after, [0.0] * 4)          # the pool process is taken: all here
+        assert pids == [os.getpid()] * 4 and not long.done()
+        assert long.result() != os.getpid()
+        with pytest.raises(ValueError, match="failed 2"):
+            ex.submit(_fail, 2).result()
+        assert ex.map(_pid_after, [0.5, 0.0])[0] != os.getpid()     # the process is free again
+
+
+def test_a_pool_of_submitted_tasks_only_waits_then_maps(monkeypatch):
+    from orient_opt.parallel import ProcessExecutor
+    with ProcessExecutor(2, participate=False) as ex:
+        first, second = ex.submit(_pid_after, 0.5), ex.submit(_pid_after, 0.5)
+        assert len(ex.map(_pid_after, [0.0, 0.0, 0.0])) == 3
+        assert first.result() and second.result()
+
+
+def test_write_with_two_workers_writes_the_same_files(demo_plan, tmp_path, monkeypatch):
+    import importlib
+    plan_module = importlib.import_module("orient_opt.planner.plan")
+    monkeypatch.setattr(plan_module, "PARALLEL_WRITE_POSES", 0)
+    one = demo_plan.write(tmp_path / "one", workers=1)
+    two = demo_plan.write(tmp_path / "two", workers=2)
+    assert sorted(one) == sorted(two)
+    for k in one:
+        assert one[k].read_bytes() == two[k].read_bytes(), k

@@ -1,8 +1,9 @@
 """The engines behind ``--workers``: serial, a local process pool, a Dask cluster.
 
-Every executor has one operation, :meth:`Executor.map`: ``fn`` over ``items`` in
-order, optionally with a :class:`~.shared.Shared` object as the first argument, the
-results in the order of ``items``. The chunks are chosen by the caller, never from
+Every executor has :meth:`Executor.map`: ``fn`` over ``items`` in order, optionally
+with a :class:`~.shared.Shared` object as the first argument, the results in the
+order of ``items``; and :meth:`Executor.submit`: one such call started now, its
+:class:`Task` waited for later (a stage's long task beside its other work). The chunks are chosen by the caller, never from
 the worker count, so a plan is the same whichever executor runs it.
 
 - :class:`SerialExecutor` (``workers = 1``): in this process, one item after the other.
@@ -31,7 +32,7 @@ from collections import defaultdict
 from . import shared as _shared
 from .options import ParallelOptions
 
-__all__ = ["Executor", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "WorkerError",
+__all__ = ["Executor", "Task", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "WorkerError",
            "make_executor", "current", "use", "serial"]
 
 _ONE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
@@ -100,6 +101,18 @@ class Executor:
         self.tasks += len(items)
         return res
 
+    def submit(self, fn, item, *, shared=None) -> "Task":
+        """Start ``fn([shared.get(),] item)`` now; :meth:`Task.result` waits for it.
+
+        On the serial path the call runs here and now; a process pool hands it to one of
+        its processes (this process goes on with its own work, e.g. a :meth:`map` of
+        other tasks, which then leaves that process to the submitted call).
+        """
+        try:
+            return Task(self, outcome=_run(fn, shared, item))
+        except Exception as exc:  # noqa: BLE001 - raised by Task.result
+            return Task(self, outcome=exc)
+
     def _map(self, fn, items, shared, return_exceptions):
         out = []
         for it in items:
@@ -123,6 +136,31 @@ class Executor:
 
     def describe(self) -> dict:
         return {"engine": self.name, "workers": self.workers}
+
+
+class Task:
+    """A call started by :meth:`Executor.submit`. :meth:`result` waits for it and returns
+    its value or raises its exception; its CPU seconds count on the executor."""
+
+    def __init__(self, executor, *, future=None, outcome=None):
+        self._executor, self._future, self._outcome = executor, future, outcome
+        self._counted = False
+
+    def done(self) -> bool:
+        return self._future is None or self._future.done()
+
+    def result(self):
+        if self._future is not None:
+            self._outcome, self._future = self._executor._settle(self._future), None
+        o = self._outcome
+        if isinstance(o, BaseException):
+            raise o
+        value, pid, cpu = o
+        if not self._counted:
+            self._counted = True
+            self._executor.cpu_s[pid] += cpu
+            self._executor.tasks += 1
+        return value
 
 
 class SerialExecutor(Executor):
@@ -180,6 +218,7 @@ class ProcessExecutor(Executor):
         self._ctx = mp.get_context(self.start_method)
         self._pool = None
         self._pool_version = -1
+        self._submitted: list = []       # futures of submit(): pool processes they occupy
         self.pool_starts = 0
         self.pool_start_s = 0.0
 
@@ -198,6 +237,30 @@ class ProcessExecutor(Executor):
         self.pool_starts += 1
         self.pool_start_s += time.perf_counter() - t
         return self._pool
+
+    def submit(self, fn, item, *, shared=None) -> Task:
+        fut = self._ensure_pool().submit(_run, fn, shared, item)
+        self._submitted.append(fut)
+        return Task(self, future=fut)
+
+    def _settle(self, fut):
+        """A submitted future's ``(value, pid, cpu)``, or its exception."""
+        from concurrent.futures.process import BrokenProcessPool
+        try:
+            return fut.result()
+        except BrokenProcessPool as exc:
+            self._discard()
+            return WorkerError(f"a worker process died: {exc}")
+        except Exception as exc:  # noqa: BLE001 - raised by Task.result
+            return exc
+        finally:
+            if fut in self._submitted:
+                self._submitted.remove(fut)
+
+    def _free_processes(self) -> int:
+        """Pool processes not taken by a submitted call still running."""
+        self._submitted = [f for f in self._submitted if not f.done()]
+        return self._pool_size - len(self._submitted)
 
     def _map(self, fn, items, shared, return_exceptions):
         from collections import deque
@@ -221,7 +284,7 @@ class ProcessExecutor(Executor):
             return out[k]
 
         while todo or inflight:
-            while todo and len(inflight) < self._pool_size and first_error is None:
+            while todo and len(inflight) < self._free_processes() and first_error is None:
                 k = todo.popleft()
                 inflight[pool.submit(_run, fn, shared, items[k])] = k
             if self.participate and todo and first_error is None:
@@ -233,6 +296,9 @@ class ProcessExecutor(Executor):
                 done = [f for f in inflight if f.done()]
             elif inflight:
                 done = wait(inflight, return_when=FIRST_COMPLETED).done
+            elif todo and first_error is None and self._submitted:
+                wait(self._submitted, return_when=FIRST_COMPLETED)     # every process taken by submit()
+                continue
             else:
                 break
             for f in done:
@@ -317,6 +383,17 @@ class DaskExecutor(Executor):
             except Exception as exc:  # noqa: BLE001 - the task's error, a lost worker, a cancelled task
                 res.append(exc)
         return res
+
+    def submit(self, fn, item, *, shared=None) -> Task:
+        from ._dask import run_task
+        kw = {} if shared is None else {"recipe": self._ref(shared)}
+        return Task(self, future=self._client.submit(run_task, fn, item, pure=False, **kw))
+
+    def _settle(self, fut):
+        try:
+            return fut.result()
+        except Exception as exc:  # noqa: BLE001 - the task's error, a lost worker
+            return exc
 
     def close(self) -> None:
         for fut in self._scattered.values():

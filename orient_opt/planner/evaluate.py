@@ -179,7 +179,8 @@ def measure_methods(op, joints, tips, axes, breaks, *, toolpath, collision, sche
     collision stage's check of the nominal poses, is used for the ``normals``
     baseline instead of checking them again); the four methods' metrics are
     independent tasks on the executor in use (:mod:`orient_opt.parallel`; one after
-    the other on the serial path), each its own serial computation. ``poses_out``
+    the other on the serial path), each its own serial computation; the plan's own
+    task is submitted first and runs while the baselines' poses are made. ``poses_out``
     receives name -> poses of every baseline measured.
 
     Returns
@@ -194,8 +195,11 @@ def measure_methods(op, joints, tips, axes, breaks, *, toolpath, collision, sche
         name -> :func:`feed_series`.
     """
     from .. import parallel
+    ex = parallel.current()
+    # the plan's own metrics start first and run beside the making of the baselines' poses
+    own = ex.submit(_metrics_task, (op, joints, tips, axes, breaks, toolpath, collision, schedule, True))
     poses = _baseline_poses(op, nominal, frame)
-    items, names, failed = [(op, joints, tips, axes, breaks, toolpath, collision, schedule, True)], [], {}
+    items, names, failed = [], [], {}
     for name, p in poses.items():
         try:
             p = poses[name] = p() if callable(p) else p
@@ -208,7 +212,11 @@ def measure_methods(op, joints, tips, axes, breaks, *, toolpath, collision, sche
         names.append(name)
         items.append((op, p.joints, p.tips, p.tool_axes, p.breaks, p.toolpath, counts, None,
                       p.toolpath is not nominal.toolpath))
-    results = parallel.current().map(_metrics_task, items, return_exceptions=True)
+    results = ex.map(_metrics_task, items, return_exceptions=True)
+    try:
+        results.insert(0, own.result())
+    except Exception as exc:  # noqa: BLE001 - raised below, as the baselines' are
+        results.insert(0, exc)
     for name, res in zip(["optimized", *names], results):
         if isinstance(res, BaseException):
             if name != "uniform" or not isinstance(res, OrientOptError):

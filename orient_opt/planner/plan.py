@@ -7,6 +7,7 @@ the G-code program (:meth:`Plan.program`, through :mod:`orient_opt.post`) and
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -160,7 +161,7 @@ class Plan:
         return write_program(data, name), d.extension
 
     def write(self, out_dir: str | Path, dialect: str | None = None, allow_infeasible: bool = False,
-              report: bool = True) -> dict[str, Path]:
+              report: bool = True, workers: int = 1) -> dict[str, Path]:
         """Write ``plan.json``, the G-code program, ``toolpath.csv`` and the report as one set.
 
         The arguments are checked and the program rendered before anything is
@@ -169,7 +170,9 @@ class Plan:
         previous complete plan or this one, never a mix; ``plan.json`` records the
         size and SHA-256 of every other file. The G-code program is written only for a
         clean plan, or with ``allow_infeasible`` (its header then lists what is wrong).
-        Returns name -> path of the files written.
+        With ``workers`` > 1 (and at least ``PARALLEL_WRITE_POSES`` poses) the text of
+        ``toolpath.csv`` is made in a second process while this one renders the program
+        and ``plan.json`` (the same bytes). Returns name -> path of the files written.
 
         Raises
         ------
@@ -181,14 +184,16 @@ class Plan:
         from ..post import get_dialect
         out = check_output_dir(out_dir)
         get_dialect(dialect or self.dialect)
-        program = None
-        if self.status == "ok" or allow_infeasible:
-            program = self.program(dialect, allow_infeasible=allow_infeasible)  # render before writing anything
-        data = self.to_dict()
+        with _beside(self, workers) as csv_text:
+            program = None
+            if self.status == "ok" or allow_infeasible:
+                program = self.program(dialect, allow_infeasible=allow_infeasible)  # render before writing anything
+            data = self.to_dict()
+            csv = csv_text.result()
 
         def write_files(folder: Path) -> dict[str, Path]:
             written = {"toolpath.csv": folder / "toolpath.csv"}
-            atomic_write(folder / "toolpath.csv", self.toolpath_csv())
+            atomic_write(folder / "toolpath.csv", csv)
             if program is not None:
                 text, ext = program
                 written["program"] = folder / f"program.{ext}"
@@ -199,6 +204,44 @@ class Plan:
             return written
 
         return write_output_set(out, write_files, data)
+
+
+#: Poses from which :meth:`Plan.write` with ``workers`` > 1 makes ``toolpath.csv`` in a
+#: second process (below, starting it costs more than it saves).
+PARALLEL_WRITE_POSES = 20_000
+
+
+class _Later:
+    """``toolpath_csv()`` made when asked for (the serial path)."""
+
+    def __init__(self, plan):
+        self._plan = plan
+
+    def result(self) -> str:
+        return self._plan.toolpath_csv()
+
+
+def _csv_task(plan, _item) -> str:
+    return plan.toolpath_csv()
+
+
+def _same(plan):
+    return plan
+
+
+@contextlib.contextmanager
+def _beside(plan, workers: int):
+    """``.result()`` -> the ``toolpath.csv`` text: made in a process of a local pool of
+    two while the caller goes on, or on the serial path when asked for (one worker, a
+    small plan, or inside a pool worker, which may start no processes)."""
+    import multiprocessing as mp
+    if int(workers) < 2 or len(plan.joints) < PARALLEL_WRITE_POSES or mp.current_process().daemon:
+        yield _Later(plan)
+        return
+    from .. import parallel
+    with parallel.ProcessExecutor(2) as ex, parallel.use(ex):
+        # a forked process inherits the plan (nothing pickled); a spawned one gets it once
+        yield ex.submit(_csv_task, None, shared=parallel.share(plan, _same, plan))
 
 
 def _tool_description(tool) -> str:
