@@ -3,8 +3,9 @@
 Every executor has :meth:`Executor.map`: ``fn`` over ``items`` in order, optionally
 with a :class:`~.shared.Shared` object as the first argument, the results in the
 order of ``items``; and :meth:`Executor.submit`: one such call started now, its
-:class:`Task` waited for later (a stage's long task beside its other work). The chunks are chosen by the caller, never from
-the worker count, so a plan is the same whichever executor runs it.
+:class:`Task` waited for later (a stage's long task beside its other work). The
+chunks are chosen by the caller, never from the worker count, so a plan is the same
+whichever executor runs it.
 
 - :class:`SerialExecutor` (``workers = 1``): in this process, one item after the other.
 - :class:`ProcessExecutor`: the standard library's ``ProcessPoolExecutor``. With

@@ -207,7 +207,7 @@ class Plan:
 
 
 #: Poses from which :meth:`Plan.write` with ``workers`` > 1 makes ``toolpath.csv`` in a
-#: second process (below, starting it costs more than it saves).
+#: second process (a small plan's text is made in less time than a process starts).
 PARALLEL_WRITE_POSES = 20_000
 
 
