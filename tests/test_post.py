@@ -565,10 +565,11 @@ def test_passes_of_a_single_pose_are_each_approached_and_left(prog):
 
 # --- conventions a machinist expects, every dialect -----------------------------------
 #: dialect -> (spindle start, coolant on, spin-up dwell, blend tolerance word, coolant off,
-#: spindle stop, program end), as regular expressions on the code lines.
+#: spindle stop, program end), as regular expressions on the code lines; coolant off None:
+#: the program end stops it (LinuxCNC's M2).
 CONVENTIONS = {
-    "linuxcnc-joint": (r"^S12000 M3$", r"^M8$", r"^G4 P2\.000$", r"^G64 P0\.0031$", r"^M9$", r"^M5$", r"^M2$"),
-    "linuxcnc-tcp": (r"^S12000 M3$", r"^M8$", r"^G4 P2\.000$", r"^G64 P0\.0031$", r"^M9$", r"^M5$", r"^M2$"),
+    "linuxcnc-joint": (r"^S12000 M3$", r"^M8$", r"^G4 P2\.000$", r"^G64 P0\.0031$", None, r"^M5$", r"^M2$"),
+    "linuxcnc-tcp": (r"^S12000 M3$", r"^M8$", r"^G4 P2\.000$", r"^G64 P0\.0031$", None, r"^M5$", r"^M2$"),
     "fanuc-g43.4": (r"^S12000 M03$", r"^M08$", r"^G04 P2000$", r"^G05\.1 Q1$", r"^M09$", r"^M05$", r"^M30$"),
     "fanuc-g43.5": (r"^S12000 M03$", r"^M08$", r"^G04 P2000$", r"^G05\.1 Q1$", r"^M09$", r"^M05$", r"^M30$"),
     "siemens-traori": (r"^S12000 M3$", r"^M8$", r"^G4 F2\.000$", r"^CYCLE832\(0\.0031, _ORI_FINISH, 0\.100\)$",
@@ -610,7 +611,7 @@ def test_coolant_and_spindle_stop_after_the_last_cut_then_the_program_ends(diale
     lines = _code(write_program(make_program(spindle_rpm=12000), dialect))
     *_, cool_off, spin_off, end = CONVENTIONS[dialect]
     last_feed = max(i for i, ln in enumerate(lines) if re.match(r"^(\d+ )?(G1 |L .* F\d)", ln))
-    assert last_feed < _first(lines, cool_off, last_feed) < _first(lines, end, last_feed)
+    assert last_feed < _first(lines, cool_off or end, last_feed) <= _first(lines, end, last_feed)
     assert last_feed < _first(lines, spin_off, last_feed)
 
 
@@ -903,6 +904,22 @@ def _with_tool_change(p, machine2=None, joints_machine=None):
     joints[8:] = jm.joints_from_rotary(p.tips[8:], joints[8:, 3:])
     return dataclasses.replace(p, joints=joints, tool_changes=(
         ToolCall(pose=8, tool_number=5, tool="flat end D4", tool_length=40.0, machine=m2),))
+
+
+@pytest.mark.parametrize("dialect", ["linuxcnc-joint", "linuxcnc-tcp"])
+def test_linuxcnc_program_ends_with_the_lift_m5_m2_and_no_m9(dialect):
+    lines = _code(write_program(make_program(spindle_rpm=12000), dialect))
+    lift = max(i for i, ln in enumerate(lines) if ln.startswith("G53 G0 "))
+    assert lines[lift + 1:] == ["M5", "M2"]
+    assert "M9" not in lines
+
+
+@pytest.mark.parametrize("dialect", ["linuxcnc-joint", "linuxcnc-tcp"])
+def test_linuxcnc_program_stops_the_coolant_before_a_tool_change(dialect):
+    lines = _code(write_program(_with_tool_change(make_program(spindle_rpm=12000)), dialect))
+    change = lines.index("T5 M6")
+    assert "M9" in lines[:change] and "M9" not in lines[change:]
+    assert lines[-2:] == ["M5", "M2"]
 
 
 def test_a_tool_change_program_calls_each_tool_by_number_in_every_dialect(prog):

@@ -145,6 +145,14 @@ def test_rs274_program_starts_spindle_and_coolant_and_dwells_before_the_first_fe
     assert last_feed < names.index("STOP_SPINDLE_TURNING", last_feed)
 
 
+@pytest.mark.parametrize("dialect", ["linuxcnc-joint", "linuxcnc-tcp"])
+@pytest.mark.parametrize("coolant, off", [("flood", "FLOOD_OFF"), ("mist", "MIST_OFF")])
+def test_rs274_program_end_turns_the_coolant_off_after_the_final_lift(tmp_path, dialect, coolant, off):
+    names = _names(run_rs274(tmp_path, write_program(make_program(spindle_rpm=9000, coolant=coolant), dialect)))
+    last_move = len(names) - 1 - names[::-1].index("STRAIGHT_TRAVERSE")
+    assert last_move < names.index(off) < names.index("PROGRAM_END")
+
+
 def test_rs274_joint_program_selects_identity_kinematics_before_any_motion(tmp_path):
     canon = run_rs274(tmp_path, write_program(make_program(), "linuxcnc-joint"))
     names = _names(canon)

@@ -27,12 +27,13 @@ Assumptions
   (``G61.1`` for that block, then ``G64 P`` again): ``G64 P`` bounds the joints' X Y Z
   only, and blending there swings the tip through the pivot offsets.
 * Spindle and coolant: ``S.. M3``/``M4``, ``M8``/``M7`` and a ``G4`` dwell at the
-  clearance plane before the approach; ``M9 M5`` after the final lift.
+  clearance plane before the approach; ``M9`` before a tool change; ``M5`` after the final lift
+  (``M2`` stops the coolant).
 * Rapids (G0) for the safe start, the retracts along the tool axis, the links
   between passes (at the retract distance) and the end.  Safe start: G53 Z to
   ``safe_z`` (machine, the clearance plane), rotaries to the first pose, spindle,
   X Y above the first approach point, down to it, plunge.  End: retract, G53 Z to
-  ``safe_z``, M9, M5, M2.
+  ``safe_z``, M5, M2.
 """
 
 from __future__ import annotations
@@ -119,6 +120,18 @@ class LinuxCNCBase(Dialect):
 
     def end(self, st):
         return ["M2"]
+
+    def finish(self, st, lines):
+        """The last operation's ``M9`` goes: ``M2`` turns the coolant off itself (LinuxCNC's
+        interpreter ends a program with STOP_SPINDLE_TURNING, FLOOD_OFF / MIST_OFF), and an
+        M9 of its own waits for the motion queue to drain and then for the coolant command,
+        a stand-still before the program end. An M9 before a tool change stays."""
+        k = len(lines) - 1
+        while k > 0 and lines[k - 1] == self.m_word(5):
+            k -= 1
+        if k > 0 and lines[-1] == "M2" and lines[k - 1] == self.m_word(9):
+            return lines[:k - 1] + lines[k:]
+        return lines
 
     def exact_stops(self, program):
         """Each plunge, each pass's last cut and each corner of the tip path turning by

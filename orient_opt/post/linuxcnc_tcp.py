@@ -32,7 +32,7 @@ Assumptions
   world position, tip plus tool length, against the axis limits, and the top of Z
   travel exceeds them once A tilts), G43, M428, down to the approach point, plunge.  Retracts and
   links are G0 at the retract distance along the tool axis.  End: retract, M429,
-  G49, ``G53 G0 Z<safe_z>``, M9, M5, M2.
+  G49, ``G53 G0 Z<safe_z>``, M5, M2 (M2 stops the coolant).
 """
 
 from __future__ import annotations
