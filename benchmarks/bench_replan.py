@@ -114,6 +114,28 @@ def source_part(text: str, first: int, last: int, *, feed: float | None, freeze_
     return "\n".join(out + ["M5", "M2"]) + "\n"
 
 
+def with_retract(source: str, ours: str, axis: np.ndarray) -> str:
+    """``source`` (a :func:`source_part`, in TCP form) with the end ``ours`` (a
+    re-optimised ``linuxcnc-tcp`` program) makes after its last cut appended before the
+    source's ``M5 M2``: the rapid retract along the tool axis (``axis``, the source's last
+    one; the same length as ours; A and C kept), then the same blocks to the machine's
+    clearance plane (``M429``, ``G49``, ``G53 G0 Z``). The source's cutting part is unchanged."""
+    num = r"(-?[0-9.]+)"
+    xyz = lambda ln: np.array([float(re.search(k + r"\s*" + num, ln).group(1)) for k in "XYZ"])  # noqa: E731
+    ac = lambda ln: [re.search(k + r"\s*" + num, ln).group(1) for k in "AC"]                    # noqa: E731
+    o = ours.splitlines()
+    last_cut = max(i for i, ln in enumerate(o) if ln.startswith("G1 "))
+    ret = next(i for i in range(last_cut, len(o)) if o[i].startswith("G0 "))
+    end = next(i for i in range(ret, len(o)) if o[i].startswith("G53 G0 "))
+    length = float(np.linalg.norm(xyz(o[ret]) - xyz(o[last_cut])))
+    s = source.splitlines()
+    last = max(i for i, ln in enumerate(s) if re.match(r"\s*G1\b", ln))
+    tip = xyz(s[last]) + length * np.asarray(axis) / np.linalg.norm(axis)
+    a, c = ac(s[last])
+    lift = [f"G0 X{tip[0]:.4f} Y{tip[1]:.4f} Z{tip[2]:.4f} A{a} C{c}"] + o[ret + 1:end + 1]
+    return "\n".join(s[:last + 1] + lift + s[last + 1:]) + "\n"
+
+
 def run_sim(program: Path, mode: str, limit: float, out_dir: Path, tool_length: float) -> dict:
     """Run ``program`` on the simulator started in kinematics ``mode`` (M428 TCP or M429
     joint: the other one than the program's, which selects its own), T1 of
@@ -304,13 +326,18 @@ def bench_source(args, d: Path, rec: dict) -> None:
         "source_f1000_p4": (source_part(text, first, last, feed=1000.0, blend=0.004), "M429"),
         "replan_own_tcp_home": (plans["own_feeds_home"].program("linuxcnc-tcp")[0], "M429"),
     }
+    src = orient_opt.io.read_gcode(args.program, machine=load_machine("xyzac-trt"), form="tcp")
+    keep = (src.line_numbers >= first) & (src.line_numbers <= last) & src.cutting
+    # a like-for-like end: the source with the re-optimised programs' final retract appended
+    # (lines first..last of it end in the material)
+    ours = plans["f1000_home_c15"].program("linuxcnc-tcp")[0]
+    for name, src_name in (("source_f1000_retract", "source_f1000"), ("source_own_retract", "source_own")):
+        progs[name] = (with_retract(progs[src_name][0], ours, src.tool_axes[keep][-1]), "M429")
     for name, (prog, _) in progs.items():
         (d / f"{name}.ngc").write_text(prog)
     out["sim"] = dict(old)
     if args.no_sim:
         return
-    src = orient_opt.io.read_gcode(args.program, machine=load_machine("xyzac-trt"), form="tcp")
-    keep = (src.line_numbers >= first) & (src.line_numbers <= last) & src.cutting
     tl = float(TOOL["gauge_length"])
     m0 = load_machine("xyzac-trt", tool_length=tl)
     for name, (_, mode) in progs.items():
@@ -345,7 +372,9 @@ def bench_source(args, d: Path, rec: dict) -> None:
              "f1000_tcp_home_c20_vs_source": ("replan_f1000_tcp_home_c20", "source_f1000"),
              "f1000_tcp_home_c20_vs_source_p4": ("replan_f1000_tcp_home_c20", "source_f1000_p4"),
              "own_feeds_tcp_home_vs_source": ("replan_own_tcp_home", "source_own"),
-             "rotary_frozen_vs_source": ("source_f1000_rotary_frozen", "source_f1000")}
+             "rotary_frozen_vs_source": ("source_f1000_rotary_frozen", "source_f1000"),
+             "f1000_tcp_home_c15_vs_source_retract": ("replan_f1000_tcp_home_c15", "source_f1000_retract"),
+             "own_feeds_tcp_home_vs_source_retract": ("replan_own_tcp_home", "source_own_retract")}
     out["ratios"] = {k: ratio(*v) for k, v in pairs.items()}
     out["cut_ratios"] = {k: ratio(*v, key="cut_s") for k, v in pairs.items()}
     print(json.dumps(out["ratios"]), flush=True)
@@ -548,6 +577,16 @@ def _home_rows(s: dict, b: dict, rt, ct) -> list[str]:
                     f"{rt('source_own')} / {rt('replan_own_tcp_home')} s ({_f(r.get('own_feeds_tcp_home_vs_source'), '{:.3f}')}×); "
                     f"{ct('source_own')} / {ct('replan_own_tcp_home')} s ({_f(cr.get('own_feeds_tcp_home_vs_source'), '{:.3f}')}×) "
                     f"| ≤ 1× |")
+    if "source_f1000_retract" in b or "source_own_retract" in b:
+        rows.append(f"| | like-for-like end: every ratio above is against the source AS IS (lines cut off at the "
+                    f"last one: it ends in the material, no retract); here the source WITH our final retract appended "
+                    f"(G0 the same length along its last tool axis, M429, G49, G53 G0 Z120): sim runtime, source with "
+                    f"retract / re-opt TCP from home, F1000 cone 15°; own feeds (cone 3°) | "
+                    f"{rt('source_f1000_retract')} / {rt('replan_f1000_tcp_home_c15')} s "
+                    f"({_f(r.get('f1000_tcp_home_c15_vs_source_retract'), '{:.3f}')}×); "
+                    f"{rt('source_own_retract')} / {rt('replan_own_tcp_home')} s "
+                    f"({_f(r.get('own_feeds_tcp_home_vs_source_retract'), '{:.3f}')}×); after the last tip "
+                    f"{post('source_f1000_retract')} / {post('replan_f1000_tcp_home_c15')} s | ≤ 0.8×; ≤ 1× |")
     return rows
 
 
