@@ -65,7 +65,12 @@ TARGETS = {
     "collision-avoid": (["orient_opt/collision/avoid.py"], ["tests/test_collision_avoid.py"],
                         ["orient_opt.collision.avoid.x_avoid__mutmut_*"]),
     "posts": (["orient_opt/post/program.py", "orient_opt/post/_base.py"],
-              ["tests/test_post.py", "-k", "not rs274 and not linuxcnc_sim"],
+              # test_parallel_write: the batch formatters against fmt / fmt_sig and every
+              # dialect's bytes against the per-move reference writer (not its plan / pool tests);
+              # test_start_link: the home start's motion, header and timing (not its planning runs)
+              ["tests/test_post.py", "tests/test_parallel_write.py", "tests/test_start_link.py", "-k",
+               "not rs274 and not linuxcnc_sim and not json and not submit and not pool and not workers "
+               "and not rapid_from_home and not safe_plane_start and not bad_start_values"],
               ["orient_opt.post.program.x_build_motion__mutmut_*",
                "orient_opt.post.program.x__joints_at__mutmut_*",
                "orient_opt.post.program.x_verify_consistency__mutmut_*",
@@ -75,7 +80,13 @@ TARGETS = {
                "orient_opt.post._base.xǁDialectǁcheck_machine__mutmut_*",
                "orient_opt.post._base.xǁDialectǁcut__mutmut_*",
                "orient_opt.post._base.xǁDialectǁrapid__mutmut_*",
-               "orient_opt.post._base.xǁDialectǁplunge__mutmut_*"]),
+               "orient_opt.post._base.xǁDialectǁplunge__mutmut_*",
+               # the batch number words every move's coordinates and feeds are written with
+               "orient_opt.post._base.x_fmt_sig__mutmut_*",
+               "orient_opt.post._base.x__exact_by_percent__mutmut_*",
+               "orient_opt.post._base.x_format_rows__mutmut_*",
+               "orient_opt.post._base.x_format_sig_values__mutmut_*",
+               "orient_opt.post._base.xǁRenderStateǁrows__mutmut_*"]),
     # orient_opt.plan returns a JobPlan: its program_data is the gate, Plan.write (which
     # JobPlan inherits) writes what it renders (Plan.program renders only plan_external's
     # plans, which orient_opt.plan never returns)
@@ -390,12 +401,6 @@ EXPLAINED = {
         'equivalent: initial=0.0 of the max over >= 1 non-negative penetrations',
     'orient_opt.post._base.xǁDialectǁplunge__mutmut_1':
         "equivalent: after a plunge the modal feed must only differ from every cut feed word; None does as 'plunge' does",
-    'orient_opt.post._base.xǁDialectǁrender__mutmut_27':
-        "equivalent: no dialect's safe_start reads its state (a fixed block of units, plane and modes)",
-    'orient_opt.post._base.xǁDialectǁrender__mutmut_61':
-        "equivalent: no hook reads a move's kind or index (render dispatches on the kind itself)",
-    'orient_opt.post._base.xǁDialectǁrender__mutmut_66':
-        "equivalent: no hook reads a move's kind or index (render dispatches on the kind itself)",
     'orient_opt.post.program.x_cap_joint_speed__mutmut_27':
         'equivalent: a dtype argument dropped or None where the values are already float',
     'orient_opt.post.program.x_cap_joint_speed__mutmut_29':
@@ -440,20 +445,10 @@ EXPLAINED = {
         'equivalent: a dtype argument dropped or None where the values are already of that type',
     'orient_opt.post.program.x__joints_at__mutmut_19':
         'equivalent: a dtype argument dropped or None where the values are already of that type',
-    'orient_opt.post.program.x_build_motion__mutmut_156':
-        'equivalent: a dtype argument dropped or None where the values are already of that type',
-    'orient_opt.post.program.x_build_motion__mutmut_158':
-        'equivalent: a dtype argument dropped or None where the values are already of that type',
-    'orient_opt.post.program.x_build_motion__mutmut_180':
-        'equivalent: a dtype argument dropped or None where the values are already of that type',
-    'orient_opt.post.program.x_build_motion__mutmut_183':
-        'equivalent: a dtype argument dropped or None where the values are already of that type',
     'orient_opt.post.program.x_build_motion__mutmut_132':
         'equivalent: a dtype argument dropped or None where the values are already of that type',
     'orient_opt.post.program.x_build_motion__mutmut_134':
         'equivalent: a dtype argument dropped or None where the values are already of that type',
-    'orient_opt.post.program.x_build_motion__mutmut_185':
-        "equivalent: an auxiliary point's pose -2 instead of -1: every reader tells them apart by pose < 0",
     'orient_opt.post._base.xǁDialectǁcheck_machine__mutmut_9':
         'message only: the refusal (UnsupportedMachineError) is raised; only the text for a machine without family / name differs',
     'orient_opt.post._base.xǁDialectǁcheck_machine__mutmut_10':
@@ -464,28 +459,8 @@ EXPLAINED = {
         'message only: the refusal (UnsupportedMachineError) is raised; only the text for a machine without family / name differs',
     'orient_opt.post._base.xǁDialectǁcheck_machine__mutmut_17':
         'message only: the refusal (UnsupportedMachineError) is raised; only the text for a machine without family / name differs',
-    'orient_opt.post._base.xǁDialectǁrender__mutmut_148':
-        "equivalent: no dialect's finish reads its state (it numbers the blocks)",
-    'orient_opt.post._base.xǁDialectǁrender__mutmut_37':
-        "equivalent: no hook writes the next tool's description at its change (the header names the first tool)",
-    'orient_opt.post._base.xǁDialectǁrender__mutmut_43':
-        "equivalent: no hook writes the next tool's description at its change (the header names the first tool)",
-    'orient_opt.post._base.xǁDialectǁrender__mutmut_44':
-        "equivalent: no hook reads the next tool's gauge length at its change",
-    'orient_opt.post._base.xǁDialectǁrender__mutmut_45':
-        'equivalent for tools on one machine type: the hooks read only its controller words and axis names',
-    'orient_opt.post._base.xǁDialectǁrender__mutmut_46':
-        'equivalent: no hook reads the tool changes of the per-tool program',
     'orient_opt.post.program.x__joints_at__mutmut_11':
         'message only: the PostError is raised; its text is None',
-    'orient_opt.post.program.x_build_motion__mutmut_238':
-        'equivalent: the not-start mask as float ones: read only through flatnonzero',
-    'orient_opt.post.program.x_build_motion__mutmut_240':
-        'equivalent: the not-start mask as float ones: read only through flatnonzero',
-    'orient_opt.post.program.x_build_motion__mutmut_241':
-        'equivalent: None assigned into a bool array is False',
-    'orient_opt.post.program.x_build_motion__mutmut_252':
-        "equivalent: a cut pose is never a pass start, so searchsorted's side does not matter",
     'orient_opt.post.program.x_build_motion__mutmut_31':
         'equivalent: the condition is k < len(tool_changes) either way (its two clauses say the same)',
     'orient_opt.post.program.x_build_motion__mutmut_32':
@@ -500,10 +475,6 @@ EXPLAINED = {
         'equivalent at the default tolerances, which every caller passes (1e-3 mm and 1e-3 deg)',
     'orient_opt.post.program.x_verify_consistency__mutmut_9':
         'equivalent at the default tolerances, which every caller passes (1e-3 mm and 1e-3 deg)',
-    'orient_opt.post.program.x_build_motion__mutmut_262':
-        "not caught when run (no program with planned links' rapids); killed since by test_a_planned_links_poses_are_reached_by_rapids (not re-run)",
-    'orient_opt.post.program.x_build_motion__mutmut_263':
-        "as _262 (the LINK kind and NaN time of a link's pose dropped)",
     'orient_opt.collision.avoid.x_avoid__mutmut_132':
         'equivalent: contacts=None is falsy like contacts=False (no contact points computed)',
     'orient_opt.collision.avoid.x_avoid__mutmut_140':
@@ -660,6 +631,80 @@ EXPLAINED = {
         'equivalent: with no move samples (rep empty) every interpolated array has zero rows whatever s holds',
     'orient_opt.replay.sweep.x_run__mutmut_59':
         "not equivalent, harmless: the travel estimate from 17 chords instead of 16 (both short of an arc by < 0.2 %) changes a move's sample count only where the estimate crosses a multiple of the step, by one sample",
+    'orient_opt.post._base.xǁDialectǁrender__mutmut_29':
+        "equivalent: no dialect's safe_start reads its state (a fixed block of units, plane and modes)",
+    'orient_opt.post._base.xǁDialectǁrender__mutmut_65':
+        "equivalent: no hook reads a move's kind (render dispatches on the kind itself)",
+    'orient_opt.post._base.xǁDialectǁrender__mutmut_156':
+        "equivalent: no dialect's finish reads its state (it numbers the blocks)",
+    'orient_opt.post._base.xǁDialectǁrender__mutmut_39':
+        "equivalent: no hook writes the next tool's description at its change (the header names the first tool)",
+    'orient_opt.post._base.xǁDialectǁrender__mutmut_45':
+        "equivalent: no hook writes the next tool's description at its change (the header names the first tool)",
+    'orient_opt.post._base.xǁDialectǁrender__mutmut_46':
+        "equivalent: no hook reads the next tool's gauge length at its change",
+    'orient_opt.post._base.xǁDialectǁrender__mutmut_47':
+        "equivalent for tools on one machine type: the hooks read only its controller words and axis names",
+    'orient_opt.post._base.xǁDialectǁrender__mutmut_48':
+        "equivalent: no hook reads the tool changes of the per-tool program",
+    'orient_opt.post._base.xǁDialectǁcut__mutmut_4':
+        "equivalent: the cache key only has to differ from the program's other row names (no other rows use None)",
+    'orient_opt.post._base.xǁDialectǁcut__mutmut_15':
+        "equivalent: as _4 (one program writes either the one feed or the per-block feeds, never both)",
+    'orient_opt.post._base.xǁDialectǁcut__mutmut_25':
+        "equivalent: a dtype argument dropped or None where the values are already float (ProgramData validates block_feeds as a float array)",
+    'orient_opt.post._base.xǁDialectǁcut__mutmut_27':
+        "equivalent: as _25",
+    'orient_opt.post._base.x__exact_by_percent__mutmut_4':
+        "equivalent in output: every negative value above -10**decimals goes to the value-by-value fmt, which writes the same text (only more rows take the slow path)",
+    'orient_opt.post._base.x__exact_by_percent__mutmut_11':
+        "equivalent in output: every non-negative value and every negative one near zero goes to the value-by-value fmt, which writes the same text (only more rows take the slow path)",
+    'orient_opt.post._base.x__exact_by_percent__mutmut_13':
+        "equivalent in output: a value exactly -10**-decimals goes to the value-by-value fmt, which writes the same text",
+    'orient_opt.post._base.x__exact_by_percent__mutmut_6':
+        "equivalent: a dtype argument dropped or None where the values are integers (10.0 ** -int array is the same float)",
+    'orient_opt.post._base.x__exact_by_percent__mutmut_8':
+        "equivalent: as _6",
+    'orient_opt.post._base.x__exact_by_percent__mutmut_9':
+        "equivalent: numpy's invalid warning (a NaN compared) not silenced; the values are the same",
+    'orient_opt.post._base.x_format_rows__mutmut_8':
+        "equivalent: a dtype argument dropped or None where the values are already float",
+    'orient_opt.post._base.x_format_rows__mutmut_10':
+        "equivalent: as _8",
+    'orient_opt.post._base.x_format_rows__mutmut_12':
+        "equivalent: numpy reads a negative size in reshape as the one unknown dimension",
+    'orient_opt.post._base.x_format_sig_values__mutmut_5':
+        "equivalent: a dtype argument dropped or None where the values are already float",
+    'orient_opt.post._base.x_format_sig_values__mutmut_7':
+        "equivalent: as _5",
+    'orient_opt.post._base.x_format_sig_values__mutmut_14':
+        "equivalent: a non-finite value raises the same error (math.floor of its log10, as fmt_sig does) while the decimals are computed",
+    'orient_opt.post._base.x_format_sig_values__mutmut_46':
+        "equivalent in output: every value goes to the value-by-value fmt_sig, which writes the same text (only slower)",
+    'orient_opt.post._base.x_format_sig_values__mutmut_54':
+        "equivalent for its one caller (the G93 words, significant 9 and min_decimals 4): the fallback is reached only by a zero (decimals significant - 1 > min_decimals) or a non-finite value (raises)",
+    'orient_opt.post.program.x_build_motion__mutmut_185':
+        "equivalent: np.full of -1 is int64 without the dtype",
+    'orient_opt.post.program.x_build_motion__mutmut_188':
+        "equivalent: as _185",
+    'orient_opt.post.program.x_build_motion__mutmut_256':
+        "equivalent: the not-start mask as float ones: read only through flatnonzero",
+    'orient_opt.post.program.x_build_motion__mutmut_258':
+        "equivalent: the not-start mask as float ones: read only through flatnonzero",
+    'orient_opt.post.program.x_build_motion__mutmut_259':
+        "equivalent: None assigned into a bool array is False",
+    'orient_opt.post.program.x_build_motion__mutmut_270':
+        "equivalent: a cut pose is never a pass start, so searchsorted's side does not matter",
+    'orient_opt.post.program.x_build_motion__mutmut_161':
+        "equivalent: the kinds as float64 hold the same small integers, and every reader compares them (==, np.isin) or takes int()",
+    'orient_opt.post.program.x_build_motion__mutmut_163':
+        "equivalent: as _161",
+    'orient_opt.post.program.x_build_motion__mutmut_214':
+        "equivalent: reshape(None) keeps forward's (1, 3), which broadcasts into the (3,) slot as reshape(3) does",
+    'orient_opt.post.program.x_build_motion__mutmut_216':
+        'equivalent: a dtype argument dropped or None where the values are already float (machine.forward)',
+    'orient_opt.post.program.x_build_motion__mutmut_218':
+        'equivalent: as _216',
 }
 DISABLED = ["string.lower", "string.upper", "string.wrap", "string.method.swap"]
 
@@ -782,7 +827,7 @@ def main(argv=None) -> int:
         if args.collect_only and old.get("wall_s"):    # the run's own time, not the re-read's
             rec.update({k: old.get(k) for k in ("wall_s", "s_per_mutant", "load_1min", "mutmut_tail")})
         rec["command"] = f"nice -n 10 python benchmarks/mutation.py {t} --max-children 1" + (
-            " (then --survivors-only after the new tests)" if args.survivors_only or old.get("rerun") else "")
+            " (then --survivors-only after the new tests)" if args.survivors_only or (args.collect_only and old.get("rerun")) else "")
         data["targets"][t] = rec
         print(f"{t:20s} {rec['mutants']:4d} mutants {rec['counts']} score {rec['score_all']:.1%} of all, "
               f"{rec['score_reached']:.1%} of those reached, {rec['unexplained']} left unexplained "

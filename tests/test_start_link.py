@@ -44,6 +44,16 @@ def test_home_start_motion_is_one_move_to_the_first_approach_point_then_the_safe
     np.testing.assert_array_equal(a.joints[3:], b.joints[1:])
 
 
+
+def test_home_start_move_has_the_tip_and_axis_the_machine_stands_at():
+    # the CL writer (io.cl.plan_to_cl) writes the start from these; NaN would drop it
+    home = home_program()
+    tip, axis = (np.asarray(a, float).reshape(3) for a in home.machine.forward(HOME[None]))
+    b = pg.build_motion(home)
+    np.testing.assert_allclose(b.tips[0], tip, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.axes[0], axis, rtol=0, atol=1e-12)
+    assert np.isfinite(b.tips[1]).all() and np.isfinite(b.axes[1]).all()
+
 @pytest.mark.parametrize("dialect", ["linuxcnc-tcp", "linuxcnc-joint"])
 def test_rs274_runs_a_home_start_whose_first_move_is_the_rapid_to_the_approach_point(tmp_path, dialect):
     p = home_program(spindle_rpm=9000)
