@@ -280,3 +280,15 @@ def test_least_squares_start_falls_back_to_the_unit_start_when_the_matrix_cannot
     st = _start(d, screen=False)
     np.testing.assert_array_equal(st.x, np.zeros(d["nv"]))
     np.testing.assert_array_equal(st.z, np.ones(st.z.size))
+
+
+def test_least_squares_start_with_every_slack_zero_falls_back_and_solves():
+    # min 1/2 x^2 s.t. x <= 0: the least-squares point is x = 0 with s = z = 0, which
+    # has no centring scale; the unit start is used. The optimum x = 0 is degenerate (active,
+    # zero multiplier), so the interior point stops about sqrt(tol_mu) inside it
+    args = (np.array([1.0]), np.array([0.0]), np.array([1.0]), np.array([-INF]), np.array([0.0]))
+    res = BandedQP(1, 0, [0], [0], [0], [0], 1).solve(*args)
+    unit = BandedQP(1, 0, [0], [0], [0], [0], 1).solve(*args, least_squares_start=False)
+    assert res.status == "solved"
+    assert -1e-5 < res.x[0] <= 0.0
+    np.testing.assert_array_equal(res.x, unit.x)

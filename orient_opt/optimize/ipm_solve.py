@@ -94,6 +94,8 @@ class Solve:
         s += max(-1.5 * float(np.min(s)), 0.0)
         z += max(-1.5 * float(np.min(z)), 0.0)
         sz, sum_s, sum_z = float(s @ z), float(np.sum(s)), float(np.sum(z))
+        if not (sum_s > 0 and sum_z > 0):       # every slack zero: no centring scale
+            return False
         s += 0.5 * sz / sum_z
         z += 0.5 * sz / sum_s
         if not (np.all(s > 0) and np.all(z > 0) and np.all(np.isfinite(x))):
