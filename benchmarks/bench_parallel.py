@@ -31,6 +31,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
@@ -76,11 +78,15 @@ _ev._metrics_task = _timed_task
 case = next(c for c in load_suite() if Path(c["job"]).stem == job_name)
 over = json.loads(million) if million != "-" else None
 job = load_case_job(case, overrides={"job": {"name": over["name"]}, "toolpath": over["toolpath"]} if over else None)
+from orient_opt.parallel import timeline
 t1 = time.perf_counter()
-p = plan(job, workers=int(workers), cluster=None if cluster == "-" else cluster)
-t2, c2 = time.perf_counter(), time.process_time()
-p.write(out, report=False, workers=int(workers) if cluster == "-" else 1)
-t3, c3 = time.perf_counter(), time.process_time()
+with timeline.record() as tl:
+    with timeline.span("plan", "run"):
+        p = plan(job, workers=int(workers), cluster=None if cluster == "-" else cluster)
+    t2, c2 = time.perf_counter(), time.process_time()
+    with timeline.span("write", "run"):
+        p.write(out, report=False, workers=int(workers) if cluster == "-" else 1)
+    t3, c3 = time.perf_counter(), time.process_time()
 np.savez(os.path.join(out, "arrays.npz"), **{k: np.asarray(getattr(p, k)) for k in
          ("joints", "tip", "tool_axes", "cc_points", "block_times", "pass_index", "retract_before", "inserted")})
 self_ru, kids_ru = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -91,7 +97,8 @@ print("BENCH_PARALLEL " + json.dumps({
     "stages_main_cpu_s": stage_cpu, "metrics_task_cpu_s": task_cpu, "write_cpu_s": c3 - c2,
     "passes": int(np.max(p.pass_index)) + 1 if len(p.pass_index) else 0,
     "peak_rss_main_bytes": self_ru.ru_maxrss * 1024, "peak_rss_worker_bytes": kids_ru.ru_maxrss * 1024,
-    "cpu_s": self_ru.ru_utime + self_ru.ru_stime + kids_ru.ru_utime + kids_ru.ru_stime}))
+    "cpu_s": self_ru.ru_utime + self_ru.ru_stime + kids_ru.ru_utime + kids_ru.ru_stime,
+    "timeline": tl.to_dict()}))
 """
 
 
@@ -112,6 +119,7 @@ def run_once(job: str, workers: int, out: Path, *, million: bool, cluster: str |
     if proc.returncode != 0 or line is None:
         raise SystemExit(f"{job} at {workers} workers: exit {proc.returncode}: {proc.stderr.strip()[-600:]}")
     rec = json.loads(line.split(" ", 1)[1])
+    rec["timeline_summary"] = timeline_summary(rec["timeline"])
     rec.update(workers=workers, engine="dask" if cluster else ("serial" if workers == 1 else "processes"),
                process_wall_s=wall, load_before=load, load_after=_load())
     return rec
@@ -155,6 +163,142 @@ def _summary(runs: list[dict]) -> dict:
     if "1" in out and "2" in out:
         out["speedup_2_over_1"] = out["1"]["median_end_to_end_s"] / out["2"]["median_end_to_end_s"]
         out["speedup_plan_2_over_1"] = out["1"]["median_plan_s"] / out["2"]["median_plan_s"]
+    return out
+
+
+_LETTERS = {"surface": "s", "toolpath": "t", "axes": "a", "kinematics": "k", "collision": "c", "smoothing": "S",
+            "densify": "d", "feed": "f", "verify": "v", "metrics": "m", "write": "w"}
+
+
+def _union(intervals) -> list[tuple[float, float]]:
+    out = []
+    for a, b in sorted(intervals):
+        if out and a <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], b))
+        else:
+            out.append((a, b))
+    return out
+
+
+def _overlap(union, a: float, b: float) -> float:
+    return sum(max(0.0, min(b, y) - max(a, x)) for x, y in union)
+
+
+def timeline_summary(tl: dict, width: int = 100) -> dict:
+    """Busy and idle time per process and segment of one run's timeline, and a text Gantt.
+
+    Segments: the plan's stages (as they follow each other, a stage run again counted
+    again), the time between them, and the steps of ``Plan.write``. This process is
+    busy in a segment except while it waits for other processes' tasks (``wait``
+    events); another process is busy while one of its tasks runs. The critical path
+    is this process's own work plus the tasks it waits for; ``idle_s`` is, per
+    process, the segment time it was not busy (an idle core when the machine has as
+    many cores as workers).
+    """
+    ev = tl["events"]
+    main = tl["pid"]
+    others = sorted({e["pid"] for e in ev if e["pid"] != main},
+                    key=lambda pid: min(e["start"] for e in ev if e["pid"] == pid))
+    names = {main: "main", **{pid: f"p{k + 1}" for k, pid in enumerate(others)}}
+    waits = _union((e["start"], e["end"]) for e in ev if e["pid"] == main and e["kind"] == "wait")
+    busy = {pid: _union((e["start"], e["end"]) for e in ev if e["pid"] == pid and e["kind"] == "task")
+            for pid in others}
+    runs = {e["name"]: e for e in ev if e["kind"] == "run"}
+    t0 = min((e["start"] for e in ev), default=0.0)
+    t1 = max((e["end"] for e in ev), default=0.0)
+    segs = []
+    stages = sorted((e for e in ev if e["kind"] == "stage" and e["pid"] == main), key=lambda e: e["start"])
+    plan_run = runs.get("plan", {"start": t0, "end": stages[-1]["end"] if stages else t0})
+    at = plan_run["start"]
+    for e in stages:
+        if e["start"] - at > 1e-3:
+            segs.append(("(between stages)", at, e["start"]))
+        segs.append((e["name"], e["start"], e["end"]))
+        at = e["end"]
+    if plan_run["end"] - at > 1e-3:
+        segs.append(("(plan, after the stages)", at, plan_run["end"]))
+    if "write" in runs:
+        w = runs["write"]
+        steps = sorted((e for e in ev if e["pid"] == main and e["kind"] == "step" and e["name"].startswith("write: ")
+                        and e["name"] != "write: files" and w["start"] <= e["start"] <= w["end"]),
+                       key=lambda e: e["start"])
+        at = w["start"]
+        for e in steps:
+            if e["start"] - at > 1e-3:
+                segs.append(("write: (other)", at, e["start"]))
+            segs.append((e["name"], e["start"], e["end"]))
+            at = max(at, e["end"])
+        if w["end"] - at > 1e-3:
+            segs.append(("write: (other)", at, w["end"]))
+    rows, totals = [], {"wall_s": 0.0, "main_busy_s": 0.0, "main_wait_s": 0.0,
+                        **{f"{names[p]}_busy_s": 0.0 for p in others}}
+    for name, a, b in segs:
+        wait = _overlap(waits, a, b)
+        row = {"segment": name, "start_s": round(a - t0, 3), "wall_s": round(b - a, 3),
+               "main_busy_s": round(b - a - wait, 3), "main_wait_s": round(wait, 3)}
+        totals["wall_s"] += b - a
+        totals["main_busy_s"] += b - a - wait
+        totals["main_wait_s"] += wait
+        for pid in others:
+            x = _overlap(busy[pid], a, b)
+            row[f"{names[pid]}_busy_s"] = round(x, 3)
+            totals[f"{names[pid]}_busy_s"] += x
+        rows.append(row)
+    totals = {k: round(v, 3) for k, v in totals.items()}
+    steps = {}
+    for e in ev:
+        if e["pid"] == main and e["kind"] == "step":
+            steps[e["name"]] = steps.get(e["name"], 0.0) + e["end"] - e["start"]
+    tasks = {}
+    for e in ev:
+        if e["kind"] == "task":
+            base = e["name"].split("[")[0]
+            t = tasks.setdefault(base, {"count": 0, "wall_s": 0.0, "cpu_s": 0.0, "max_wall_s": 0.0, "by": {}})
+            t["count"] += 1
+            t["wall_s"] += e["end"] - e["start"]
+            t["cpu_s"] += e["cpu"] or 0.0
+            t["max_wall_s"] = max(t["max_wall_s"], e["end"] - e["start"])
+            t["by"][names.get(e["pid"], str(e["pid"]))] = t["by"].get(names.get(e["pid"], str(e["pid"])), 0) + 1
+    for t in tasks.values():
+        for k in ("wall_s", "cpu_s", "max_wall_s"):
+            t[k] = round(t[k], 3)
+    return {"processes": {names[p]: p for p in [main, *others]}, "segments": rows, "totals": totals,
+            "main_steps_s": {k: round(v, 3) for k, v in sorted(steps.items(), key=lambda kv: -kv[1])},
+            "tasks": tasks, "gantt": _gantt(ev, main, others, names, segs, t0, t1, width)}
+
+
+def _gantt(ev, main, others, names, segs, t0, t1, width) -> list[str]:
+    """One text line per process: a column per ``(t1 - t0) / width`` seconds, the
+    stage's letter where the process was busy, ``.`` where this process waited."""
+    dt = max(t1 - t0, 1e-9) / width
+    stage_at = [" "] * width
+    for name, a, b in segs:
+        letter = _LETTERS.get(name.split(":")[0], "o") if not name.startswith("(") else "o"
+        for c in range(int((a - t0) / dt), min(width, int(np.ceil((b - t0) / dt)))):
+            stage_at[c] = letter
+
+    def line(intervals, mark_wait=None):
+        cells = [" "] * width
+        for c in range(width):
+            a, b = t0 + c * dt, t0 + (c + 1) * dt
+            if _overlap(intervals, a, b) > 0.5 * dt:
+                cells[c] = stage_at[c]
+            elif mark_wait is not None and _overlap(mark_wait, a, b) > 0.5 * dt:
+                cells[c] = "."
+        return "".join(cells)
+
+    waits = _union((e["start"], e["end"]) for e in ev if e["pid"] == main and e["kind"] == "wait")
+    main_busy = []
+    at = t0
+    for a, b in waits:
+        main_busy.append((at, a))
+        at = b
+    main_busy.append((at, t1))
+    out = [f"{dt:.3f} s a column; letters: " + " ".join(f"{v}={k}" for k, v in _LETTERS.items()) + " o=other"
+           + "; '.' main waiting",
+           f"{'main':>5} |{line(main_busy, waits)}|"]
+    for pid in others:
+        out.append(f"{names[pid]:>5} |{line(_union((e['start'], e['end']) for e in ev if e['pid'] == pid and e['kind'] == 'task'))}|")
     return out
 
 
@@ -236,6 +380,7 @@ def main(argv=None) -> int:
                               f"peak {max(rec['peak_rss_main_bytes'], rec['peak_rss_worker_bytes']) / 2**20:6.0f} MiB"
                               f"  load {rec['load_before']:.1f}  diffs {len(rec['differences_to_first'])}",
                               flush=True)
+                        print("\n".join(rec["timeline_summary"]["gantt"]), flush=True)
                         entry["summary"] = _summary(runs)
                         if w == 1 and addr is None and "scaling_model" not in entry:
                             entry["scaling_model"] = scaling_model(rec)

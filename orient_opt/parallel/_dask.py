@@ -35,6 +35,6 @@ def connect(address: str, timeout: float) -> Client:
 
 def run_task(fn, item, recipe=None):
     """A task on a cluster worker: the shared object built (once per worker) from its recipe."""
-    t = time.thread_time()
+    t, w = time.thread_time(), time.monotonic()
     out = fn(_shared.adopt(recipe), item) if recipe is not None else fn(item)
-    return out, os.getpid(), time.thread_time() - t
+    return out, os.getpid(), time.thread_time() - t, w, time.monotonic()

@@ -31,6 +31,7 @@ import time
 from collections import defaultdict
 
 from . import shared as _shared
+from . import timeline as _timeline
 from .options import ParallelOptions
 
 __all__ = ["Executor", "Task", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "WorkerError",
@@ -44,10 +45,20 @@ class WorkerError(RuntimeError):
 
 
 def _run(fn, handle, item):
-    """Task body in a worker: ``fn([shared,] item)`` with its CPU time and process id."""
-    t = time.thread_time()
+    """Task body in a worker: ``fn([shared,] item)`` with its process id, CPU time, and
+    start and end on the monotonic clock (:mod:`.timeline`)."""
+    t, w = time.thread_time(), _timeline.clock()
     out = fn(handle.get(), item) if handle is not None else fn(item)
-    return out, os.getpid(), time.thread_time() - t
+    return out, os.getpid(), time.thread_time() - t, w, _timeline.clock()
+
+
+def _task_name(fn, label, k=None) -> str:
+    name = getattr(fn, "__name__", str(fn))
+    if label is None:
+        return name if k is None else f"{name}[{k}]"
+    if isinstance(label, str):
+        return f"{name}:{label}" if k is None else f"{name}:{label}[{k}]"
+    return f"{name}:{label[k]}"
 
 
 def _run_here(fn, handle, item):
@@ -73,7 +84,7 @@ class Executor:
     def parallel(self) -> bool:
         return self.workers > 1
 
-    def map(self, fn, items, *, shared=None, return_exceptions: bool = False) -> list:
+    def map(self, fn, items, *, shared=None, return_exceptions: bool = False, label=None) -> list:
         """``[fn([shared.get(),] item) for item in items]``, possibly in other processes.
 
         Parameters
@@ -86,33 +97,37 @@ class Executor:
             Passed (as its object) as the first argument of every call.
         return_exceptions : bool
             Put a failed task's exception in its place instead of raising the first.
+        label : str or sequence of str, optional
+            The tasks' name in a :mod:`.timeline` (one for all, or one per item).
         """
         items = list(items)
         outs = self._map(fn, items, shared, return_exceptions)
         res = []
-        for o in outs:
+        for k, o in enumerate(outs):
             if isinstance(o, BaseException):
                 if not return_exceptions:
                     raise o
                 res.append(o)
                 continue
-            value, pid, cpu = o
+            value, pid, cpu, t0, t1 = o
             self.cpu_s[pid] += cpu
+            _timeline.task(_task_name(fn, label, k), pid, t0, t1, cpu)
             res.append(value)
         self.tasks += len(items)
         return res
 
-    def submit(self, fn, item, *, shared=None) -> "Task":
+    def submit(self, fn, item, *, shared=None, label=None) -> "Task":
         """Start ``fn([shared.get(),] item)`` now; :meth:`Task.result` waits for it.
 
         On the serial path the call runs here and now; a process pool hands it to one of
         its processes (this process goes on with its own work, e.g. a :meth:`map` of
         other tasks, which then leaves that process to the submitted call).
         """
+        name = _task_name(fn, label)
         try:
-            return Task(self, outcome=_run(fn, shared, item))
+            return Task(self, outcome=_run(fn, shared, item), name=name)
         except Exception as exc:  # noqa: BLE001 - raised by Task.result
-            return Task(self, outcome=exc)
+            return Task(self, outcome=exc, name=name)
 
     def _map(self, fn, items, shared, return_exceptions):
         out = []
@@ -143,24 +158,27 @@ class Task:
     """A call started by :meth:`Executor.submit`. :meth:`result` waits for it and returns
     its value or raises its exception; its CPU seconds count on the executor."""
 
-    def __init__(self, executor, *, future=None, outcome=None):
+    def __init__(self, executor, *, future=None, outcome=None, name: str = "task"):
         self._executor, self._future, self._outcome = executor, future, outcome
         self._counted = False
+        self.name = name
 
     def done(self) -> bool:
         return self._future is None or self._future.done()
 
     def result(self):
         if self._future is not None:
-            self._outcome, self._future = self._executor._settle(self._future), None
+            with _timeline.span(f"wait: {self.name}", "wait"):
+                self._outcome, self._future = self._executor._settle(self._future), None
         o = self._outcome
         if isinstance(o, BaseException):
             raise o
-        value, pid, cpu = o
+        value, pid, cpu, t0, t1 = o
         if not self._counted:
             self._counted = True
             self._executor.cpu_s[pid] += cpu
             self._executor.tasks += 1
+            _timeline.task(self.name, pid, t0, t1, cpu)
         return value
 
 
@@ -227,25 +245,26 @@ class ProcessExecutor(Executor):
         v = _shared.version()
         if self._pool is not None and self._pool_version == v:
             return self._pool
-        if self._pool is not None:
-            self._pool.shutdown(wait=True)
         from concurrent.futures import ProcessPoolExecutor
-        t = time.perf_counter()
-        recipes = () if self.start_method == "fork" else tuple(_shared.recipes())
-        self._pool = ProcessPoolExecutor(self._pool_size, mp_context=self._ctx, initializer=_init_worker,
-                                         initargs=(recipes,))
+        with _timeline.span("pool start", "wait"):
+            if self._pool is not None:
+                self._pool.shutdown(wait=True)
+            t = time.perf_counter()
+            recipes = () if self.start_method == "fork" else tuple(_shared.recipes())
+            self._pool = ProcessPoolExecutor(self._pool_size, mp_context=self._ctx, initializer=_init_worker,
+                                             initargs=(recipes,))
         self._pool_version = v
         self.pool_starts += 1
         self.pool_start_s += time.perf_counter() - t
         return self._pool
 
-    def submit(self, fn, item, *, shared=None) -> Task:
+    def submit(self, fn, item, *, shared=None, label=None) -> Task:
         fut = self._ensure_pool().submit(_run, fn, shared, item)
         self._submitted.append(fut)
-        return Task(self, future=fut)
+        return Task(self, future=fut, name=_task_name(fn, label))
 
     def _settle(self, fut):
-        """A submitted future's ``(value, pid, cpu)``, or its exception."""
+        """A submitted future's ``(value, pid, cpu, start, end)``, or its exception."""
         from concurrent.futures.process import BrokenProcessPool
         try:
             return fut.result()
@@ -296,9 +315,11 @@ class ProcessExecutor(Executor):
                     out[k] = exc
                 done = [f for f in inflight if f.done()]
             elif inflight:
-                done = wait(inflight, return_when=FIRST_COMPLETED).done
+                with _timeline.span(f"wait: {getattr(fn, '__name__', 'task')}", "wait"):
+                    done = wait(inflight, return_when=FIRST_COMPLETED).done
             elif todo and first_error is None and self._submitted:
-                wait(self._submitted, return_when=FIRST_COMPLETED)     # every process taken by submit()
+                with _timeline.span("wait: submitted", "wait"):
+                    wait(self._submitted, return_when=FIRST_COMPLETED)     # every process taken by submit()
                 continue
             else:
                 break
@@ -385,10 +406,11 @@ class DaskExecutor(Executor):
                 res.append(exc)
         return res
 
-    def submit(self, fn, item, *, shared=None) -> Task:
+    def submit(self, fn, item, *, shared=None, label=None) -> Task:
         from ._dask import run_task
         kw = {} if shared is None else {"recipe": self._ref(shared)}
-        return Task(self, future=self._client.submit(run_task, fn, item, pure=False, **kw))
+        return Task(self, future=self._client.submit(run_task, fn, item, pure=False, **kw),
+                    name=_task_name(fn, label))
 
     def _settle(self, fut):
         try:

@@ -195,15 +195,20 @@ def measure_methods(op, joints, tips, axes, breaks, *, toolpath, collision, sche
         name -> :func:`feed_series`.
     """
     from .. import parallel
+    from ..parallel import timeline
     ex = parallel.current()
     # the plan's own metrics start first and run beside the making of the baselines' poses
-    own = ex.submit(_metrics_task, (op, joints, tips, axes, breaks, toolpath, collision, schedule, True))
-    poses = _baseline_poses(op, nominal, frame)
+    own = ex.submit(_metrics_task, (op, joints, tips, axes, breaks, toolpath, collision, schedule, True),
+                    label="optimized")
+    with timeline.span("baseline poses"):
+        poses = _baseline_poses(op, nominal, frame)
     items, names, failed = [], [], {}
     for name, p in poses.items():
         try:
-            p = poses[name] = p() if callable(p) else p
-            counts = _collision_counts(collider, p, nominal_report if p is nominal else None)
+            with timeline.span(f"baseline poses: {name}"):
+                p = poses[name] = p() if callable(p) else p
+            with timeline.span(f"baseline collisions: {name}"):
+                counts = _collision_counts(collider, p, nominal_report if p is nominal else None)
         except OrientOptError as exc:
             if name != "uniform":
                 raise
@@ -212,7 +217,7 @@ def measure_methods(op, joints, tips, axes, breaks, *, toolpath, collision, sche
         names.append(name)
         items.append((op, p.joints, p.tips, p.tool_axes, p.breaks, p.toolpath, counts, None,
                       p.toolpath is not nominal.toolpath))
-    results = ex.map(_metrics_task, items, return_exceptions=True)
+    results = ex.map(_metrics_task, items, return_exceptions=True, label=names)
     try:
         results.insert(0, own.result())
     except Exception as exc:  # noqa: BLE001 - raised below, as the baselines' are

@@ -181,16 +181,21 @@ class Plan:
         PostError
             Unknown ``dialect``.
         """
+        from ..parallel import timeline
         from ..post import get_dialect
         out = check_output_dir(out_dir)
         get_dialect(dialect or self.dialect)
         with _beside(self, workers) as csv_text:
             program = None
             if self.status == "ok" or allow_infeasible:
-                program = self.program(dialect, allow_infeasible=allow_infeasible)  # render before writing anything
-            data = self.to_dict()
-            csv = csv_text.result()
+                with timeline.span("write: program"):
+                    program = self.program(dialect, allow_infeasible=allow_infeasible)  # render before writing
+            with timeline.span("write: plan data"):
+                data = self.to_dict()
+            with timeline.span("write: toolpath.csv"):
+                csv = csv_text.result()
 
+        @timeline.spanned("write: files")
         def write_files(folder: Path) -> dict[str, Path]:
             written = {"toolpath.csv": folder / "toolpath.csv"}
             atomic_write(folder / "toolpath.csv", csv)
@@ -203,7 +208,8 @@ class Plan:
                 written.update(write_plan_report(self, folder, data))   # report_data.npz, report.html
             return written
 
-        return write_output_set(out, write_files, data)
+        with timeline.span("write: output set"):
+            return write_output_set(out, write_files, data)
 
 
 #: Poses from which :meth:`Plan.write` with ``workers`` > 1 makes ``toolpath.csv`` in a
@@ -241,7 +247,7 @@ def _beside(plan, workers: int):
     from .. import parallel
     with parallel.ProcessExecutor(2) as ex, parallel.use(ex):
         # a forked process inherits the plan (nothing pickled); a spawned one gets it once
-        yield ex.submit(_csv_task, None, shared=parallel.share(plan, _same, plan))
+        yield ex.submit(_csv_task, None, shared=parallel.share(plan, _same, plan), label="toolpath.csv")
 
 
 def _tool_description(tool) -> str:

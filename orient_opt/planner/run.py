@@ -60,9 +60,11 @@ class _Stages:
             self._bar.set_description_str(f"plan: {name}")
             self._bar.set_postfix_str("", refresh=False)
             self._shown = -1
+        from ..parallel import timeline
         t = time.perf_counter()
         try:
-            yield
+            with timeline.span(name, "stage"):
+                yield
         finally:
             first = name not in self.timings
             self.timings[name] = self.timings.get(name, 0.0) + time.perf_counter() - t

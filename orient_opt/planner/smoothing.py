@@ -57,8 +57,10 @@ class _Solves:
         as a status with the reason, never as an exception."""
         from ..errors import OrientOptError
         from ..optimize import SmoothingResult, smooth
+        from ..parallel import timeline
         try:
-            return smooth(problem, backend=self.backend)
+            with timeline.span("smoothing solve"):
+                return smooth(problem, backend=self.backend)
         except OrientOptError:
             raise
         except Exception as exc:  # noqa: BLE001 - any solver failure is reported, not raised
