@@ -37,9 +37,9 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
-# The 1e6-CC-point variant of the large saddle (finer chord and scallop, shorter steps).
-MILLION = {"name": "saddle_million", "toolpath": {"chord_tol": 0.0005, "scallop_height": 0.0006,
-                                                  "max_step": 0.5}}
+# The >= 1e6-CC-point variant of the large saddle (finer chord and scallop, shorter steps).
+MILLION = {"name": "saddle_million", "toolpath": {"chord_tol": 0.0004, "scallop_height": 0.0004,
+                                                  "max_step": 0.4}}
 
 # One run in a fresh interpreter: plan, write, dump arrays; one JSON line on stdout.
 _CHILD = r"""
