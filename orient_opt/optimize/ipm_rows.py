@@ -4,8 +4,9 @@ Every row of ``A`` with a finite upper bound gives a row of ``G``, every finite 
 bound a negated one; each row is two (value, column) pairs within the band (a
 one-entry row has a zero second value).  :class:`RowSet` holds those arrays for one
 pattern of finite bounds (cached across the SQP's QPs), :class:`WorkSet` the rows of
-the current working set as gather/scatter arrays, :class:`CSRPattern` a fixed CSR
-pattern whose data is gathered straight from the QP's values.
+the current working set as gather/scatter arrays, :class:`FullRows` the products with
+all rows, :class:`CSRPattern` a fixed CSR pattern whose data is gathered straight from
+the QP's values.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["RowSet", "WorkSet", "CSRPattern"]
+__all__ = ["RowSet", "WorkSet", "FullRows", "CSRPattern"]
 
 
 class CSRPattern:
@@ -27,10 +28,20 @@ class CSRPattern:
     """
 
     def __init__(self, rows, cols, shape, src=None):
-        m = sp.csr_matrix((np.arange(1, len(rows) + 1, dtype=float), (rows, cols)), shape=shape)
-        if m.nnz != len(rows):
+        rows, cols = np.asarray(rows, np.int64), np.asarray(cols, np.int64)
+        # the canonical CSR order (by row, then column) directly: one sort of a combined key
+        # instead of scipy's COO conversion, duplicate check and per-row index sort
+        key = rows * int(shape[1]) + cols
+        perm = np.argsort(key, kind="stable")
+        key = key[perm]
+        if key.size > 1 and np.any(key[1:] == key[:-1]):
             raise AssertionError("duplicate entries in a CSR pattern")
-        self.perm = m.data.astype(np.int64) - 1
+        itype = np.int32 if max(shape[0], shape[1], rows.size) < 2**31 - 1 else np.int64
+        indptr = np.zeros(int(shape[0]) + 1, itype)
+        np.cumsum(np.bincount(rows, minlength=int(shape[0])), out=indptr[1:])
+        m = sp.csr_matrix((np.zeros(rows.size), cols[perm].astype(itype), indptr), shape=shape, copy=False)
+        m.has_sorted_indices = True
+        self.perm = perm
         self.mat = m
         self.src = None if src is None else np.asarray(src, np.int64)[self.perm]
 
@@ -66,12 +77,11 @@ class RowSet:
         Raw index in ``A``'s values of each row's first and second entry (``e2 = e1``
         for a one-entry row, whose second value is masked by ``m2``).
     m2 : (mf,) float
-        1 for a two-entry row, else 0.
+        1 for a two-entry row, else 0; ``two`` the same as bool.
     C1, C2 : (mf,) int
-        Columns of the two entries.
-    gpat : CSRPattern
-        ``G`` as CSR, its data gathered from ``A``'s values; ``gsgn`` its signs in CSR
-        order; ``gabs`` the same pattern for ``|G|`` (row norms).
+        Columns of the two entries (``C1 < C2`` for a two-entry row).
+    cache : dict
+        ``G`` as CSR (:meth:`csr`), built when first needed.
     """
 
     fu: np.ndarray
@@ -85,9 +95,8 @@ class RowSet:
     m2: np.ndarray
     C1: np.ndarray
     C2: np.ndarray
-    gpat: CSRPattern
-    gabs: sp.csr_matrix
-    gsgn: np.ndarray
+    two: np.ndarray
+    cache: dict
 
     @classmethod
     def build(cls, qp, fu: np.ndarray, fl: np.ndarray) -> "RowSet":
@@ -100,21 +109,72 @@ class RowSet:
         two = qp.two[rows]
         e1, e2 = qp.e1[rows], np.where(two, qp.e2[rows], qp.e1[rows])
         C1, C2 = qp.c1[rows], qp.c2[rows]
-        ridx = np.arange(rows.size)
-        gpat = CSRPattern(np.concatenate([ridx, ridx[two]]), np.concatenate([C1, C2[two]]),
-                          (rows.size, qp.nv), src=np.concatenate([e1, e2[two]]))
-        gsgn = np.concatenate([sg, sg[two]])[gpat.perm]
-        return cls(fu.copy(), fl.copy(), iu, il, rows, sg, e1, e2, two.astype(float), C1, C2, gpat,
-                   gpat.mat.copy(), gsgn)
+        return cls(fu.copy(), fl.copy(), iu, il, rows, sg, e1, e2, two.astype(float), C1, C2, two,
+                   {"nv": qp.nv})
+
+    def csr(self):
+        """``(pattern, signs, abs_pattern)``: ``G`` as a :class:`CSRPattern` with its data
+        gathered from ``A``'s values, its signs in CSR order, the same pattern for ``|G|``."""
+        if "gpat" not in self.cache:
+            ridx, two = np.arange(self.rows.size), self.two
+            gpat = CSRPattern(np.concatenate([ridx, ridx[two]]), np.concatenate([self.C1, self.C2[two]]),
+                              (self.rows.size, self.cache["nv"]), src=np.concatenate([self.e1, self.e2[two]]))
+            self.cache["gpat"] = (gpat, np.concatenate([self.sg, self.sg[two]])[gpat.perm], gpat.mat.copy())
+        return self.cache["gpat"]
 
     def matches(self, fu: np.ndarray, fl: np.ndarray) -> bool:
         return np.array_equal(self.fu, fu) and np.array_equal(self.fl, fl)
 
 
+class FullRows:
+    """Products with every row of ``G x <= h`` for one solve (the screening's slacks and
+    candidates, ``G^T z``): compiled loops over the row set's index arrays
+    (:mod:`~orient_opt.optimize._ipm_jit`, the same sums in the same order) when ``jit``
+    is given, else scipy's CSR products."""
+
+    def __init__(self, rowset: RowSet, Ax: np.ndarray, h: np.ndarray, jit=None):
+        self.rs, self.Ax, self.h, self.jit = rowset, Ax, h, jit
+        rs = rowset
+        self._args = (Ax, rs.e1, rs.e2, rs.two, rs.sg, rs.C1, rs.C2)
+        if jit is None:
+            gpat, gsgn, self._gabs = rs.csr()
+            self.G = gpat.matrix_from(Ax, gsgn)
+
+    def slack(self, x) -> np.ndarray:
+        """``h - G x``."""
+        if self.jit is not None:
+            return self.jit.row_slack(np.empty(self.h.size), self.h, *self._args, x)
+        return self.h - self.G @ x
+
+    def norms(self) -> np.ndarray:
+        """``|G| 1`` (at least 1e-300): each row's absolute sum."""
+        if self.jit is not None:
+            return self.jit.row_norms(np.empty(self.h.size), *self._args[:5])
+        self._gabs.data = np.abs(self.G.data)
+        rn = self._gabs @ np.ones(self.G.shape[1])
+        return np.maximum(rn, 1e-300, out=rn)
+
+    def candidates(self, x, thr: float, rn, in_w):
+        """Rows outside the working set (``in_w`` False) whose slack at ``x`` is below
+        ``thr * rn``: ``(indices, slacks)``."""
+        if self.jit is not None:
+            return self.jit.row_candidates(self.h, *self._args, x, float(thr), rn, in_w)
+        sl = self.slack(x)
+        c = np.flatnonzero((sl < thr * rn) & ~in_w)
+        return c, sl[c]
+
+    def gt(self, z) -> np.ndarray:
+        """``G^T z``."""
+        if self.jit is not None:
+            return self.jit.row_gt(np.empty(self.rs.cache["nv"]), *self._args, z)
+        return self.G.T @ z
+
+
 class WorkSet:
     """The rows of ``G x <= h`` in the working set as gather/scatter index arrays:
-    :meth:`g` ``= G_W x``, :meth:`gt` ``= G_W^T v``, :meth:`band` = the band of
-    ``G_W^T diag(w) G_W`` (column-major flat lower band, leading dimension ``ld``).
+    :meth:`g` ``= G_W x``, :meth:`gt` ``= G_W^T v``; ``bidx``, ``bval``: the band of
+    ``G_W^T diag(w) G_W`` is ``bincount(bidx, bval * tile(w, 3))`` (column-major flat lower
+    band, leading dimension ``ld``).
     Growing is a concatenation."""
 
     def __init__(self, rowset: RowSet, Ax: np.ndarray, h: np.ndarray, idx, diag_f, ld: int, nv: int):
@@ -149,8 +209,3 @@ class WorkSet:
         if not self.m:
             return np.zeros(self.nv)
         return np.bincount(self.cc, self.gg * np.tile(v, 2), minlength=self.nv)
-
-    def band(self, w, size):
-        if not self.m:
-            return np.zeros(size)
-        return np.bincount(self.bidx, self.bval * np.tile(w, 3), minlength=size)

@@ -45,6 +45,10 @@ class IPMSettings:
         At most this many Gondzio centrality correctors per iteration, tried only when
         the Mehrotra step length is below ``gondzio_below`` (off by default: they do not
         pay for their solves on the smoothing QPs).
+    compiled : bool
+        Factorise and solve with the compiled band kernels when numba is installed
+        (:mod:`~orient_opt.optimize._ipm_band`; the same arithmetic as LAPACK's), else
+        with LAPACK.
     """
 
     tol_p: float = 1e-9
@@ -64,6 +68,7 @@ class IPMSettings:
     least_squares_start: bool = True
     gondzio: int = 0
     gondzio_below: float = 1.0 / 0.995
+    compiled: bool = True
 
 
 #: The default settings.

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.linalg import LinAlgError
-from scipy.linalg.lapack import dpbtrf, dpbtrs
 
-from .ipm_rows import WorkSet
+from ._ipm_band import Band
+from .ipm_rows import FullRows, WorkSet
 from .ipm_settings import DEFAULT_SETTINGS, IPMResult, IPMSettings
 
 __all__ = ["IPMSettings", "IPMResult", "DEFAULT_SETTINGS", "Solve"]
@@ -28,7 +28,7 @@ class Solve:
     entry ``(i, j)``, ``i >= j``, at flat index ``(i - j) + j * ld``, so that
     ``flat.reshape(nv, ld).T`` is the F-contiguous ``(ld, nv)`` array ``dpbtrf`` takes
     without a copy; with lower storage its unblocked band Cholesky updates unit-stride
-    vectors.
+    vectors.  :class:`~orient_opt.optimize._ipm_band.Band` factorises and solves.
     """
 
     def __init__(self, qp, Px, q, Ax, l, u, x0, z0, cfg: IPMSettings):
@@ -41,6 +41,8 @@ class Solve:
         self.mf = h.size
         self.ld = qp.u + 1
         self.size = self.ld * nv
+        self.band = Band(nv, self.ld, cfg.compiled)
+        self._ab = np.empty(self.size)      # the factor of the current iteration
         band0 = self.band0 = np.bincount(qp.p_band_f, Px, minlength=self.size)
         self.diag_f = qp.diag_f
         self.dscale = max(float(np.max(np.abs(band0[self.diag_f]))), 1.0)
@@ -48,13 +50,11 @@ class Solve:
         self.Psym = qp._psym.matrix_from(Px)
         self.x = np.zeros(nv) if x0 is None else np.array(x0, float)
         zin = None if z0 is None else rs.sg * np.asarray(z0, float)[rs.rows]
-        self.Gfull = rs.gpat.matrix_from(Ax, rs.gsgn)
-        s0 = h - self.Gfull @ self.x                                  # slacks at x0
+        self.rows = FullRows(rs, Ax, h, self.band.jit)
+        s0 = self.rows.slack(self.x)                                  # slacks at x0
         # slack in units of x: |G_i (x - x0)| <= (|G_i1|+|G_i2|) max|x - x0|, so a row
         # whose normalised slack at x0 exceeds D + t has slack > t anywhere within D of x0
-        rs.gabs.data = np.abs(self.Gfull.data)
-        self.rn = rs.gabs @ np.ones(nv)
-        np.maximum(self.rn, 1e-300, out=self.rn)
+        self.rn = self.rows.norms()
         self.screening = bool(cfg.screen) and self.mf > cfg.screen_min_rows
         f = self._warm_floor(zin, s0)
         W = self._initial_working_set(s0, zin, f)
@@ -84,10 +84,8 @@ class Solve:
             return False
         try:
             L = self._factor(np.ones(ws.m))
+            x = self.band.solve(L, ws.gt(ws.h) - self.q)
         except LinAlgError:
-            return False
-        x, info = dpbtrs(L, ws.gt(ws.h) - self.q, lower=1)
-        if info != 0:
             return False
         s = ws.h - ws.g(x)
         z = -s
@@ -134,7 +132,7 @@ class Solve:
         if cfg.predict and f >= cfg.warm_floor:
             xp = self._predict(zsig)
             if xp is not None:
-                keep |= (self.h - self.Gfull @ xp) < tau * self.rn
+                keep |= self.rows.slack(xp) < tau * self.rn
         self.excl_min = tau        # every row with s0n < tau is kept: tau bounds the excluded rows'
         self.inW = keep
         return np.flatnonzero(keep)
@@ -142,17 +140,19 @@ class Solve:
     def _predict(self, zsig):
         """``x - P^-1 (P x + q + G^T zsig)`` by one banded Cholesky of ``P`` (lightly
         regularised); None if ``P`` cannot be factored."""
-        nv, ld, x = self.nv, self.ld, self.x
+        ld, x = self.ld, self.x
         ab = self.band0.copy()
         ab[0::ld] += 1e-9 * self.dscale
-        c, info = dpbtrf(ab.reshape(nv, ld).T, lower=1, overwrite_ab=1)
-        if info != 0:
+        if self.band.factor(ab) != 0:
             return None
         g = self.Psym @ x + self.q
         if zsig is not None:
-            g += self.Gfull.T @ zsig
-        dx, info = dpbtrs(c, g, lower=1)
-        if info != 0 or not np.all(np.isfinite(dx)):
+            g += self.rows.gt(zsig)
+        try:
+            dx = self.band.solve(ab, g)
+        except LinAlgError:
+            return None
+        if not np.all(np.isfinite(dx)):
             return None
         return x - dx
 
@@ -232,15 +232,15 @@ class Solve:
         positive definite (``w = z / s`` spans many orders near convergence), the diagonal
         is shifted by 1e-12, 1e-10, 1e-8 times its largest entry in turn (a regularised,
         inexact Newton step: the stopping test is on the true residuals)."""
-        nv, ld, diag_f = self.nv, self.ld, self.diag_f
+        diag_f, ws, ab = self.diag_f, self.ws, self._ab
         for reg in (0.0, 1e-12, 1e-10, 1e-8):
-            ab = self.band0 + self.ws.band(w, self.size)
+            self.band.fill(ab, self.band0, ws.bidx, ws.bval, w)
             if reg:
                 ab[diag_f] += reg * float(np.max(ab[diag_f]))
-            c, info = dpbtrf(ab.reshape(nv, ld).T, lower=1, overwrite_ab=1)
+            info = self.band.factor(ab)
             if info == 0:
-                return c
-        raise LinAlgError(f"dpbtrf info {info}")
+                return ab
+        raise LinAlgError(f"band Cholesky info {info}")
 
     def _direction(self, L, w, wrp, rd_v, rcs, residuals=True):
         """Newton direction for the complementarity target ``s z = rc``, given
@@ -254,9 +254,7 @@ class Solve:
             np.negative(rhs, out=rhs)
         else:
             rhs = ws.gt(rcs)
-        dx, info = dpbtrs(L, rhs, lower=1, overwrite_b=1)
-        if info != 0:
-            raise LinAlgError(f"dpbtrs info {info}")
+        dx = self.band.solve(L, rhs)
         dz = ws.g(dx)
         dz *= w
         if residuals:
@@ -301,9 +299,7 @@ class Solve:
         D = float(np.max(np.abs(xc - self.x_ref))) if self.nv else 0.0
         if D + thr < self.excl_min:
             return self.rs.rows[:0], self.h[:0]
-        sl = self.h - self.Gfull @ xc
-        c = np.flatnonzero((sl < thr * self.rn) & ~self.inW)
-        return c, sl[c]
+        return self.rows.candidates(xc, thr, self.rn, self.inW)
 
     def _grow(self, add, sl, s_floor, z_floor, mu=None):
         """Append full-set rows ``add`` (slacks ``sl`` at the current x) to the working set;
