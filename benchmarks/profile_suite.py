@@ -25,6 +25,13 @@ tree under test on ``PYTHONPATH``, one BLAS/OpenMP thread, one planner worker un
   (``cProfile`` timed by ``time.process_time``; the profiled run is an extra run,
   not one of the timed ones).
 
+The on-disk cache of STEP reads (``orient_opt.io.mesh_cache``) is set per run by
+``--cache``: ``empty`` (default) gives every run a new empty cache folder, so a STEP
+job pays the reader and the fuse as for a part never planned before; ``warm`` gives
+each tree one folder, filled by an untimed run of each job first, so the timed runs
+are the cold start of a part planned before (a new interpreter, the mesh and faces
+read back from disk).  Trees without the cache ignore the setting.
+
 With ``--rev REV`` the same runs are made with REV checked out in a temporary
 git worktree, alternating (this tree, REV, this tree, ...), and the JSON gets the
 medians of both and their ratio per job. Writes
@@ -165,8 +172,15 @@ print(json.dumps([Path(c["job"]).stem for c in load_suite() if not (quick and c.
 WORKERS = 1
 
 
-def _env(root: Path) -> dict:
+#: the STEP cache folder of each tree's runs (``--cache warm``); None: a new one per run
+CACHE_DIRS: dict = {}
+
+
+def _env(root: Path, cache_dir: Path | None = None) -> dict:
     env = dict(os.environ, PYTHONPATH=str(root), ORIENT_OPT_WORKERS=str(WORKERS))
+    env.pop("ORIENT_OPT_CACHE", None)
+    if cache_dir is not None:
+        env["ORIENT_OPT_CACHE_DIR"] = str(cache_dir)
     for v in THREAD_VARS:
         env[v] = "1"
     return env
@@ -184,10 +198,11 @@ def run_once(root: Path, job: str, quick: bool, profile: bool = False, top: int 
              warm: bool = False) -> dict:
     """One fresh-interpreter run of ``job`` under the tree ``root``."""
     with tempfile.TemporaryDirectory() as tmp:
+        cache = CACHE_DIRS.get(str(root)) or Path(tmp) / "cache"
         r = subprocess.run([sys.executable, "-c", _CHILD, str(root), job, "1" if quick else "0",
                             "1" if profile else "0", str(top), str(Path(tmp) / "out"),
                             "1" if warm else "0"],
-                           capture_output=True, text=True, env=_env(root), cwd=str(root))
+                           capture_output=True, text=True, env=_env(root, cache), cwd=str(root))
     for line in r.stdout.splitlines():
         if line.startswith("PROFILE_SUITE "):
             return json.loads(line[len("PROFILE_SUITE "):])
@@ -249,6 +264,9 @@ def main(argv=None) -> int:
                     help="also plan each job a second time in the same interpreter (re-planning)")
     ap.add_argument("--rev", help="also time this git revision, alternating with this tree")
     ap.add_argument("--out", type=Path, help="JSON file (default benchmarks/results/profile_suite[_quick].json)")
+    ap.add_argument("--cache", choices=("empty", "warm"), default="empty",
+                    help="the on-disk STEP cache of each run: empty (a new part) or warm (filled by an "
+                         "untimed run of the job first)")
     ap.add_argument("--workers", type=int, default=1,
                     help="planner workers per run (default 1: one core; the CPU figures are this process's)")
     args = ap.parse_args(argv)
@@ -268,9 +286,11 @@ def main(argv=None) -> int:
     result = {"command": "python benchmarks/profile_suite.py " + " ".join(argv if argv is not None
                                                                          else sys.argv[1:]),
               "date": time.strftime("%Y-%m-%dT%H:%M:%S"), "machine": machine_info(),
-              "threads": 1, "workers": WORKERS, "quick": args.quick, "rev": args.rev, "jobs": {}}
+              "threads": 1, "workers": WORKERS, "quick": args.quick, "rev": args.rev, "cache": args.cache,
+              "jobs": {}}
     tmp = None
     trees = {"this": ROOT}
+    cache_tmp = tempfile.TemporaryDirectory(prefix="profile_suite_cache_")
     try:
         if args.rev:
             tmp = Path(tempfile.mkdtemp(prefix="profile_suite_"))
@@ -284,7 +304,13 @@ def main(argv=None) -> int:
             for job in jobs[:1]:
                 for root in trees.values():
                     run_once(root, job, args.quick)
+        if args.cache == "warm":
+            for t, root in trees.items():
+                CACHE_DIRS[str(root)] = Path(cache_tmp.name) / t.replace("/", "_")
         for job in jobs:
+            if args.cache == "warm":               # the job's STEP reads written to the cache, untimed
+                for root in trees.values():
+                    run_once(root, job, args.quick)
             runs = {t: [] for t in trees}
             for i in range(args.repeat):
                 order = list(trees.items()) if i % 2 == 0 else list(trees.items())[::-1]
@@ -307,6 +333,7 @@ def main(argv=None) -> int:
             out_path.parent.mkdir(parents=True, exist_ok=True)
             out_path.write_text(json.dumps(result, indent=1))
     finally:
+        cache_tmp.cleanup()
         if tmp is not None:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tmp / "rev")],
                            capture_output=True)

@@ -9,6 +9,7 @@ written), 3 an internal error (a bug; one line), 130 interrupted (Ctrl-C; one li
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import sys
@@ -45,6 +46,7 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--no-report", action="store_true", help="skip report.html")
     pl.add_argument("--quiet", action="store_true", help="no progress output")
     _parallel_args(pl)
+    _cache_arg(pl)
 
     bt = sub.add_parser("batch", help="plan many jobs, each into its own folder, with one summary table "
                                       "(exit 1 when a job fails or is infeasible)")
@@ -54,6 +56,7 @@ def _parser() -> argparse.ArgumentParser:
     bt.add_argument("--allow-infeasible", action="store_true", help="write G-code of infeasible plans too")
     bt.add_argument("--no-report", action="store_true", help="skip report.html")
     _parallel_args(bt, what="jobs planned at once")
+    _cache_arg(bt)
 
     rq = sub.add_parser("replan", help="re-optimise an existing five-axis program (APT CL or G-code) "
                                        "for a machine and write the same outputs as plan")
@@ -81,6 +84,7 @@ def _parser() -> argparse.ArgumentParser:
     rq.add_argument("--no-report", action="store_true", help="skip report.html")
     rq.add_argument("--quiet", action="store_true", help="no progress output")
     _parallel_args(rq)
+    _cache_arg(rq)
 
     ck = sub.add_parser("check", help="validate a job file without planning")
     ck.add_argument("job")
@@ -95,6 +99,7 @@ def _parser() -> argparse.ArgumentParser:
     bn.add_argument("--only", nargs="+", metavar="CASE", help="only these cases (job names)")
     bn.add_argument("--out", default="bench-results", help="results folder (default: ./bench-results)")
     bn.add_argument("--no-plots", action="store_true", help="skip the per-case plots")
+    _cache_arg(bn)
 
     sub.add_parser("machines", help="list the bundled machine presets")
     sub.add_parser("dialects", help="list the G-code dialects")
@@ -129,6 +134,11 @@ def _parallel_args(p, what: str = "processes for the per-pass and per-pose work"
                    help=f"{what} (default: $ORIENT_OPT_WORKERS, else the machine's cores; 1: serial)")
     p.add_argument("--cluster", metavar="ADDRESS",
                    help="run on a Dask cluster instead, e.g. tcp://host:8786 (extra 'cluster')")
+
+
+def _cache_arg(p) -> None:
+    p.add_argument("--no-cache", action="store_true",
+                   help="neither read nor write the on-disk cache of STEP reads (same as ORIENT_OPT_CACHE=0)")
 
 
 def _cmd_plan(args) -> int:
@@ -317,7 +327,7 @@ def _run_command(args):
     handler = {"plan": _cmd_plan, "replan": _cmd_replan, "batch": _cmd_batch, "check": _cmd_check, "report": _cmd_report, "bench": _cmd_bench,
                "machines": _cmd_machines, "dialects": _cmd_dialects}[args.command]
     # warnings are shown once the command has ended (not on a bad-input exit, which is one line)
-    with warnings.catch_warnings(record=True) as caught:
+    with warnings.catch_warnings(record=True) as caught, _cache_off(getattr(args, "no_cache", False)):
         warnings.simplefilter("default")
         try:
             return handler(args), "", caught
@@ -331,6 +341,23 @@ def _run_command(args):
             return EXIT_INTERNAL, (f"orient-opt: internal error: {type(exc).__name__}: {_one_line(exc)} "
                                    "(a bug: please report it with the job file; ORIENT_OPT_TRACEBACK=1 "
                                    "shows the traceback)"), caught
+
+
+@contextlib.contextmanager
+def _cache_off(off: bool):
+    """``--no-cache``: ``ORIENT_OPT_CACHE=0`` for the command (and the workers it starts)."""
+    if not off:
+        yield
+        return
+    old = os.environ.get("ORIENT_OPT_CACHE")
+    os.environ["ORIENT_OPT_CACHE"] = "0"
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop("ORIENT_OPT_CACHE", None)
+        else:
+            os.environ["ORIENT_OPT_CACHE"] = old
 
 
 def _one_line(exc) -> str:

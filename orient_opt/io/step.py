@@ -26,7 +26,8 @@ meshed on its own and the closed meshes are united by manifold3d's mesh boolean 
 a warning), so containment stays right; only when that fails too is
 :class:`StepFileError` raised (never a silent fall-back to the unsafe unfused mesh);
 ``fuse=False`` (the job's ``collision.fuse = false``) meshes the faces as stored.  On the impeller the fuse
-takes ~5-8 s (2 cores, shared), cached per file version and tolerances; the mesh is
+is the slowest part of a STEP read, so the mesh is kept in memory and on disk
+(:mod:`orient_opt.io.mesh_cache`, keyed by the file's content and the settings); it is
 watertight, one body, volume within 0.1 % of OCP's GProp volume of the fused shape.
 """
 
@@ -40,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, MissingDependencyError, MissingFileError, StepFileError
+from . import mesh_cache
 
 __all__ = ["StepFace", "read_step", "read_step_mesh"]
 
@@ -95,13 +97,27 @@ class StepFace:
         return inside
 
 
+_NO_OCP = ("reading STEP files needs OpenCascade (cadquery-ocp); install the 'step' extra: "
+           "pip install 'orient_opt[step]'")
+
+
 def _require_ocp():
     try:
         import OCP  # noqa: F401
     except ImportError:
-        raise MissingDependencyError(
-            "reading STEP files needs OpenCascade (cadquery-ocp); install the 'step' extra: "
-            "pip install 'orient_opt[step]'") from None
+        raise MissingDependencyError(_NO_OCP) from None
+
+
+def _require_ocp_found():
+    """The check of a cached read: OpenCascade installed (found, not imported: importing it
+    takes most of a second that a cached read does not need it for)."""
+    import importlib.util
+    try:
+        found = importlib.util.find_spec("OCP") is not None
+    except (ImportError, ValueError):
+        found = False
+    if not found:
+        raise MissingDependencyError(_NO_OCP)
 
 
 def _load_shape(path):
@@ -283,8 +299,10 @@ _CACHE_SIZE = 8
 def read_step(path, faces: str = "bspline") -> list[StepFace]:
     """Read the B-spline faces of a STEP file.
 
-    Results are cached per (resolved path, size, mtime, faces); the faces are
-    immutable (read-only arrays), and a new list is returned on every call.
+    Results are cached in memory per (resolved path, size, mtime, faces) and on disk
+    per (file content, faces, reader version) (:mod:`orient_opt.io.mesh_cache`; a
+    cached read does not import OpenCascade); the faces are immutable (read-only
+    arrays), and a new list is returned on every call.
 
     Parameters
     ----------
@@ -311,19 +329,130 @@ def read_step(path, faces: str = "bspline") -> list[StepFace]:
     if faces not in ("bspline", "all"):
         raise InputError(f"faces must be 'bspline' or 'all'; received {faces!r}")
     p = Path(path)
-    key = None
+    key = disk_key = None
     if p.is_file():
         st = p.stat()
         key = (str(p.resolve()), st.st_size, st.st_mtime_ns, faces)
         if key in _CACHE:
-            _require_ocp()
+            _require_ocp_found()
             return list(_CACHE[key])
+        if mesh_cache.enabled():
+            disk_key = mesh_cache.make_key(_FACES_KIND, _reader_settings(p, {"faces": faces}))
+            hit = mesh_cache.load(_FACES_KIND, disk_key)
+            cached = _faces_from_entry(hit) if hit is not None else None
+            if cached is not None:
+                _require_ocp_found()
+                _remember(_CACHE, _CACHE_SIZE, key, tuple(cached))
+                return cached
     out = _read_step_uncached(path, faces)
     if key is not None:
-        if len(_CACHE) >= _CACHE_SIZE:
-            _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[key] = tuple(out)
+        _remember(_CACHE, _CACHE_SIZE, key, tuple(out))
+    if disk_key is not None:
+        mesh_cache.store(_FACES_KIND, disk_key, *_faces_to_entry(out))
     return out
+
+
+def _remember(cache: dict, size: int, key, value) -> None:
+    if len(cache) >= size:
+        cache.pop(next(iter(cache)))
+    cache[key] = value
+
+
+# --- the on-disk cache's entries (orient_opt.io.mesh_cache) ---------------------------------
+_FACES_KIND = "step-faces"
+_MESH_KIND = "step-mesh"
+_SOURCE_DIGEST: list = []
+
+
+def _reader_settings(p: Path, settings: dict, packages=("cadquery-ocp",)) -> dict:
+    """What an entry's key covers besides ``settings``: the file's bytes, this module's code
+    (a change of the reader invalidates its entries) and the computing packages' versions."""
+    if not _SOURCE_DIGEST:
+        import hashlib
+        _SOURCE_DIGEST.append(hashlib.sha256(Path(__file__).read_bytes()).hexdigest())
+    return {**settings, "file_sha256": mesh_cache.file_sha256(p), "reader": _SOURCE_DIGEST[0],
+            "packages": mesh_cache.package_versions(*packages)}
+
+
+def _faces_to_entry(faces: list) -> tuple[dict, dict]:
+    """``(info, arrays)`` of a list of StepFace: each face's NURBS arrays, bounds and loops."""
+    info, arrays = [], {}
+    for i, f in enumerate(faces):
+        s = f.surface
+        info.append({"index": int(f.index), "name": f.name, "reversed": bool(f.reversed),
+                     "degree_u": int(s.degree_u), "degree_v": int(s.degree_v),
+                     "loops": len(f.trim_loops)})
+        arrays.update({f"f{i}_ku": s.knots_u, f"f{i}_kv": s.knots_v, f"f{i}_cp": s.control_points,
+                       f"f{i}_w": s.weights, f"f{i}_bounds": np.array(f.bounds, dtype=np.float64)})
+        for j, lp in enumerate(f.trim_loops):
+            arrays[f"f{i}_loop{j}"] = lp
+    return {"faces": info}, arrays
+
+
+def _faces_from_entry(entry) -> list | None:
+    """The StepFace list of a cache entry, or None when it is not a valid one."""
+    from ..nurbs import NurbsSurface
+    info, arrays = entry
+    try:
+        out = []
+        for i, rec in enumerate(info["faces"]):
+            a = {k: arrays[f"f{i}_{k}"] for k in ("ku", "kv", "cp", "w", "bounds")}
+            loops = [arrays[f"f{i}_loop{j}"] for j in range(int(rec["loops"]))]
+            if any(v.dtype != np.float64 for v in (*a.values(), *loops)) or a["bounds"].shape != (2, 2) \
+                    or any(lp.ndim != 2 or lp.shape[1] != 2 for lp in loops):
+                return None
+            for lp in loops:
+                lp.setflags(write=False)
+            surface = NurbsSurface(int(rec["degree_u"]), int(rec["degree_v"]), a["ku"], a["kv"], a["cp"], a["w"])
+            (u0, u1), (v0, v1) = a["bounds"].tolist()
+            out.append(StepFace(surface=surface, bounds=((u0, u1), (v0, v1)), trim_loops=loops,
+                                index=int(rec["index"]), name=str(rec["name"]),
+                                reversed=bool(rec["reversed"])))
+        return out or None
+    except Exception:  # noqa: BLE001 - a malformed entry is a miss
+        return None
+
+
+#: stands for the file's path in a stored warning (an entry serves a copy of the file too)
+_PATH_MARK = "\x00path\x00"
+
+
+def _mesh_to_entry(mesh, caught, path) -> tuple[dict, dict] | None:
+    """``(info, arrays)`` of a part mesh and the warnings its read gave; None when a warning's
+    category is not a built-in one (it could not be raised again from the entry)."""
+    import builtins
+    notes = []
+    for w in caught:
+        if getattr(builtins, w.category.__name__, None) is not w.category:
+            return None
+        text = str(w.message).replace(repr(str(path)), _PATH_MARK)
+        notes.append([w.category.__name__, text, w.filename, int(w.lineno)])
+    return {"warnings": notes}, {"vertices": np.asarray(mesh.vertices, dtype=np.float64),
+                                 "faces": np.asarray(mesh.faces, dtype=np.int64)}
+
+
+def _mesh_from_entry(entry, path):
+    """``(mesh, warnings)`` of a cache entry, or None when it is not a valid one."""
+    import builtins
+    info, arrays = entry
+    try:
+        v, f = arrays["vertices"], arrays["faces"]
+        if v.dtype != np.float64 or v.ndim != 2 or v.shape[1] != 3 or not np.isfinite(v).all() \
+                or f.dtype != np.int64 or f.ndim != 2 or f.shape[1] != 3 or len(f) == 0 \
+                or f.min() < 0 or f.max() >= len(v):
+            return None
+        notes = []
+        for cat, message, filename, lineno in info["warnings"]:
+            category = getattr(builtins, cat)
+            if not (isinstance(category, type) and issubclass(category, Warning)):
+                return None
+            text = message.replace(_PATH_MARK, repr(str(path)))
+            notes.append(warnings.WarningMessage(category(text), category, filename, int(lineno)))
+    except Exception:  # noqa: BLE001 - a malformed entry is a miss
+        return None
+    import trimesh
+    # the stored arrays are the processed mesh's: processing them again would change nothing
+    return trimesh.Trimesh(vertices=v, faces=f, process=False), notes
 
 
 def _read_step_uncached(path, faces: str) -> list[StepFace]:
@@ -414,8 +543,11 @@ def read_step_mesh(path, tol: float = 0.05, angular_tol: float = 0.3, fuse: bool
     solid whose mesh answers inside/outside queries correctly.  Sliver solids (volume
     below 1e-6 of the largest solid) are dropped with a :class:`RuntimeWarning`.
 
-    Results are cached per (resolved path, size, mtime, tol, angular_tol, fuse); a
-    copy of the cached mesh is returned on every call.
+    Results are cached in memory per (resolved path, size, mtime, tol, angular_tol,
+    fuse) and on disk per (file content, tol, angular_tol, fuse, reader and package
+    versions) (:mod:`orient_opt.io.mesh_cache`: a new part pays the fuse once, later
+    runs read the mesh back); a cached read warns as the first read did, and a copy of
+    the cached mesh is returned on every call.
 
     Parameters
     ----------
@@ -447,13 +579,23 @@ def read_step_mesh(path, tol: float = 0.05, angular_tol: float = 0.3, fuse: bool
     if not isinstance(fuse, (bool, np.bool_)):
         raise InputError(f"fuse must be True or False; received {fuse!r}")
     p = Path(path)
-    key = None
+    key = disk_key = None
     if p.is_file():
         st = p.stat()
         key = (str(p.resolve()), st.st_size, st.st_mtime_ns, tol, angular_tol, bool(fuse))
-        if key in _MESH_CACHE:
-            _require_ocp()
-            mesh, caught = _MESH_CACHE[key]
+        hit = _MESH_CACHE.get(key)
+        if hit is None and mesh_cache.enabled():
+            disk_key = mesh_cache.make_key(_MESH_KIND, _reader_settings(
+                p, {"tol": tol, "angular_tol": angular_tol, "fuse": bool(fuse),
+                    "sliver_fraction": _SLIVER_FRACTION, "fuse_fuzzy": _FUSE_FUZZY},
+                packages=("cadquery-ocp", "trimesh", "manifold3d")))
+            entry = mesh_cache.load(_MESH_KIND, disk_key)
+            hit = _mesh_from_entry(entry, path) if entry is not None else None
+            if hit is not None:
+                _remember(_MESH_CACHE, _MESH_CACHE_SIZE, key, hit)
+        if hit is not None:
+            _require_ocp_found()
+            mesh, caught = hit
             for w in caught:            # a cached read warns as the first read did
                 warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
             return mesh.copy()
@@ -463,9 +605,11 @@ def read_step_mesh(path, tol: float = 0.05, angular_tol: float = 0.3, fuse: bool
     for w in caught:
         warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     if key is not None:
-        if len(_MESH_CACHE) >= _MESH_CACHE_SIZE:
-            _MESH_CACHE.pop(next(iter(_MESH_CACHE)))
-        _MESH_CACHE[key] = (mesh.copy(), list(caught))
+        _remember(_MESH_CACHE, _MESH_CACHE_SIZE, key, (mesh.copy(), list(caught)))
+    if disk_key is not None:
+        entry = _mesh_to_entry(mesh, caught, path)
+        if entry is not None:
+            mesh_cache.store(_MESH_KIND, disk_key, *entry)
     return mesh
 
 
