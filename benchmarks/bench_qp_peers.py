@@ -4,6 +4,7 @@ Usage::
 
     python benchmarks/bench_qp_peers.py                       # 1e4 and 1e5 poses, 5 rounds
     python benchmarks/bench_qp_peers.py --sizes 10000 --repeats 3
+    python benchmarks/bench_qp_peers.py --sizes 10000 --profile   # where the IPM's time goes
 
 The QPs: the ``bench_optimize.py`` job (zigzag passes through the A/C pole, job-file
 default weights and cone, rate limits at the default feed, ``xyzac-trt-production``)
@@ -188,12 +189,39 @@ def bench_qp(asm, qp, names, repeats: int) -> dict:
     return out
 
 
+def profile_ipm(asm, qp, top: int = 15) -> None:
+    """Print where the banded IPM's time goes on ``qp`` (cProfile on process time, one
+    untimed solve first so that compiled kernels are loaded)."""
+    import cProfile
+    import pstats
+
+    from orient_opt.optimize.ipm import single_thread_blas
+
+    with single_thread_blas():
+        solve_banded_ipm(asm, qp)
+        prof = cProfile.Profile(time.process_time)
+        prof.enable()
+        for _ in range(3):
+            solve_banded_ipm(asm, qp)
+        prof.disable()
+    print("banded IPM, 3 solves (setup included):")
+    pstats.Stats(prof).sort_stats("tottime").print_stats(top)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[10000, 100000])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--solvers", nargs="+", default=list(SOLVERS), choices=list(SOLVERS))
+    ap.add_argument("--profile", action="store_true",
+                    help="only profile the banded IPM's solves (cProfile, process time); no timing, no JSON")
     args = ap.parse_args(argv)
+    if args.profile:
+        for n in args.sizes:
+            for which, (asm, qp, _) in build_qps(n).items():
+                print(f"--- {n} poses, {which} QP")
+                profile_ipm(asm, qp)
+        return
     from orient_opt.suite import machine_info
 
     names = ["banded-ipm"] + [s for s in args.solvers if s != "banded-ipm"]

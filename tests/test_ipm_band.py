@@ -154,3 +154,53 @@ def test_csr_pattern_is_scipys_canonical_csr_of_the_coo_entries():
     np.testing.assert_array_equal(pat.matrix(vals).toarray(), ref.toarray())
     with pytest.raises(AssertionError, match="duplicate"):
         CSRPattern(np.array([0, 1, 0]), np.array([2, 2, 2]), (2, 3))
+
+
+@pytest.mark.parametrize("ld", [1, 3, 4, 7])
+@pytest.mark.parametrize("nv", [3, 10, 150])
+def test_compiled_band_product_is_bit_equal_to_the_csr_product(ld, nv):
+    import scipy.sparse as sp
+
+    flat = _spd_band(nv, ld, 11, sparse=True)
+    rows, cols = [], []
+    for j in range(nv):
+        for k in range(ld):
+            if j + k < nv and (k == 0 or flat[j * ld + k] != 0.0):
+                rows.append(j + k)
+                cols.append(j)
+    rows, cols = np.array(rows), np.array(cols)
+    vals = flat[(rows - cols) + cols * ld]
+    off = rows != cols
+    P = sp.csr_matrix((np.concatenate([vals, vals[off]]), (np.concatenate([rows, cols[off]]),
+                                                           np.concatenate([cols, rows[off]]))), shape=(nv, nv))
+    x = np.random.default_rng(12).normal(size=nv)
+    np.testing.assert_array_equal(_ipm_jit.band_symv(np.empty(nv), flat, x, nv, ld), P @ x)
+
+
+def test_compiled_working_set_products_are_bit_equal_to_numpy():
+    rng = np.random.default_rng(13)
+    nv, m = 90, 200
+    c1 = rng.integers(0, nv - 3, size=m)
+    c2 = c1 + rng.integers(0, 4, size=m)
+    g1, g2 = rng.normal(size=m), rng.normal(size=m) * (rng.random(m) < 0.7)
+    x, v = rng.normal(size=nv), rng.normal(size=m)
+    np.testing.assert_array_equal(_ipm_jit.work_g(np.empty(m), g1, g2, c1, c2, x), g1 * x[c1] + g2 * x[c2])
+    want = np.bincount(np.concatenate([c1, c2]), np.concatenate([g1, g2]) * np.tile(v, 2), minlength=nv)
+    np.testing.assert_array_equal(_ipm_jit.work_gt(np.empty(nv), g1, g2, c1, c2, v), want)
+
+
+def test_row_entries_are_ordered_by_column_as_a_lexsort_orders_them():
+    rng = np.random.default_rng(14)
+    nv, m = 50, 400
+    two = rng.random(m) < 0.6
+    c = rng.integers(0, nv - 3, size=m)
+    rows = np.concatenate([np.arange(m), np.flatnonzero(two)])
+    cols = np.concatenate([c, c[two] + rng.integers(1, 4, size=two.sum())])
+    perm = rng.permutation(rows.size)                   # entries in any raw order
+    rows, cols = rows[perm], cols[perm]
+    qp = BandedQP(nv, 3, [0], [0], rows, cols, m)
+    order = np.lexsort((cols, rows))
+    start = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=m))[:-1]])
+    np.testing.assert_array_equal(qp.e1, order[start])
+    np.testing.assert_array_equal(qp.e2[two], order[start[two] + 1])
+    assert np.all(qp.e2[~two] == -1) and np.all(qp.c1 <= qp.c2)

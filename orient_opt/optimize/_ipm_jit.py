@@ -27,7 +27,8 @@ from math import sqrt
 import numba
 import numpy as np
 
-__all__ = ["band_fill", "cholesky", "solve", "row_slack", "row_norms", "row_candidates", "row_gt"]
+__all__ = ["band_fill", "band_symv", "cholesky", "solve", "row_slack", "row_norms", "row_candidates", "row_gt",
+           "work_g", "work_gt"]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 
@@ -222,4 +223,72 @@ def row_gt(out, Ax, e1, e2, two, sg, C1, C2, z):
         out[C1[i]] += (Ax[e1[i]] * sg[i]) * z[i]
         if two[i]:
             out[C2[i]] += (Ax[e2[i]] * sg[i]) * z[i]
+    return out
+
+
+@numba.njit(**_JIT)
+def _symv_rows(out, ab, x, start, stop, nv, ld, kd):
+    """Rows ``start .. stop - 1`` of the band product, the edges' short rows included."""
+    for i in range(start, stop):
+        acc = 0.0
+        for j in range(max(0, i - kd), i):
+            acc += ab[(i - j) + j * ld] * x[j]
+        acc += ab[i * ld] * x[i]
+        for j in range(i + 1, min(nv, i + kd + 1)):
+            acc += ab[(j - i) + i * ld] * x[j]
+        out[i] = acc
+
+
+@numba.njit(**_JIT)
+def _symv_inner(out, ab, x, start, stop, ld, kd):
+    """Rows whose band lies inside the matrix: fixed-length loops."""
+    for i in range(start, stop):
+        acc = 0.0
+        for k in range(kd, 0, -1):
+            acc += ab[k + (i - k) * ld] * x[i - k]
+        acc += ab[i * ld] * x[i]
+        for k in range(1, kd + 1):
+            acc += ab[k + i * ld] * x[i + k]
+        out[i] = acc
+
+
+@numba.njit(**_JIT)
+def band_symv(out, ab, x, nv, ld):
+    """``out = A x`` for the symmetric matrix of the flat lower band ``ab``, each row summed
+    from 0.0 over its columns in ascending order (csr_matvec's order on the band's pattern;
+    the band's structural zeros add exact zeros)."""
+    kd = ld - 1
+    lo, hi = min(kd, nv), max(nv - kd, min(kd, nv))
+    _symv_rows(out, ab, x, 0, lo, nv, ld, kd)
+    if ld == 7:
+        _symv_inner(out, ab, x, lo, hi, 7, 6)
+    elif ld == 5:
+        _symv_inner(out, ab, x, lo, hi, 5, 4)
+    elif ld == 3:
+        _symv_inner(out, ab, x, lo, hi, 3, 2)
+    else:
+        _symv_inner(out, ab, x, lo, hi, ld, kd)
+    _symv_rows(out, ab, x, hi, nv, nv, ld, kd)
+    return out
+
+
+# ---- the working set's rows (ipm_rows.WorkSet): G_W x and G_W^T v -----------------
+
+@numba.njit(**_JIT)
+def work_g(out, g1, g2, c1, c2, x):
+    """``out = g1 * x[c1] + g2 * x[c2]``."""
+    for i in range(g1.size):
+        out[i] = g1[i] * x[c1[i]] + g2[i] * x[c2[i]]
+    return out
+
+
+@numba.njit(**_JIT)
+def work_gt(out, g1, g2, c1, c2, v):
+    """``out = bincount(concat(c1, c2), concat(g1, g2) * tile(v, 2))`` in bincount's order
+    (every first entry, then every second)."""
+    out[:] = 0.0
+    for i in range(g1.size):
+        out[c1[i]] += g1[i] * v[i]
+    for i in range(g1.size):
+        out[c2[i]] += g2[i] * v[i]
     return out

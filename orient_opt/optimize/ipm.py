@@ -69,14 +69,19 @@ class BandedQP:
         self.p_diag = p_rows == p_cols
         self.p_rows, self.p_cols = p_rows, p_cols
         a_rows, a_cols = np.asarray(a_rows), np.asarray(a_cols)
-        order = np.lexsort((a_cols, a_rows))
         counts = np.bincount(a_rows, minlength=m)
         if np.any(counts > 2) or np.any(counts < 1):
             raise ValueError("every row of A must have one or two entries")
+        # each row's entries by column (a stable sort by row, then a swap within the
+        # two-entry rows: the order of a lexsort by (row, column), without its second key)
+        order = np.argsort(a_rows, kind="stable")
         start = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        self.e1 = order[start]                                          # raw index, first entry
         two = counts == 2
-        self.e2 = np.where(two, order[np.minimum(start + 1, len(order) - 1)], -1)
+        e1, e2 = order[start], order[np.minimum(start + 1, len(order) - 1)]
+        swap = two & (a_cols[e2] < a_cols[e1])
+        e1, e2 = np.where(swap, e2, e1), np.where(swap, e1, e2)
+        self.e1 = e1                                                    # raw index, first entry
+        self.e2 = np.where(two, e2, -1)
         self.c1 = a_cols[self.e1]
         self.c2 = np.where(two, a_cols[np.maximum(self.e2, 0)], self.c1)
         self.two = two
@@ -87,11 +92,21 @@ class BandedQP:
         # (i, j), i <= j, stored as its mirror (j, i) at band row j - i
         self.p_band_f = (p_cols - p_rows) + p_rows * ld
         self.diag_f = np.arange(self.nv) * ld
-        off = ~self.p_diag
-        self._psym = CSRPattern(np.concatenate([p_rows, p_cols[off]]), np.concatenate([p_cols, p_rows[off]]),
-                                (self.nv, self.nv), src=np.concatenate([np.arange(p_rows.size), np.flatnonzero(off)]))
+        self._psym_pattern = None
         self._rowset = None     # RowSet of the last solve (finite l, u)
         self._excluded_rows = 0
+
+    @property
+    def psym(self) -> CSRPattern:
+        """The CSR pattern of the symmetric ``P`` (both triangles), its data gathered from
+        the upper triangle's values; built when first needed (the compiled path multiplies
+        with the band instead)."""
+        if self._psym_pattern is None:
+            p_rows, p_cols, off = self.p_rows, self.p_cols, ~self.p_diag
+            self._psym_pattern = CSRPattern(
+                np.concatenate([p_rows, p_cols[off]]), np.concatenate([p_cols, p_rows[off]]), (self.nv, self.nv),
+                src=np.concatenate([np.arange(p_rows.size), np.flatnonzero(off)]))
+        return self._psym_pattern
 
     def rowset(self, fu: np.ndarray, fl: np.ndarray) -> RowSet:
         """The inequality rows for finite bounds ``fu``, ``fl`` (cached: the pattern only

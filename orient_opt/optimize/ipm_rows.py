@@ -174,12 +174,13 @@ class WorkSet:
     """The rows of ``G x <= h`` in the working set as gather/scatter index arrays:
     :meth:`g` ``= G_W x``, :meth:`gt` ``= G_W^T v``; ``bidx``, ``bval``: the band of
     ``G_W^T diag(w) G_W`` is ``bincount(bidx, bval * tile(w, 3))`` (column-major flat lower
-    band, leading dimension ``ld``).
+    band, leading dimension ``ld``).  With ``jit`` (:mod:`~orient_opt.optimize._ipm_jit`)
+    the products are compiled loops with the same sums in the same order.
     Growing is a concatenation."""
 
-    def __init__(self, rowset: RowSet, Ax: np.ndarray, h: np.ndarray, idx, diag_f, ld: int, nv: int):
+    def __init__(self, rowset: RowSet, Ax: np.ndarray, h: np.ndarray, idx, diag_f, ld: int, nv: int, jit=None):
         self.rs, self.Ax, self.h_full = rowset, Ax, h
-        self.diag_f, self.ld, self.nv = diag_f, ld, nv
+        self.diag_f, self.ld, self.nv, self.jit = diag_f, ld, nv, jit
         self.idx = np.zeros(0, np.int64)
         self._set(np.asarray(idx, np.int64))
 
@@ -201,6 +202,8 @@ class WorkSet:
         self._set(np.concatenate([self.idx, np.asarray(add, np.int64)]))
 
     def g(self, x):
+        if self.jit is not None:
+            return self.jit.work_g(np.empty(self.m), self.g1, self.g2, self.c1, self.c2, x)
         out = self.g1 * x[self.c1]
         out += self.g2 * x[self.c2]
         return out
@@ -208,4 +211,6 @@ class WorkSet:
     def gt(self, v):
         if not self.m:
             return np.zeros(self.nv)
+        if self.jit is not None:
+            return self.jit.work_gt(np.empty(self.nv), self.g1, self.g2, self.c1, self.c2, v)
         return np.bincount(self.cc, self.gg * np.tile(v, 2), minlength=self.nv)

@@ -43,11 +43,15 @@ class Solve:
         self.size = self.ld * nv
         self.band = Band(nv, self.ld, cfg.compiled)
         self._ab = np.empty(self.size)      # the factor of the current iteration
-        band0 = self.band0 = np.bincount(qp.p_band_f, Px, minlength=self.size)
+        jit = self.band.jit
+        pband = np.bincount(qp.p_band_f, Px, minlength=self.size)
+        band0 = self.band0 = pband.copy() if jit is not None else pband
         self.diag_f = qp.diag_f
         self.dscale = max(float(np.max(np.abs(band0[self.diag_f]))), 1.0)
         band0[self.diag_f] += 1e-13 * self.dscale
-        self.Psym = qp._psym.matrix_from(Px)
+        # P x: the compiled band product, or scipy's on the CSR pattern (the same sums)
+        self._pband = pband if jit is not None else None
+        self._psym = None if jit is not None else qp.psym.matrix_from(Px)
         self.x = np.zeros(nv) if x0 is None else np.array(x0, float)
         zin = None if z0 is None else rs.sg * np.asarray(z0, float)[rs.rows]
         self.rows = FullRows(rs, Ax, h, self.band.jit)
@@ -61,7 +65,7 @@ class Solve:
         # working rows in column order: the scatters of G_W^T v and of the band then
         # write (nearly) sequentially instead of jumping between the row families
         W = W[np.argsort(rs.C1[W], kind="stable")]
-        self.ws = WorkSet(rs, Ax, h, W, self.diag_f, self.ld, nv)
+        self.ws = WorkSet(rs, Ax, h, W, self.diag_f, self.ld, nv, jit)
         s = s0[W]
         self.x_ref = self.x.copy()          # where the screening's slacks were taken
         if zin is not None:
@@ -69,6 +73,12 @@ class Solve:
         elif not (x0 is None and cfg.least_squares_start and self._least_squares_start()):
             self.s, self.z = np.maximum(s, 1e-4), np.ones(W.size)
         self.qn = max(1.0, float(np.max(np.abs(self.q))) if self.q.size else 1.0)
+
+    def _px(self, x) -> np.ndarray:
+        """``P x``."""
+        if self._pband is not None:
+            return self.band.jit.band_symv(np.empty(self.nv), self._pband, x, self.nv, self.ld)
+        return self._psym @ x
 
     def _least_squares_start(self) -> bool:
         """Mehrotra's starting point (Nocedal & Wright, *Numerical Optimization*, 2nd ed.,
@@ -145,7 +155,7 @@ class Solve:
         ab[0::ld] += 1e-9 * self.dscale
         if self.band.factor(ab) != 0:
             return None
-        g = self.Psym @ x + self.q
+        g = self._px(x) + self.q
         if zsig is not None:
             g += self.rows.gt(zsig)
         try:
@@ -182,7 +192,7 @@ class Solve:
     def _residuals(self):
         """Dual and primal residual vectors, ``mu`` and the residuals' max norms."""
         x, s, z, ws = self.x, self.s, self.z, self.ws
-        rd_v = self.Psym @ x
+        rd_v = self._px(x)
         rd_v += self.q
         rd_v += ws.gt(z)
         rp_v = ws.g(x)
