@@ -292,3 +292,28 @@ def test_least_squares_start_with_every_slack_zero_falls_back_and_solves():
     assert res.status == "solved"
     assert -1e-5 < res.x[0] <= 0.0
     np.testing.assert_array_equal(res.x, unit.x)
+
+
+@pytest.mark.parametrize("centring", [0.2, 1.0])
+def test_cold_solve_with_late_rows_reaches_the_osqp_optimum_at_any_entry_centring(centring):
+    # cold (no x0): rows violated on the way join inside the iterations
+    d = _banded_qp(seed=5, x_shift=10.0, cone=3.0, rate=1.0, box=30.0)
+    res = _solve(d, screen_min_rows=0, predict=False, cold_entry_centring=centring)
+    ref = _osqp(d)
+    assert res.status == "solved"
+    assert abs(_objective(d, res.x) - _objective(d, ref)) <= 1e-7 * abs(_objective(d, ref))
+
+
+def test_rows_joining_a_cold_solve_start_at_the_entry_centring_fraction_of_mu():
+    d = _banded_qp(seed=5)
+    for kw, frac in [({}, 0.2), ({"cold_entry_centring": 0.5}, 0.5),
+                     ({"x0": np.zeros(120)}, 1.0)]:          # with a starting point: mu itself
+        st = _start(d, screen_min_rows=0, predict=False, screen_tol=0.3, **kw)   # the box rows left out
+        assert 0 < st.ws.m < st.mf
+        st.x = st.x + 50.0                       # far outside: excluded rows violated
+        add, sl = st._candidates(st.x, 0.0)
+        assert add.size > 0 and np.all(~st.inW[add]) and np.all(sl < 0)
+        m0, mu = st.ws.m, max(float(st.s @ st.z) / st.s.size, st.cfg.tol_mu)
+        st._grow_violated()
+        assert st.ws.m == m0 + add.size
+        np.testing.assert_allclose(st.s[m0:] * st.z[m0:], frac * mu, rtol=1e-12)

@@ -45,6 +45,12 @@ class IPMSettings:
         At most this many Gondzio centrality correctors per iteration, tried only when
         the Mehrotra step length is below ``gondzio_below`` (off by default: they do not
         pay for their solves on the smoothing QPs).
+    cold_entry_centring : float
+        In a solve without a starting point (``x0`` and ``z0`` both None), rows that join
+        the working set inside the iterations (violated by the iterate) start with
+        ``s z`` at this fraction of the current ``mu`` instead of ``mu``: far from the
+        optimum most of them are violated only on the way there, and a central multiplier
+        on them caps the dual step for many iterations.  1.0: as with a starting point.
     compiled : bool
         Factorise and solve with the compiled band kernels when numba is installed
         (:mod:`~orient_opt.optimize._ipm_band`; the same arithmetic as LAPACK's), else
@@ -68,6 +74,7 @@ class IPMSettings:
     least_squares_start: bool = True
     gondzio: int = 0
     gondzio_below: float = 1.0 / 0.995
+    cold_entry_centring: float = 0.2
     compiled: bool = True
 
 

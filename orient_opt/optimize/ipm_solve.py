@@ -73,6 +73,7 @@ class Solve:
         elif not (x0 is None and cfg.least_squares_start and self._least_squares_start()):
             self.s, self.z = np.maximum(s, 1e-4), np.ones(W.size)
         self.qn = max(1.0, float(np.max(np.abs(self.q))) if self.q.size else 1.0)
+        self.entry_centring = cfg.cold_entry_centring if x0 is None and z0 is None else 1.0
 
     def _px(self, x) -> np.ndarray:
         """``P x``."""
@@ -337,12 +338,13 @@ class Solve:
         return True
 
     def _grow_violated(self) -> None:
-        """Inside the iterations: excluded rows the iterate violates join, centred at mu."""
+        """Inside the iterations: excluded rows the iterate violates join with ``s z`` at mu
+        (times ``IPMSettings.cold_entry_centring`` in a solve without a starting point)."""
         add, sl = self._candidates(self.x, 0.0)
         if add.size:
             s, z = self.s, self.z
             mu_now = max(float(s @ z) / s.size if s.size else 1.0, self.cfg.tol_mu)
-            self._grow(add, sl, self.cfg.warm_floor, None, mu_now)
+            self._grow(add, sl, self.cfg.warm_floor, None, mu_now * self.entry_centring)
 
     def _result(self, status, it, rp, rd, mu) -> IPMResult:
         cfg = self.cfg
