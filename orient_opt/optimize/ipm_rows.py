@@ -184,22 +184,35 @@ class WorkSet:
         self.idx = np.zeros(0, np.int64)
         self._set(np.asarray(idx, np.int64))
 
-    def _set(self, idx):
+    _ROW_ARRAYS = ("idx", "g1", "g2", "c1", "c2", "h", "b1", "b2", "b3", "v1", "v2", "v3")
+
+    def _rows(self, idx) -> dict:
+        """The per-row arrays of rows ``idx``."""
         rs, Ax = self.rs, self.Ax
-        self.idx = idx
         sgi = rs.sg[idx]
-        self.g1 = sgi * Ax[rs.e1[idx]]
-        self.g2 = sgi * rs.m2[idx] * Ax[rs.e2[idx]]
-        self.c1, self.c2, self.h = rs.C1[idx], rs.C2[idx], self.h_full[idx]
-        self.cc = np.concatenate([self.c1, self.c2])
-        self.gg = np.concatenate([self.g1, self.g2])
-        self.bidx = np.concatenate([self.diag_f[self.c1], self.diag_f[self.c2],
-                                    (self.c2 - self.c1) + self.c1 * self.ld])
-        self.bval = np.concatenate([self.g1 * self.g1, self.g2 * self.g2, self.g1 * self.g2])
-        self.m = idx.size
+        g1 = sgi * Ax[rs.e1[idx]]
+        g2 = sgi * rs.m2[idx] * Ax[rs.e2[idx]]
+        c1, c2 = rs.C1[idx], rs.C2[idx]
+        return dict(idx=idx, g1=g1, g2=g2, c1=c1, c2=c2, h=self.h_full[idx],
+                    b1=self.diag_f[c1], b2=self.diag_f[c2], b3=(c2 - c1) + c1 * self.ld,
+                    v1=g1 * g1, v2=g2 * g2, v3=g1 * g2)
+
+    def _set(self, idx):
+        self._store(self._rows(idx))
+
+    def _store(self, r: dict):
+        for k in self._ROW_ARRAYS:
+            setattr(self, k, r[k])
+        if self.jit is None:        # the numpy products' operands
+            self.cc = np.concatenate([self.c1, self.c2])
+            self.gg = np.concatenate([self.g1, self.g2])
+        self.bidx = np.concatenate([self.b1, self.b2, self.b3])
+        self.bval = np.concatenate([self.v1, self.v2, self.v3])
+        self.m = self.idx.size
 
     def extend(self, add):
-        self._set(np.concatenate([self.idx, np.asarray(add, np.int64)]))
+        new = self._rows(np.asarray(add, np.int64))
+        self._store({k: np.concatenate([getattr(self, k), new[k]]) for k in self._ROW_ARRAYS})
 
     def g(self, x):
         if self.jit is not None:
