@@ -785,6 +785,67 @@ def test_tcp_program_text_stops_at_the_sharp_corners_then_blends_again():
     assert lines.count("G61.1") == int(stop.sum()) == 4
 
 
+def test_tcp_program_blends_into_each_exact_stop_at_the_reduced_tolerance_then_restores_it():
+    from orient_opt.post.linuxcnc_tcp import STOP_BLEND_ROUNDING
+
+    d = DIALECTS["linuxcnc-tcp"]
+    p = zigzag_program(blend_tol=0.0125)
+    lines = write_program(p, "linuxcnc-tcp").splitlines()
+    feeds = [i for i, ln in enumerate(lines) if ln.startswith("G1 ")]
+    stop = d.exact_stops(d.prepare(p))
+    reduced = f"G64 P{np.floor(0.0125 / STOP_BLEND_ROUNDING * 1e4) / 1e4:.4f}"
+    assert reduced == "G64 P0.0091"
+    # pose k's block blends into a stopping block: k is not a stop, k + 1 is (pose 1 into
+    # the corner at 2; pose 4 into the pass end at 5; 2 -> 3 ends at rest already)
+    into = [k for k in range(1, p.n_poses - 1) if not stop[k] and stop[k + 1]]
+    assert into == [1, 4]
+    for k, i in enumerate(feeds):
+        assert (lines[i - 1] == reduced) == (k in into), lines[i - 2:i + 2]
+    assert lines.count(reduced) == len(into)
+    # every stopping block is followed by the full tolerance again
+    for k, i in enumerate(feeds):
+        if stop[k]:
+            assert lines[i + 1] == "G64 P0.0125"
+
+
+def test_tcp_program_keeps_the_tolerance_into_a_stop_when_no_rotary_axis_moves():
+    p = zigzag_program(blend_tol=0.0125)
+    axes = np.tile([0.0, 0.0, 1.0], (p.n_poses, 1))
+    m = p.machine
+    inv = m.inverse(p.tips, axes)
+    joints = np.asarray(inv[:, 0], float)
+    joints[:, 3:] = joints[0, 3:]
+    q = dataclasses.replace(p, tool_axes=axes, joints=joints)
+    text = write_program(q, "linuxcnc-tcp")
+    assert "G61.1" in text
+    assert set(re.findall(r"^G64 P[0-9.]+$", text, re.M)) == {"G64 P0.0125"}
+
+
+@pytest.mark.parametrize("turn_deg", [35.0, 60.0, 90.0, 150.0])
+def test_stop_blend_rounding_is_the_asymmetric_blends_excess_at_every_angle(turn_deg):
+    from orient_opt.post.linuxcnc_tcp import STOP_BLEND_ROUNDING
+
+    def rounding(rise):
+        # LinuxCNC's parabolic blend: the first block brakes at a from the tolerance
+        # formula's speed over d = 2 T / cos(theta); the second rises at rise * a meanwhile
+        phi = np.radians(turn_deg)
+        d = 2.0 / np.sin(phi / 2.0)
+        v = np.sqrt(2.0 * d)
+        t = np.linspace(0.0, v, 200001)
+        t_up = v / rise
+        s2 = np.where(t < t_up, rise * t ** 2 / 2.0, v * t_up / 2.0 + v * (t - t_up))
+        u1, u2 = np.array([1.0, 0.0]), np.array([np.cos(phi), np.sin(phi)])
+        pts = (-d + v * t - t ** 2 / 2.0)[:, None] * u1 + s2[:, None] * u2
+
+        def to_ray(u):
+            s = np.clip(pts @ u, 0.0, None)
+            return np.linalg.norm(pts - s[:, None] * u, axis=1)
+        return np.minimum(to_ray(-u1), to_ray(u2)).max()
+
+    assert rounding(1.0) <= 1.0 + 1e-9                 # the symmetric blend keeps G64 P
+    assert rounding(2.0) / rounding(1.0) == pytest.approx(STOP_BLEND_ROUNDING, rel=1e-4)
+
+
 def test_tcp_program_model_stops_at_the_sharp_corners_and_takes_their_time():
     from orient_opt.feed.lcnc import TPSettings
     from orient_opt.post.timing import program_timing

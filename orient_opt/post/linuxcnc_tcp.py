@@ -25,7 +25,13 @@ Assumptions
   rounding, except where LinuxCNC 2.9's parabolic blend of a block that moves a
   rotary axis turns sharply: each plunge, each pass's last cut and each sharp corner
   (``SHARP_CORNER_DEG``) end with an exact stop (``G61.1`` for that block, then
-  ``G64 P`` again), as in the joint dialect.
+  ``G64 P`` again), as in the joint dialect.  The cut block that blends into such a
+  stop runs at ``G64 P`` / :data:`STOP_BLEND_ROUNDING`: LinuxCNC 2.9 halves the
+  acceleration of a block that moves a rotary axis by its own parabolic termination
+  only (``tpHandleBlendArc`` returns before ``tpChooseBestBlend`` sets ``blend_prev``),
+  so the stopping block keeps its full acceleration, rises twice as fast as its
+  predecessor brakes, and the blend leaves the corner by that factor times what
+  ``G64 P`` allows.
 * Safe start: M429, G49, ``G53 G0 Z<safe_z>`` (machine Z, the clearance plane),
   rotaries to the first pose, spindle and coolant with a ``G4`` spin-up dwell,
   above the first approach point (still in joint space: LinuxCNC checks the TCP
@@ -37,11 +43,21 @@ Assumptions
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ._base import DEG_DECIMALS, MM_DECIMALS, fmt, format_rows
 from .linuxcnc_joint import LinuxCNCBase, joint_words
-from .program import cap_joint_speed, merge_collinear
+from .program import CUT, cap_joint_speed, merge_collinear
+
+#: How much farther than ``G64 P`` allows LinuxCNC 2.9 rounds the corner into a block
+#: ending in an exact stop when a rotary axis moves: that block accelerates at twice the
+#: rate its predecessor brakes at.  With braking ``a`` from the tolerance formula's speed
+#: ``v`` over ``d = v^2 / (2a)`` and the next block rising at ``2a``, the two distances
+#: from the polyline meet at ``a t / v = sqrt(2) - 1``, at ``8 (sqrt(2) - 1)^2 = 1.3726``
+#: times the symmetric blend's ``d / 4``, at every corner angle.
+STOP_BLEND_ROUNDING = 8.0 * (math.sqrt(2.0) - 1.0) ** 2
 
 
 def tcp_words(letters, tip, joints_row) -> str:
@@ -109,7 +125,25 @@ class LinuxCNCTCP(LinuxCNCBase):
         return self._stopped(st, mv, super().plunge(st, mv))
 
     def cut(self, st, mv):
-        return self._stopped(st, mv, super().cut(st, mv))
+        lines = self._stopped(st, mv, super().cut(st, mv))
+        tol = self._into_stop_tolerance(st, mv)
+        return lines if tol is None else [f"G64 P{tol}"] + lines
+
+    def _into_stop_tolerance(self, st, mv) -> str | None:
+        """The ``G64 P`` word's value for the cut block ``mv`` when it blends into a cut
+        block that ends in an exact stop and one of the two moves a rotary axis (the
+        tolerance divided by :data:`STOP_BLEND_ROUNDING`, rounded down to the word's
+        decimals), else None."""
+        stops = st.modal.get("stops")
+        i, k = mv.pose, mv.index
+        m = st.motion
+        if stops is None or stops[i] or k + 1 >= len(m.kind) or m.kind[k + 1] != CUT or not stops[m.pose[k + 1]]:
+            return None
+        rot = np.round(np.degrees(np.asarray(m.joints)[[k - 1, k, k + 1], 3:]), DEG_DECIMALS)
+        if not np.any(np.diff(rot, axis=0)):
+            return None
+        tol = math.floor(round(st.program.blend_tol, 4) / STOP_BLEND_ROUNDING * 1e4) / 1e4
+        return fmt(tol, 4) if tol > 0 else None
 
 
 DIALECT = LinuxCNCTCP()
