@@ -31,8 +31,12 @@ write the programs; and run on the simulator (``/work/shared/lcnc/run.sh`` under
   rapid to the first approach point instead of the safe start; unchecked, no part) at
   the cones 3, 5, 10, 15 and 20 deg, and at the source's own feeds.
 
+* like-for-like ends: the source with the re-optimised programs' final retract appended
+  (``with_retract``), and with that retract and its rapid from home in joint space as
+  theirs (``with_joint_start``).
+
 Every run's non-cutting part is measured too: from its first motion to the first source
-tip and from the last source tip to rest.
+tip and from the last source tip to rest, and the joint speeds before the first tip.
 
 ``cl``: a one-way saddle job planned, written as APT CL (``JobPlan.cl``) and re-planned
 from that file without smoothing (tips, axes and cycle time against the plan), and
@@ -136,6 +140,23 @@ def with_retract(source: str, ours: str, axis: np.ndarray) -> str:
     return "\n".join(s[:last + 1] + lift + s[last + 1:]) + "\n"
 
 
+def with_joint_start(source: str, machine) -> str:
+    """``source`` (a :func:`source_part`, in TCP form) with its rapid from where the machine
+    stands run in joint space, as the re-optimised ``linuxcnc-tcp`` programs start from
+    home: ``G0`` to the machine joints of its first point (``machine``: the kinematics
+    with the tool length) before ``G43 H1`` and ``M428``; its TCP rapid there is then
+    of length zero. Under TCP kinematics LinuxCNC 2.9 limits only the world axes, and
+    the source's rapid from home runs the linear joints past their limits."""
+    num = r"\s*(-?[0-9.]+)"
+    s = source.splitlines()
+    g43 = s.index("G43 H1")
+    first = next(ln for ln in s[g43:] if re.match(r"\s*G0\b", ln))
+    w = {k: float(re.search(k + num, first).group(1)) for k in "XYZAC"}
+    q = machine.joints_from_rotary(np.array([[w["X"], w["Y"], w["Z"]]]), np.radians([[w["A"], w["C"]]]))[0]
+    jump = "G0 " + " ".join(f"{k}{v:.4f}" for k, v in zip("XYZAC", np.r_[q[:3], np.degrees(q[3:])]))
+    return "\n".join(s[:g43] + [jump] + s[g43:]) + "\n"
+
+
 def run_sim(program: Path, mode: str, limit: float, out_dir: Path, tool_length: float) -> dict:
     """Run ``program`` on the simulator started in kinematics ``mode`` (M428 TCP or M429
     joint: the other one than the program's, which selects its own), T1 of
@@ -187,7 +208,8 @@ def executed_cut(samples: Path, machine, first_tip, last_tip) -> dict | None:
     """The cutting part alone, without each program's own start (safe plane, spindle
     dwell) and end: from the executed tip's closest approach to ``first_tip`` to its
     closest approach to ``last_tip``, its seconds (1 ms samples) and largest joint
-    speeds (:func:`executed_joint_speed` of that part)."""
+    speeds (:func:`executed_joint_speed` of that part); the seconds before and after
+    it, and the largest joint speeds before it (the start)."""
     if not samples.is_file():
         return None
     q = np.loadtxt(samples)
@@ -204,7 +226,9 @@ def executed_cut(samples: Path, machine, first_tip, last_tip) -> dict | None:
             "rotary_jerk_max_cut": _rotary_jerk(q[i0:i1 + 1]),
             # the non-cutting part: from the first motion to the first tip, from the last tip to rest
             "before_cut_s": (i0 - int(moving[0])) * 1e-3 if moving.size else None,
-            "after_cut_s": (int(moving[-1]) + 1 - i1) * 1e-3 if moving.size else None}
+            "after_cut_s": (int(moving[-1]) + 1 - i1) * 1e-3 if moving.size else None,
+            # the start (first motion to the first tip): LinuxCNC 2.9 limits only world axes under TCP
+            "start_joint_speed_max": _joint_speed(q[int(moving[0]):i0 + 1]) if moving.size else None}
 
 
 def executed_joint_speed(samples: Path, window_ms: int = 10) -> list | None:
@@ -333,6 +357,10 @@ def bench_source(args, d: Path, rec: dict) -> None:
     ours = plans["f1000_home_c15"].program("linuxcnc-tcp")[0]
     for name, src_name in (("source_f1000_retract", "source_f1000"), ("source_own_retract", "source_own")):
         progs[name] = (with_retract(progs[src_name][0], ours, src.tool_axes[keep][-1]), "M429")
+    # like for like at both ends: the retract, and the start from home in joint space
+    m_tl = load_machine("xyzac-trt", tool_length=float(TOOL["gauge_length"]))
+    for name, src_name in (("source_f1000_like", "source_f1000_retract"), ("source_own_like", "source_own_retract")):
+        progs[name] = (with_joint_start(progs[src_name][0], m_tl), "M429")
     for name, (prog, _) in progs.items():
         (d / f"{name}.ngc").write_text(prog)
     out["sim"] = dict(old)
@@ -354,7 +382,7 @@ def bench_source(args, d: Path, rec: dict) -> None:
     for name, r in s.items():              # figures of runs from before a --rerun, from their samples
         f = d / name / "samples.txt"
         if r.get("complete", True) and f.is_file():
-            if "before_cut_s" not in r:
+            if "start_joint_speed_max" not in r:
                 r.update(executed_cut(f, m0, src.tips[keep][0], src.tips[keep][-1]) or {})
             r.setdefault("joint_speed_max", executed_joint_speed(f))
             r.setdefault("executed_rotary_jerk_max", executed_rotary_jerk(f))
@@ -374,7 +402,10 @@ def bench_source(args, d: Path, rec: dict) -> None:
              "own_feeds_tcp_home_vs_source": ("replan_own_tcp_home", "source_own"),
              "rotary_frozen_vs_source": ("source_f1000_rotary_frozen", "source_f1000"),
              "f1000_tcp_home_c15_vs_source_retract": ("replan_f1000_tcp_home_c15", "source_f1000_retract"),
-             "own_feeds_tcp_home_vs_source_retract": ("replan_own_tcp_home", "source_own_retract")}
+             "own_feeds_tcp_home_vs_source_retract": ("replan_own_tcp_home", "source_own_retract"),
+             "f1000_tcp_home_c15_vs_source_like": ("replan_f1000_tcp_home_c15", "source_f1000_like"),
+             "f1000_tcp_home_c20_vs_source_like": ("replan_f1000_tcp_home_c20", "source_f1000_like"),
+             "own_feeds_tcp_home_vs_source_like": ("replan_own_tcp_home", "source_own_like")}
     out["ratios"] = {k: ratio(*v) for k, v in pairs.items()}
     out["cut_ratios"] = {k: ratio(*v, key="cut_s") for k, v in pairs.items()}
     print(json.dumps(out["ratios"]), flush=True)
@@ -587,6 +618,19 @@ def _home_rows(s: dict, b: dict, rt, ct) -> list[str]:
                     f"{rt('source_own_retract')} / {rt('replan_own_tcp_home')} s "
                     f"({_f(r.get('own_feeds_tcp_home_vs_source_retract'), '{:.3f}')}×); after the last tip "
                     f"{post('source_f1000_retract')} / {post('replan_f1000_tcp_home_c15')} s | ≤ 0.8×; ≤ 1× |")
+    if "source_f1000_like" in b or "source_own_like" in b:
+        sp = lambda k: _f(max((b.get(k, {}).get("start_joint_speed_max") or [None])[1:3], default=None),  # noqa: E731
+                          "{:.1f}")
+        rows.append(f"| | like for like at both ends: the source with our retract AND its rapid from home in joint "
+                    f"space as ours (under TCP LinuxCNC 2.9 limits the world axes only: as is its rapid runs the Y Z "
+                    f"joints at {sp('source_f1000')} mm/s, ours in joint space {sp('replan_f1000_tcp_home_c15')}, "
+                    f"limit 20): sim runtime, source / re-opt TCP from home, F1000 cone 15°; 20°; own feeds; "
+                    f"before the first tip source / ours | {rt('source_f1000_like')} / {rt('replan_f1000_tcp_home_c15')} s "
+                    f"({_f(r.get('f1000_tcp_home_c15_vs_source_like'), '{:.3f}')}×); "
+                    f"{_f(r.get('f1000_tcp_home_c20_vs_source_like'), '{:.3f}')}×; "
+                    f"{rt('source_own_like')} / {rt('replan_own_tcp_home')} s "
+                    f"({_f(r.get('own_feeds_tcp_home_vs_source_like'), '{:.3f}')}×); "
+                    f"{pre('source_f1000_like')} / {pre('replan_f1000_tcp_home_c15')} s | ≤ 0.8×; ≤ 1× |")
     return rows
 
 

@@ -62,16 +62,46 @@ def test_rs274_runs_a_home_start_whose_first_move_is_the_rapid_to_the_approach_p
     moves = [(c, _floats(a)) for c, a in canon if c in ("STRAIGHT_TRAVERSE", "STRAIGHT_FEED")]
     assert moves[0][0] == "STRAIGHT_TRAVERSE" and moves[1][0] == "STRAIGHT_FEED"
     app = approach_joints(p.machine, p.joints[0], p.retract)
-    if dialect == "linuxcnc-tcp":
-        tip, _ = p.machine.forward(app[None])
-        np.testing.assert_allclose(moves[0][1][:3], tip[0], atol=1e-3)
-    else:
-        np.testing.assert_allclose(moves[0][1][:3], app[:3], atol=1e-3)
+    # both dialects: the machine joints of the approach point (the TCP program switches
+    # its kinematics after this rapid)
+    np.testing.assert_allclose(moves[0][1][:3], app[:3], atol=1e-3)
     np.testing.assert_allclose(np.array(moves[0][1])[[3, 5]], np.degrees(app[3:]), atol=1e-3)
     names = [c for c, _ in canon]
     assert names.index("START_SPINDLE_CLOCKWISE") < names.index("DWELL") < names.index("STRAIGHT_TRAVERSE")
     # the only machine-coordinate lift is the end's
     assert len(re.findall(r"^G53 ", text, re.M)) == 1 and text.rindex("G53") > text.rindex("G1 ")
+
+
+def test_tcp_home_start_rapid_runs_in_joint_space_before_the_switch_to_tcp():
+    p = home_program()
+    lines = write_program(p, "linuxcnc-tcp").splitlines()
+    g0 = next(i for i, ln in enumerate(lines) if ln.startswith("G0 "))
+    app = approach_joints(p.machine, p.joints[0], p.retract)
+    words = dict(re.findall(r"([XYZAC])(-?[0-9.]+)", lines[g0]))
+    np.testing.assert_allclose([float(words[a]) for a in "XYZ"], app[:3], atol=1e-4)
+    np.testing.assert_allclose([float(words[a]) for a in "AC"], np.degrees(app[3:]), atol=1e-4)
+    # identity kinematics and no tool length before it, TCP on right after it
+    before = lines[:g0]
+    assert before.index("M429") < before.index("G49") and "M428" not in before
+    assert lines[g0 + 1:g0 + 3] == [f"G43 H{p.tool_number}", "M428"]
+
+
+def test_tcp_home_start_is_timed_as_a_joint_space_rapid():
+    from orient_opt.feed.lcnc import TPSettings, tp_time
+    from orient_opt.post.timing import world_runs
+
+    p = home_program()
+    runs, _ = world_runs(p, "tcp")
+    app = approach_joints(p.machine, p.joints[0], p.retract)
+    assert runs[0].world == "joint"
+    np.testing.assert_allclose(runs[0].joints, np.array([HOME, app]), rtol=0, atol=1e-12)
+    # the TCP world run starts at the approach point, after the switch
+    np.testing.assert_allclose(runs[1].joints[0], app, rtol=0, atol=1e-12)
+    # its time is bounded by the slowest joint at its own velocity limit
+    st = TPSettings.from_machine(p.machine)
+    t = tp_time(runs[0].coords, runs[0].v_request, settings=st).total_s
+    dq = np.abs(np.r_[app[:3] - HOME[:3], np.degrees(app[3:] - HOME[3:])])
+    assert t >= np.max(dq / st.velocity)
 
 
 def test_home_start_header_says_where_the_machine_must_stand():
@@ -150,3 +180,21 @@ def test_bad_start_values_are_refused_naming_the_field(tmp_path, table, field):
     (tmp_path / "job.toml").write_text(tiny_saddle(tail=f"[links]\n{table}\n"))
     with pytest.raises(JobError, match=re.escape(field)):
         load_job(tmp_path / "job.toml")
+
+
+def test_report_says_the_rapid_from_home_was_not_checked_without_a_part(tmp_path):
+    from orient_opt.report import from_plan, render
+
+    p = _plan(tmp_path, [0.0, 0.0, 0.0, 0.0, 0.0], collision=False)
+    html, _ = render(from_plan(p, p.to_dict()))
+    row = re.search(r"<tr><th>program start</th><td>(.*?)</td></tr>", html)
+    assert row and "from home (X0 Y0 Z0 A0 C0, machine joints)" in row.group(1)
+    assert "no collision check was possible (no part mesh): the rapid from home is not checked" in row.group(1)
+
+
+def test_report_of_a_safe_plane_start_has_no_start_row(tmp_path):
+    from orient_opt.report import from_plan, render
+
+    (tmp_path / "job.toml").write_text(tiny_saddle(tail="[collision]\nenabled = false\n"))
+    p = plan(load_job(tmp_path / "job.toml"))
+    assert "program start" not in render(from_plan(p, p.to_dict()))[0]

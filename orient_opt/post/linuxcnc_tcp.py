@@ -37,7 +37,10 @@ Assumptions
   above the first approach point (still in joint space: LinuxCNC checks the TCP
   world position, tip plus tool length, against the axis limits, and the top of Z
   travel exceeds them once A tilts), G43, M428, down to the approach point, plunge.  Retracts and
-  links are G0 at the retract distance along the tool axis.  End: retract, M429,
+  links are G0 at the retract distance along the tool axis.  A start from where the
+  machine stands (``ProgramData.start_joints``, e.g. homed) is one rapid in joint space
+  to the first approach point (rotation and traverse at once, each joint within its
+  own limits), then G43, M428 and the plunge.  End: retract, M429,
   G49, ``G53 G0 Z<safe_z>``, M5, M2 (M2 stops the coolant).
 """
 
@@ -49,7 +52,7 @@ import numpy as np
 
 from ._base import DEG_DECIMALS, MM_DECIMALS, fmt, format_rows
 from .linuxcnc_joint import LinuxCNCBase, joint_words
-from .program import CUT, cap_joint_speed, merge_collinear
+from .program import CUT, START_AT, cap_joint_speed, merge_collinear
 
 #: How much farther than ``G64 P`` allows LinuxCNC 2.9 rounds the corner into a block
 #: ending in an exact stop when a rotary axis moves: that block accelerates at twice the
@@ -111,6 +114,21 @@ class LinuxCNCTCP(LinuxCNCBase):
         # in joint space: LinuxCNC checks the TCP world position (tip + tool length along
         # Z) against the axis limits, which the top of Z travel exceeds once A tilts
         return [f"G0 {joint_words(st.letters, mv.joints)}"] + self.tcp_on(st)
+
+    def start_at(self, st):
+        # the rapid from where the machine stands runs in joint space (rapid), then TCP on
+        return self.joint_mode(st) + self.spindle_start(st) + self.contour_mode(st)
+
+    def rapid(self, st, mv):
+        """``G0`` in TCP words; the one from where the machine stands (after
+        ``START_AT``) in joint space, then TCP on: it turns the rotaries and traverses at
+        once, and LinuxCNC 2.9 limits only the world axes under TCP kinematics, so a TCP
+        rapid that turns A far drives the linear joints past their limits.  In joint
+        space each joint runs at its own limit: no path within the joint limits is
+        quicker."""
+        if mv.index > 0 and st.motion.kind[mv.index - 1] == START_AT:
+            return self.above(st, mv)
+        return super().rapid(st, mv)
 
     def tcp_on(self, st):
         return [f"G43 H{st.program.tool_number}"] + self._switch(st, "tcp")

@@ -115,8 +115,15 @@ def world_runs(program: ProgramData, mode: str, start=None, stops=None) -> tuple
     lift_z = mo.joints[-1, 2]
     dwell = p.spin_up_s if p.spindle_rpm is not None else 0.0
     if p.start_joints is not None:
-        # the program starts where the machine stands: one rapid to the first approach point
+        # the program starts where the machine stands: one rapid to the first approach point,
+        # in TCP mode in joint space, then the switch to TCP stops the queue
         runs, first, start_j = [], 1, np.asarray(p.start_joints, float)
+        if mode == "tcp":
+            pts = np.array([start_j, mo.joints[1]])
+            runs = [_Run(coords=np.round(_deg(pts), _DECIMALS), v_request=np.full(1, np.inf),
+                         exact_stop=np.zeros(1, bool), pose=np.full(1, -1), tips=np.full((2, 3), np.nan),
+                         world="joint", joints=pts)]
+            first, start_j = 2, mo.joints[1]
     else:
         runs, first, start_j = _safe_start(p, mo, q0, lift_z, mode)
     return _body_runs(p, mo, runs, first, start_j, lift_z, mode, stops), dwell

@@ -383,7 +383,16 @@ def from_plan(plan, plan_data: dict | None = None, options: ReportOptions | None
             "warnings": list(pd.get("warnings") or []),
             "timings_s": pd.get("timings_s") or {}, "part": part_meta, "source": "plan",
             "operations": [op]}
+    _add_start(meta, pd)
     return ReportData(meta=jsonable(meta), arrays=arrays)
+
+
+def _add_start(meta: dict, plan_data: dict) -> None:
+    """``meta["start"]``: the plan's record of a start from a known machine position
+    (``links.start``), where it has one."""
+    start = (plan_data.get("links") or {}).get("start") if isinstance(plan_data.get("links"), dict) else None
+    if isinstance(start, dict):
+        meta["start"] = {k: start.get(k) for k in ("from", "home", "checked", "used", "note")}
 
 
 def from_plan_json(plan_data: dict) -> ReportData:
@@ -441,4 +450,5 @@ def from_plan_json(plan_data: dict) -> ReportData:
             "axis_names": list(axis_names), "status": plan_data.get("status"),
             "reasons": list(plan_data.get("reasons") or []), "timings_s": plan_data.get("timings_s") or {},
             "warnings": list(plan_data.get("warnings") or []), "part": None, "source": "plan.json", "operations": [op]}
+    _add_start(meta, plan_data)
     return ReportData(meta=jsonable(meta), arrays={f"op0.{k}": v for k, v in A.items()})

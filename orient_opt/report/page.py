@@ -190,6 +190,11 @@ def _status(ctx: Ctx) -> Section:
                     + "</ul>")
     rows = [("job", _esc(m.get("job"))), ("machine", _esc(m.get("machine"))),
             ("axes", _esc("".join(m.get("axis_names") or [])))]
+    start = m.get("start")
+    if start:
+        home = " ".join(f"{a}{_fmt(v)}" for a, v in zip(m.get("axis_names") or "XYZAC", start.get("home") or []))
+        where = f"from {_esc(start.get('from'))} ({home}, machine joints)" if start.get("used") else "the safe start"
+        rows.append(("program start", f"{where}: {_esc(start.get('note'))}"))
     table = "".join(f"<tr><th>{a}</th><td>{b}</td></tr>" for a, b in rows)
     for k, op in enumerate(ops):
         met = op.get("metrics") or {}
