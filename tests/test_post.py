@@ -1110,3 +1110,54 @@ def test_a_planned_links_poses_are_reached_by_rapids(prog):
             assert mo.kind[slot] == pg.LINK and np.isnan(mo.time_s[slot]), i
         else:
             assert mo.kind[slot] in (pg.CUT, pg.PLUNGE) and np.isfinite(mo.time_s[slot]), i
+
+
+def _held_fixture():
+    """Two passes of 1000 poses each whose tool axis turns by a few hundredths of a degree a pose."""
+    return make_program(n_per_pass=1000, passes=2)
+
+
+def test_tcp_program_holds_the_rotaries_where_the_planned_axis_stays_within_the_tolerance():
+    from orient_opt.post.linuxcnc_tcp import hold_rotaries
+
+    p = _held_fixture()
+    q = hold_rotaries(p)
+    rot = np.round(np.degrees(q.joints[:, 3:]), 4)
+    same = np.all(rot[1:] == rot[:-1], axis=1)
+    assert same.sum() > p.n_poses // 4                  # many blocks without rotary motion
+    cos = np.sum(q.tool_axes * p.tool_axes, axis=1)
+    assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() <= p.orientation_tol_deg + 1e-9
+    np.testing.assert_array_equal(q.tips, p.tips)        # TCP: the tips are the plan's
+    tip, axis = q.machine.forward(q.joints)              # joints, tips and axes agree
+    np.testing.assert_allclose(tip, q.tips, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(axis, q.tool_axes, rtol=0, atol=1e-6)
+    ends = np.r_[p.starts, p.starts[1:] - 1, p.n_poses - 1]
+    np.testing.assert_array_equal(q.joints[ends], p.joints[ends])
+
+
+def test_tcp_program_holds_nothing_when_every_pose_turns_the_axis_beyond_the_tolerance():
+    from orient_opt.post.linuxcnc_tcp import hold_rotaries
+
+    p = dataclasses.replace(_held_fixture(), orientation_tol_deg=1e-4)
+    assert hold_rotaries(p) is p
+
+
+def test_tcp_program_text_repeats_the_rotary_words_of_held_blocks():
+    from orient_opt.post.linuxcnc_tcp import hold_rotaries
+    from orient_opt.post.program import cap_joint_speed, merge_collinear
+
+    p = _held_fixture()
+    # a tip path that wobbles by more than path_tol at every pose: merging leaves out none
+    tips = p.tips + np.c_[np.zeros(p.n_poses), np.zeros(p.n_poses), 0.01 * (-1.0) ** np.arange(p.n_poses)]
+    p = dataclasses.replace(p, tips=tips, joints=p.machine.joints_from_rotary(tips, p.joints[:, 3:]))
+    assert merge_collinear(p).n_poses == p.n_poses
+    text = write_program(p, "linuxcnc-tcp")
+    g1 = [ln for ln in text.splitlines() if ln.startswith("G1 ")]
+    ac = [re.search(r" A(\S+) C(\S+)", ln).groups() for ln in g1]
+    repeats = sum(a == b for a, b in zip(ac, ac[1:]))
+    assert repeats > 0
+    # without the holds the rotaries move in every block of this fixture
+    q = cap_joint_speed(merge_collinear(p))
+    rot = np.round(np.degrees(q.joints[:, 3:]), 4)
+    assert not np.any(np.all(rot[1:] == rot[:-1], axis=1))
+    assert hold_rotaries(q) is not q

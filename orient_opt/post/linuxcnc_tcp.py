@@ -78,6 +78,62 @@ def tcp_words_rows(letters, tips, joints) -> list[str]:
                                      for i, a in enumerate(letters[:k])])
 
 
+def hold_rotaries(program):
+    """The program with its rotaries held through the blocks that do not need them to move.
+
+    LinuxCNC 2.9 plans a block that moves a rotary axis with no look-ahead and no arc
+    blend (``tpSetupTangent`` and ``tpCheckBlendArcType`` skip it): it ends at rest,
+    blended parabolically at half its acceleration, so a chain of short blocks runs
+    at ``sqrt(a L / 2)`` whatever the feed.  A block whose rotary words repeat the
+    previous ones is a plain XYZ move that it joins to its neighbours and looks ahead
+    over.  Under TCP the tip stays on its straight line whatever A and C do, so along
+    each pass a pose takes the rotaries of the last pose that moved them while its
+    planned axis is within ``orientation_tol_deg`` of that pose's axis (the tolerance
+    :func:`~orient_opt.post.program.merge_collinear` leaves to a skipped pose; between
+    two poses within it the planned axis is too).  Pass starts and ends, and the poses
+    around a planned link, keep their own; the joints of a held pose are the ones that
+    put its tip at the held rotaries, its tool axis the held one.
+
+    Returns
+    -------
+    ProgramData
+        ``program`` itself when no pose is held.
+    """
+    import dataclasses
+
+    p = program
+    n = p.n_poses
+    if n < 3:
+        return p
+    cos_tol = math.cos(math.radians(p.orientation_tol_deg))
+    own = np.zeros(n, bool)
+    own[p.starts] = True
+    own[np.append(p.starts[1:] - 1, n - 1)] = True
+    if p.rapid_before is not None:
+        r = np.flatnonzero(p.rapid_before)
+        own[np.clip(np.r_[r - 1, r, r + 1], 0, n - 1)] = True
+    axes = np.asarray(p.tool_axes, float)
+    src = np.arange(n)
+    held = 0
+    ax = axes.tolist()
+    for i, fixed in enumerate(own.tolist()):
+        h = ax[held]
+        a = ax[i]
+        if not fixed and h[0] * a[0] + h[1] * a[1] + h[2] * a[2] >= cos_tol:
+            src[i] = held
+        else:
+            held = i
+    moved = np.flatnonzero(src != np.arange(n))
+    if moved.size == 0:
+        return p
+    joints = np.array(p.joints, float)
+    rot = joints[src[moved], 3:]
+    joints[moved] = np.asarray(p.machine.joints_from_rotary(p.tips[moved], rot), float)
+    tool_axes = axes.copy()
+    tool_axes[moved] = axes[src[moved]]
+    return dataclasses.replace(p, joints=joints, tool_axes=tool_axes)
+
+
 class LinuxCNCTCP(LinuxCNCBase):
     name = "linuxcnc-tcp"
     description = "LinuxCNC xyzac-trt TCP kinematics: tip X Y Z in work coordinates + A C, G94"
@@ -95,9 +151,11 @@ class LinuxCNCTCP(LinuxCNCBase):
     def prepare(self, program):
         """Leave out the poses the TCP kinematics does not need (:func:`merge_collinear`):
         fewer, longer blocks run faster under LinuxCNC's one-corner-at-a-time blending;
-        then lower the feed of the blocks whose linear joints would outrun their limits
-        (:func:`cap_joint_speed`: LinuxCNC 2.9 limits only the world axes under TCP)."""
-        return cap_joint_speed(merge_collinear(program))
+        hold the rotaries through the blocks that do not need them (:func:`hold_rotaries`:
+        LinuxCNC looks ahead over blocks without rotary motion); then lower the feed of
+        the blocks whose linear joints would outrun their limits (:func:`cap_joint_speed`:
+        LinuxCNC 2.9 limits only the world axes under TCP)."""
+        return cap_joint_speed(hold_rotaries(merge_collinear(program)))
 
     def notes(self, program):
         h = program.tool_number
