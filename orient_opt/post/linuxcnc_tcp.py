@@ -201,8 +201,13 @@ class LinuxCNCTCP(LinuxCNCBase):
         return self._stopped(st, mv, super().plunge(st, mv))
 
     def cut(self, st, mv):
-        lines = self._stopped(st, mv, super().cut(st, mv))
-        tol = self._into_stop_tolerance(st, mv)
+        return self._stopped(st, mv, super().cut(st, mv))
+
+    def _stopped(self, st, mv, lines):
+        """The joint dialect's exact stops, and before a cut block that blends into one
+        the reduced tolerance of :meth:`_into_stop_tolerance`."""
+        lines = super()._stopped(st, mv, lines)
+        tol = self._into_stop_tolerance(st, mv) if mv.kind == CUT else None
         return lines if tol is None else [f"G64 P{tol}"] + lines
 
     def _into_stop_tolerance(self, st, mv) -> str | None:
