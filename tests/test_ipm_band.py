@@ -189,7 +189,12 @@ def test_compiled_working_set_products_are_bit_equal_to_numpy():
     np.testing.assert_array_equal(_ipm_jit.work_gt(np.empty(nv), g1, g2, c1, c2, v), want)
 
 
-def test_row_entries_are_ordered_by_column_as_a_lexsort_orders_them():
+@pytest.mark.parametrize("compiled", [True, False])
+def test_row_entries_are_ordered_by_column_as_a_lexsort_orders_them(compiled, monkeypatch):
+    from orient_opt.optimize import _ipm_band
+
+    if not compiled:
+        monkeypatch.setattr(_ipm_band, "_jit", lambda: None)
     rng = np.random.default_rng(14)
     nv, m = 50, 400
     two = rng.random(m) < 0.6
@@ -204,3 +209,17 @@ def test_row_entries_are_ordered_by_column_as_a_lexsort_orders_them():
     np.testing.assert_array_equal(qp.e1, order[start])
     np.testing.assert_array_equal(qp.e2[two], order[start[two] + 1])
     assert np.all(qp.e2[~two] == -1) and np.all(qp.c1 <= qp.c2)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_row_of_a_with_no_entry_or_three_entries_is_refused(compiled, monkeypatch):
+    from orient_opt.optimize import _ipm_band
+
+    if not compiled:
+        monkeypatch.setattr(_ipm_band, "_jit", lambda: None)
+    with pytest.raises(ValueError, match="one or two entries"):
+        BandedQP(4, 2, [0], [0], [0, 0, 0, 1], [0, 1, 2, 1], 2)           # row 0: three entries
+    with pytest.raises(ValueError, match="one or two entries"):
+        BandedQP(4, 2, [0], [0], [0, 2], [0, 1], 3)                       # row 1: none
+    with pytest.raises(ValueError, match="outside"):
+        BandedQP(4, 2, [0], [0], [0, 5], [0, 1], 3)

@@ -28,7 +28,7 @@ import numba
 import numpy as np
 
 __all__ = ["band_fill", "band_symv", "cholesky", "solve", "row_slack", "row_norms", "row_candidates", "row_gt",
-           "work_g", "work_gt"]
+           "work_g", "work_gt", "row_entries"]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 
@@ -292,3 +292,28 @@ def work_gt(out, g1, g2, c1, c2, v):
     for i in range(g1.size):
         out[c2[i]] += g2[i] * v[i]
     return out
+
+
+@numba.njit(**_JIT)
+def row_entries(a_rows, a_cols, m):
+    """Each row's one or two entries of ``A``'s pattern, ordered by column (ties by raw
+    index: a stable lexsort's order): ``(first, second, ok)`` with ``second = -1`` for a
+    one-entry row; ``ok`` False when a row has no entry or more than two."""
+    first = np.full(m, -1, np.int64)
+    second = np.full(m, -1, np.int64)
+    for k in range(a_rows.size):
+        r = a_rows[k]
+        if first[r] < 0:
+            first[r] = k
+        elif second[r] < 0:
+            second[r] = k
+        else:
+            return first, second, False
+    for r in range(m):
+        if first[r] < 0:
+            return first, second, False
+        e = second[r]
+        if e >= 0 and a_cols[e] < a_cols[first[r]]:
+            second[r] = first[r]
+            first[r] = e
+    return first, second, True

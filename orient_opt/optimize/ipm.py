@@ -22,6 +22,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from . import _ipm_band
 from .ipm_rows import CSRPattern, RowSet
 from .ipm_settings import DEFAULT_SETTINGS, IPMResult, IPMSettings
 from .ipm_solve import Solve
@@ -43,6 +44,30 @@ def single_thread_blas():
     fresh :func:`threadpoolctl.threadpool_limits` rescans the loaded libraries each call.
     """
     return _blas_controller().limit(limits=1, user_api="blas")
+
+
+def _row_entries(a_rows, a_cols, m):
+    """The raw indices of each row's first and second entry by column (a stable lexsort
+    by (row, column)); -1 for the second entry of a one-entry row."""
+    if a_rows.size and (a_rows.min() < 0 or a_rows.max() >= m):
+        raise ValueError("a row index of A is outside 0 .. m - 1")
+    jit = _ipm_band._jit()
+    if jit is not None:
+        e1, e2, ok = jit.row_entries(a_rows, a_cols, m)
+        if not ok:
+            raise ValueError("every row of A must have one or two entries")
+        return e1, e2
+    counts = np.bincount(a_rows, minlength=m)
+    if np.any(counts > 2) or np.any(counts < 1):
+        raise ValueError("every row of A must have one or two entries")
+    # a stable sort by row, then a swap within the two-entry rows
+    order = np.argsort(a_rows, kind="stable")
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    two = counts == 2
+    e1, e2 = order[start], order[np.minimum(start + 1, len(order) - 1)]
+    swap = two & (a_cols[e2] < a_cols[e1])
+    e1, e2 = np.where(swap, e2, e1), np.where(swap, e1, e2)
+    return e1, np.where(two, e2, -1)
 
 
 class BandedQP:
@@ -68,20 +93,9 @@ class BandedQP:
         self.p_band = (self.u + p_rows - p_cols) * self.nv + p_cols     # flat index in (u+1, nv)
         self.p_diag = p_rows == p_cols
         self.p_rows, self.p_cols = p_rows, p_cols
-        a_rows, a_cols = np.asarray(a_rows), np.asarray(a_cols)
-        counts = np.bincount(a_rows, minlength=m)
-        if np.any(counts > 2) or np.any(counts < 1):
-            raise ValueError("every row of A must have one or two entries")
-        # each row's entries by column (a stable sort by row, then a swap within the
-        # two-entry rows: the order of a lexsort by (row, column), without its second key)
-        order = np.argsort(a_rows, kind="stable")
-        start = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        two = counts == 2
-        e1, e2 = order[start], order[np.minimum(start + 1, len(order) - 1)]
-        swap = two & (a_cols[e2] < a_cols[e1])
-        e1, e2 = np.where(swap, e2, e1), np.where(swap, e1, e2)
-        self.e1 = e1                                                    # raw index, first entry
-        self.e2 = np.where(two, e2, -1)
+        a_rows, a_cols = np.asarray(a_rows, np.int64), np.asarray(a_cols, np.int64)
+        self.e1, self.e2 = _row_entries(a_rows, a_cols, self.m)        # raw indices, by column
+        two = self.e2 >= 0
         self.c1 = a_cols[self.e1]
         self.c2 = np.where(two, a_cols[np.maximum(self.e2, 0)], self.c1)
         self.two = two
