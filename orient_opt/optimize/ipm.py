@@ -6,7 +6,8 @@ rate, cone and half-space rows touch one pose, or two neighbouring values of one
 axis).  Mehrotra's predictor-corrector method (Nocedal & Wright, *Numerical
 Optimization*, 2nd ed., Alg. 16.4 adapted to inequality QPs), each iteration one
 banded Cholesky factorisation of the reduced normal matrix ``P + G_W^T diag(z/s) G_W``
-(LAPACK ``dpbtrf`` / ``dpbtrs``), O(N) per iteration, on a screened working set ``W``
+(LAPACK's ``dpbtrf`` / ``dpbtrs`` arithmetic, compiled when numba is installed:
+:mod:`~orient_opt.optimize._ipm_band`), O(N) per iteration, on a screened working set ``W``
 of the rows with constraint generation.  ARCHITECTURE.md (optimizer section)
 describes the screening and the warm start.
 
