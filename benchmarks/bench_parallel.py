@@ -79,11 +79,12 @@ case = next(c for c in load_suite() if Path(c["job"]).stem == job_name)
 over = json.loads(million) if million != "-" else None
 job = load_case_job(case, overrides={"job": {"name": over["name"]}, "toolpath": over["toolpath"]} if over else None)
 from orient_opt.parallel import timeline
-t1 = time.perf_counter()
+t1, c1 = time.perf_counter(), time.process_time()
 with timeline.record() as tl:
     with timeline.span("plan", "run"):
         p = plan(job, workers=int(workers), cluster=None if cluster == "-" else cluster)
     t2, c2 = time.perf_counter(), time.process_time()
+    plan_cpu = c2 - c1
     with timeline.span("write", "run"):
         p.write(out, report=False, workers=int(workers) if cluster == "-" else 1)
     t3, c3 = time.perf_counter(), time.process_time()
@@ -94,8 +95,9 @@ print("BENCH_PARALLEL " + json.dumps({
     "status": p.status, "cc_points": int(p.metrics["cc_points"]), "poses": int(len(p.joints)),
     "setup_s": t1 - t0, "plan_s": t2 - t1, "write_s": t3 - t2, "end_to_end_s": t3 - t0,
     "stages_s": {k: v for k, v in p.timings.items() if k != "total"},
-    "stages_main_cpu_s": stage_cpu, "metrics_task_cpu_s": task_cpu, "write_cpu_s": c3 - c2,
+    "stages_main_cpu_s": stage_cpu, "metrics_task_cpu_s": task_cpu, "write_cpu_s": c3 - c2, "plan_cpu_s": plan_cpu,
     "passes": int(np.max(p.pass_index)) + 1 if len(p.pass_index) else 0,
+    "retract_segments": int(np.count_nonzero(p.retract_before[1:])) + 1 if len(p.retract_before) else 0,
     "peak_rss_main_bytes": self_ru.ru_maxrss * 1024, "peak_rss_worker_bytes": kids_ru.ru_maxrss * 1024,
     "cpu_s": self_ru.ru_utime + self_ru.ru_stime + kids_ru.ru_utime + kids_ru.ru_stime,
     "timeline": tl.to_dict()}))
@@ -220,7 +222,8 @@ def timeline_summary(tl: dict, width: int = 100) -> dict:
     if "write" in runs:
         w = runs["write"]
         steps = sorted((e for e in ev if e["pid"] == main and e["kind"] == "step" and e["name"].startswith("write: ")
-                        and e["name"] != "write: files" and w["start"] <= e["start"] <= w["end"]),
+                        and e["name"] not in ("write: files", "write: plan.json text")
+                        and w["start"] <= e["start"] <= w["end"]),
                        key=lambda e: e["start"])
         at = w["start"]
         for e in steps:
@@ -302,32 +305,90 @@ def _gantt(ev, main, others, names, segs, t0, t1, width) -> list[str]:
     return out
 
 
-def scaling_model(run: dict, workers=(1, 2, 4, 8, 16, 32, 64)) -> dict:
-    """Predicted plan CPU-bound time at ``workers`` from a 1-worker run's per-stage CPU seconds.
+def _schedule(n: int, release: float, tasks: list, main_free: float) -> float:
+    """End of the submitted tasks on ``n - 1`` pool lanes free from ``release`` and this
+    process from ``main_free``: a free lane takes the earliest submitted task not yet
+    started; this process, once free, takes the latest submitted one not yet started
+    (as :meth:`Executor.gather` does), then waits for the rest."""
+    lanes = [release] * max(n - 1, 0)
+    todo = list(tasks)                              # [(release, cpu)] in submission order
+    end = main_free
+    while todo:
+        k = min(range(len(lanes)), key=lambda i: lanes[i]) if lanes else None
+        lane_at = max(lanes[k], todo[0][0]) if lanes else float("inf")
+        main_at = max(end, todo[-1][0])
+        if lane_at <= main_at:
+            r, c = todo.pop(0)
+            lanes[k] = lane_at + c
+        else:
+            r, c = todo.pop()
+            end = main_at + c
+    return max([end, *lanes])
 
-    A stage of ``k`` independent tasks takes ``t / min(n, k)`` on ``n`` workers
-    (perfect balance, no transfer cost: a lower bound); the metrics stage (its four
-    method tasks, the plan's own started first beside the baselines' chunked poses and
-    collision checks) takes ``t / n``, but no less than its largest method task
-    (measured). The serial stages and the writing of the outputs stay as measured.
+
+def scaling_model(run: dict, workers=(1, 2, 4, 8, 16, 32, 64)) -> dict:
+    """Predicted CPU-bound time (plan and writing) at ``workers`` from a 1-worker run.
+
+    From the run's per-stage CPU seconds and its timeline's task CPU seconds (perfect
+    balance, no transfer or start-up cost: a lower bound):
+
+    - a stage of ``k`` independent chunks takes ``t / min(n, k)`` (toolpath: passes;
+      collision, densify, verify: 8192-pose chunks); surface, axes, kinematics,
+      smoothing and feed stay serial;
+    - the submitted tasks (the plan's surface measures from the end of the toolpath
+      stage, the three baselines from the end of the collision stage) run on the
+      ``n - 1`` pool lanes beside this process's stages, and this process, once done
+      with the plan's own metrics, takes those not started (:func:`_schedule`);
+    - writing: at 1 worker as measured; from 2 workers the program here and
+      ``toolpath.csv`` plus the ``plan.json`` text in the second process.
     """
     cpu = run["stages_main_cpu_s"]
-    tasks = {"collision": -(-run["poses"] // 8192), "verify": -(-run["poses"] // 8192),
-             "densify": -(-run["poses"] // 8192), "toolpath": max(1, run["passes"])}
-    biggest = max(run.get("metrics_task_cpu_s") or [0.0])
-    serial = {st: c for st, c in cpu.items() if st not in tasks and st != "metrics"}
-    out = {}
+    chunks = {"collision": -(-run["poses"] // 8192), "verify": -(-run["poses"] // 8192),
+              "densify": -(-run["poses"] // 8192), "toolpath": max(1, run["passes"])}
+    ev = (run.get("timeline") or {}).get("events", [])
+    task = {}
+    for e in ev:
+        if e["kind"] == "task":
+            key = e["name"].split(":")[-1]
+            task[key] = task.get(key, 0.0) + (e["cpu"] or 0.0)
+    steps = {}
+    for e in ev:
+        if e["kind"] == "step":
+            steps[e["name"]] = steps.get(e["name"], 0.0) + e["end"] - e["start"]
+    surf, own = task.get("surface measures", 0.0), task.get("optimized", 0.0)
+    base = [task.get(k, 0.0) for k in ("uniform", "moving-average", "normals")]
+    residual = max(cpu.get("metrics", 0.0) - surf - own - sum(base), 0.0)
+    # between the stages (the re-plan loop's checks of the densified poses), counted serial
+    other = max(run.get("plan_cpu_s", 0.0) - sum(cpu.values()), 0.0)
+    # the write steps' CPU: the write's CPU in the proportions of their wall times
+    w = run["write_cpu_s"]
+    walls = [steps.get(k, 0.0) for k in ("write: program", "write: toolpath.csv, plan.json", "write: plan.json text")]
+    total = next((e["end"] - e["start"] for e in ev if e["kind"] == "run" and e["name"] == "write"), sum(walls))
+    program, texts, encode = (w * x / total if total > 0 else 0.0 for x in walls)
+    out, split = {}, {}
+    segments = max(1, int(run.get("retract_segments") or 1))
     for n in workers:
-        t = run["write_cpu_s"] + sum(serial.values())
-        for st, c in cpu.items():
-            if st == "metrics":
-                t += max(c / n, biggest)
-            elif st in tasks:
-                t += c / min(n, tasks[st])
-        out[str(n)] = round(t, 2)
-    return {"predicted_s": out, "serial_stages_cpu_s": {k: round(v, 2) for k, v in serial.items()},
-            "write_cpu_s": round(run["write_cpu_s"], 2), "largest_metrics_task_cpu_s": round(biggest, 2),
-            "metrics_task_cpu_s": [round(x, 2) for x in run.get("metrics_task_cpu_s") or []]}
+        def par(st):
+            return cpu.get(st, 0.0) / min(n, chunks[st])
+
+        def total(smoothing):
+            t = cpu.get("surface", 0.0) + par("toolpath")
+            head = cpu.get("axes", 0.0) + cpu.get("kinematics", 0.0) + par("collision")
+            chain = smoothing + par("densify") + cpu.get("feed", 0.0) + par("verify") + own + residual + other
+            if n == 1:
+                return t + head + chain + surf + sum(base) + w
+            t += _schedule(n, head, [(0.0, surf)] + [(head, b) for b in base], head + chain)
+            return t + max(program, texts + encode) + max(w - program - texts - encode, 0.0)
+
+        out[str(n)] = round(total(cpu.get("smoothing", 0.0)), 2)
+        # not built: the smoothing solved per run between retracts, the runs over the workers
+        split[str(n)] = round(total(cpu.get("smoothing", 0.0) / min(n, segments)), 2)
+    return {"predicted_s": out, "predicted_s_smoothing_split_at_retracts": split, "retract_segments": segments,
+            "serial_stages_cpu_s": {k: round(cpu.get(k, 0.0), 2) for k in ("surface", "axes", "kinematics",
+                                                                            "smoothing", "feed")},
+            "task_cpu_s": {k: round(v, 2) for k, v in task.items()}, "between_stages_cpu_s": round(other, 2),
+            "write_cpu_s": round(w, 2), "write_program_cpu_s": round(program, 2),
+            "write_csv_cpu_s": round(texts, 2), "write_plan_json_cpu_s": round(encode, 2)}
 
 
 def main(argv=None) -> int:

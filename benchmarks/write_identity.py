@@ -4,6 +4,7 @@ Usage::
 
     python benchmarks/write_identity.py s17-start                 # the suite at quick size
     python benchmarks/write_identity.py s17-start --full --jobs large_saddle_ac
+    python benchmarks/write_identity.py s18-start --full --jobs large_saddle_ac --write-workers 2
 
 Plans each suite job once in this tree (``--full``: at full size) and pickles the
 plans; then, in one fresh interpreter per tree (this tree and ``REV`` checked out into
@@ -46,10 +47,10 @@ import hashlib, json, pickle, sys, time
 from pathlib import Path
 import orient_opt
 from orient_opt.post import DIALECTS
-root, tmp, report = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3] == "1"
+root, tmp, report, workers = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3] == "1", int(sys.argv[4])
 assert Path(orient_opt.__file__).resolve().is_relative_to(root.resolve()), orient_opt.__file__
 res = {"hashes": {}, "write_cpu_s": {}, "program_cpu_s": {}}
-for name in sys.argv[4:]:
+for name in sys.argv[5:]:
     p = pickle.loads((tmp / f"{name}.pkl").read_bytes())
     for d in DIALECTS:
         c = time.process_time()
@@ -62,7 +63,7 @@ for name in sys.argv[4:]:
         res["hashes"][f"{name}/program {d}"] = h
     out = tmp / f"{root.name}-{name}"
     c = time.process_time()
-    files = p.write(out, report=report, allow_infeasible=True)
+    files = p.write(out, report=report, allow_infeasible=True, workers=workers)
     res["write_cpu_s"][name] = time.process_time() - c
     for k, f in sorted(files.items()):
         res["hashes"][f"{name}/{k}"] = hashlib.sha256(f.read_bytes()).hexdigest()
@@ -85,6 +86,9 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", nargs="+", default=None, help="suite job stems (default: all)")
     ap.add_argument("--full", action="store_true", help="full-size jobs (default: quick)")
     ap.add_argument("--no-report", action="store_true")
+    ap.add_argument("--write-workers", type=int, default=1,
+                    help="Plan.write(workers=N) in both trees (from 2: the outputs' texts made in a second "
+                         "process for plans of 20 000 poses or more)")
     ap.add_argument("--out", type=Path, default=HERE / "results" / "write_identity.json")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT))
@@ -101,7 +105,8 @@ def main(argv=None) -> int:
             print(f"planned {len(jobs)} jobs in {time.perf_counter() - t:.0f} s", flush=True)
             res = {}
             for label, tree in (("this", ROOT), (args.rev, rev_tree)):
-                line = next(ln for ln in _child(_WRITE, tree, tree, tmp, int(not args.no_report), *jobs).splitlines()
+                line = next(ln for ln in _child(_WRITE, tree, tree, tmp, int(not args.no_report), args.write_workers,
+                                                   *jobs).splitlines()
                             if ln.startswith("WRITE_IDENTITY "))
                 res[label] = json.loads(line.split(" ", 1)[1])
         finally:

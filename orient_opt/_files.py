@@ -39,7 +39,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from ._json import dumps_indented
+from ._json import append_key, dumps_indented
+from .parallel import timeline
 from .errors import InconsistentOutputError, MissingFileError, OutputError
 
 __all__ = ["atomic_write", "check_output_dir", "write_output_set", "verify_output_set",
@@ -209,7 +210,7 @@ def _link_or_copy(src, dst):
     return dst
 
 
-def write_output_set(out_dir, write_files, manifest: dict) -> dict[str, Path]:
+def write_output_set(out_dir, write_files, manifest: dict, manifest_text: str | None = None) -> dict[str, Path]:
     """Write a plan folder as one set (module docstring).
 
     Parameters
@@ -222,6 +223,9 @@ def write_output_set(out_dir, write_files, manifest: dict) -> dict[str, Path]:
     manifest : dict
         The ``plan.json`` content; :data:`MANIFEST_KEY` is added with the size and
         SHA-256 of every other file of the set.
+    manifest_text : str, optional
+        ``dumps_indented(manifest, indent=1)`` when the caller has it (made in another
+        process); the record of the files is appended to it.
 
     Returns
     -------
@@ -240,7 +244,12 @@ def write_output_set(out_dir, write_files, manifest: dict) -> dict[str, Path]:
         names = sorted(p.name for p in staging.iterdir() if p.is_file())
         data = dict(manifest)
         data[MANIFEST_KEY] = {n: file_record(staging / n) for n in names}
-        atomic_write(staging / "plan.json", dumps_indented(data, indent=1))   # json.dumps(data, indent=1)
+        with timeline.span("write: plan.json text"):
+            if manifest_text is None or MANIFEST_KEY in manifest:
+                text = dumps_indented(data, indent=1)                         # json.dumps(data, indent=1)
+            else:
+                text = append_key(manifest_text, MANIFEST_KEY, data[MANIFEST_KEY], indent=1)
+        atomic_write(staging / "plan.json", text)
         written["plan.json"] = staging / "plan.json"
         _fsync_tree(staging)
         if target.is_dir():

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 
-__all__ = ["dumps_indented"]
+__all__ = ["dumps_indented", "append_key"]
 
 _CONTAINERS = (list, tuple, dict)
 _LEAF = {}       # separator -> C-level encoder of a container without containers
@@ -89,3 +89,25 @@ def dumps_indented(obj, indent: int = 1) -> str:
     parts: list[str] = []
     _encode(obj, 0, int(indent), parts, set())
     return "".join(parts)
+
+
+def append_key(text: str, key: str, value, indent: int = 1) -> str:
+    """``dumps_indented({**obj, key: value}, indent)`` from ``text = dumps_indented(obj,
+    indent)`` of a dict ``obj`` without ``key``: the new entry encoded alone and put
+    before the closing brace, so a large dict encoded elsewhere takes a last entry
+    known only later (``plan.json``'s record of its sibling files).
+
+    Raises
+    ------
+    ValueError
+        ``text`` is not the indented text of a JSON object.
+    """
+    indent = int(indent)
+    if text == "{}":
+        return dumps_indented({key: value}, indent)
+    if not (text.startswith("{\n") and text.endswith("\n}")):
+        raise ValueError(f"text must be an object encoded with indent={indent}; received {text[:20]!r}...")
+    parts: list[str] = []
+    _encode(value, 1, indent, parts, set())
+    return (text[:-2] + ",\n" + " " * indent + json.encoder.encode_basestring_ascii(_key(key)) + ": "
+            + "".join(parts) + "\n}")

@@ -67,6 +67,8 @@ def capture_baselines(monkeypatch) -> list:
     poses ``pose_flags (N,) bool`` and moves ``moves`` (indices ``i`` of ``i -> i+1``),
     and the ``collider`` that checked them."""
     out = []
+    # the baselines are checked where their task runs: planned serially, that is here
+    monkeypatch.setenv("ORIENT_OPT_WORKERS", "1")
     from orient_opt.planner import evaluate
     if not hasattr(evaluate, "_baseline_collisions"):
         raise AssertionError("no baseline hook (evaluate._baseline_collisions) in orient_opt.planner")

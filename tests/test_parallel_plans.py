@@ -52,13 +52,14 @@ def test_compare_finds_a_changed_joint():
 
 def test_a_uniform_baseline_that_cannot_be_made_is_an_error_entry_at_one_and_two_workers(pool, monkeypatch):
     from orient_opt.errors import ToolpathError
-    from orient_opt.planner import evaluate
+    from orient_opt.planner import baselines
 
-    def refuse(op, **kw):           # evaluate makes only the uniform baseline's toolpath
+    def refuse(op, **kw):           # the baselines make only the uniform baseline's toolpath
         assert kw.get("strategy") == "uniform"
         raise ToolpathError("uniform: refused by the test")
 
-    monkeypatch.setattr(evaluate, "make_toolpath", refuse)
+    # (a pool process forked for the plan's shared checker inherits the patch)
+    monkeypatch.setattr(baselines, "make_toolpath", refuse)
     job = load_case_job(CASES[0], quick=True, overrides={"toolpath": {"scallop_height": 0.3}})
     serial = plan(job, workers=1)
     assert serial.baselines["uniform"] == {"error": "uniform: refused by the test"}

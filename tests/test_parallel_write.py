@@ -18,7 +18,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from orient_opt._json import dumps_indented
+from orient_opt._json import append_key, dumps_indented
 from orient_opt._validate import jsonable
 from orient_opt.post import DIALECTS, write_program
 from orient_opt.post._base import fmt, fmt_sig, fmt_signed, format_rows, format_sig_values
@@ -124,6 +124,18 @@ def test_indented_json_equals_json_dumps(obj, indent):
     assert dumps_indented(obj, indent) == json.dumps(obj, indent=indent)
 
 
+@given(st.dictionaries(st.text(max_size=6), _json, max_size=5), st.text(max_size=6), _json, st.integers(0, 4))
+def test_a_key_appended_to_indented_json_equals_json_dumps_of_the_whole(obj, key, value, indent):
+    obj.pop(key, None)
+    assert append_key(dumps_indented(obj, indent), key, value, indent) == json.dumps({**obj, key: value},
+                                                                                     indent=indent)
+
+
+def test_appending_a_key_to_text_that_is_no_indented_object_is_an_error():
+    with pytest.raises(ValueError, match="indent"):
+        append_key(json.dumps({"a": 1}), "b", 2, 1)
+
+
 def test_indented_json_refuses_what_json_dumps_refuses():
     for bad in ({"a": [1, object()]}, {(1, 2): 3}, [{"x": {1j: 2}}]):
         with pytest.raises(TypeError):
@@ -175,14 +187,42 @@ def _fail(x):
     raise ValueError(f"failed {x}")
 
 
-def test_serial_submit_runs_now_and_raises_at_result():
+def test_serial_submit_runs_when_its_result_is_asked_for_and_raises_there():
     from orient_opt import parallel
     ex = parallel.serial()
     t = ex.submit(_pid_after, 0.0)
-    assert t.done() and t.result() == __import__("os").getpid()
+    assert t.queued() and not t.done()
+    assert t.result() == __import__("os").getpid() and t.done()
     bad = ex.submit(_fail, 1)
     with pytest.raises(ValueError, match="failed 1"):
         bad.result()
+
+
+def test_submitted_calls_wait_for_a_free_process_and_this_one_takes_those_not_started():
+    import os
+
+    from orient_opt.parallel import ProcessExecutor
+    with ProcessExecutor(2) as ex:                      # one pool process
+        first = ex.submit(_pid_after, 1.0)
+        second, third = ex.submit(_pid_after, 0.0), ex.submit(_pid_after, 0.0)
+        assert not first.queued() and second.queued() and third.queued()   # none queued ahead
+        assert third.result() == os.getpid()            # not started: run here
+        assert first.result() != os.getpid()
+        assert second.result() != os.getpid()           # started in the pool when the first ended
+
+
+def test_gather_runs_the_latest_queued_here_and_keeps_the_order():
+    import os
+
+    from orient_opt.parallel import ProcessExecutor
+    with ProcessExecutor(2) as ex:
+        tasks = [ex.submit(_pid_after, 0.6), ex.submit(_pid_after, 0.3), ex.submit(_pid_after, 0.3),
+                 ex.submit(_fail, 3)]
+        out = ex.gather(tasks, return_exceptions=True)
+        assert out[0] != os.getpid() and isinstance(out[3], ValueError)
+        assert out[2] == os.getpid()                    # the latest queued ones ran here while the pool worked
+        with pytest.raises(ValueError, match="failed 4"):
+            ex.gather([ex.submit(_pid_after, 0.0), ex.submit(_fail, 4)])
 
 
 def test_a_submitted_task_keeps_its_process_and_map_runs_beside_it():
@@ -197,6 +237,21 @@ def test_a_submitted_task_keeps_its_process_and_map_runs_beside_it():
         with pytest.raises(ValueError, match="failed 2"):
             ex.submit(_fail, 2).result()
         assert ex.map(_pid_after, [0.5, 0.0])[0] != os.getpid()     # the process is free again
+
+
+def test_calls_queued_inside_a_use_that_ends_are_dropped_not_run_later():
+    import os
+
+    from orient_opt import parallel
+    from orient_opt.parallel import ProcessExecutor
+    with ProcessExecutor(2) as ex:
+        with parallel.use(ex):
+            running = ex.submit(_pid_after, 0.5)
+            left = ex.submit(_pid_after, 0.0)
+        assert running.result() != os.getpid()
+        with pytest.raises(RuntimeError, match="not run"):
+            left.result()
+        assert ex.map(_pid_after, [0.3, 0.0])[0] != os.getpid()      # the pool is free for the next work
 
 
 def test_a_pool_of_submitted_tasks_only_waits_then_maps(monkeypatch):

@@ -2,15 +2,20 @@
 
 Every executor has :meth:`Executor.map`: ``fn`` over ``items`` in order, optionally
 with a :class:`~.shared.Shared` object as the first argument, the results in the
-order of ``items``; and :meth:`Executor.submit`: one such call started now, its
-:class:`Task` waited for later (a stage's long task beside its other work). The
-chunks are chosen by the caller, never from the worker count, so a plan is the same
-whichever executor runs it.
+order of ``items``; and :meth:`Executor.submit`: one such call as a :class:`Task`,
+started as soon as a process is free and collected later (work a later stage needs,
+started as soon as its inputs exist, beside the stages in between);
+:meth:`Executor.gather` collects tasks, running here those no process has started.
+The chunks and tasks are chosen by the caller, never from the worker count, so a plan
+is the same whichever executor runs it.
 
 - :class:`SerialExecutor` (``workers = 1``): in this process, one item after the other.
 - :class:`ProcessExecutor`: the standard library's ``ProcessPoolExecutor``. With
   the ``fork`` start method (Linux) the workers inherit the shared objects already
-  built here; the pool is forked again when an object was shared after its start.
+  built here; the pool is forked again when an object was shared after its start
+  (submitted calls still running finish in the old one). Submitted calls wait in
+  this process until a pool process is free (one done-callback hands on the next), so
+  this process can still take them itself.
   Elsewhere (``spawn``) each worker rebuilds the shared objects from their recipes.
 - :class:`DaskExecutor`: a Dask ``distributed`` client (``cluster = tcp://...``);
   shared objects are scattered to every worker once (``broadcast``) and built there
@@ -26,9 +31,11 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import itertools
 import os
+import threading
 import time
-from collections import defaultdict
+from collections import defaultdict, deque
 
 from . import shared as _shared
 from . import timeline as _timeline
@@ -117,17 +124,48 @@ class Executor:
         return res
 
     def submit(self, fn, item, *, shared=None, label=None) -> "Task":
-        """Start ``fn([shared.get(),] item)`` now; :meth:`Task.result` waits for it.
+        """``fn([shared.get(),] item)`` as a :class:`Task`: started when a process is free,
+        its value from :meth:`Task.result` (or :meth:`gather`).
 
-        On the serial path the call runs here and now; a process pool hands it to one of
-        its processes (this process goes on with its own work, e.g. a :meth:`map` of
-        other tasks, which then leaves that process to the submitted call).
+        On the serial path the call runs when its result is asked for; a process pool
+        hands it to one of its processes as soon as one is free (never queued ahead of
+        a busy one), and a call no process has started when its result is asked for
+        runs in this process instead.
         """
-        name = _task_name(fn, label)
-        try:
-            return Task(self, outcome=_run(fn, shared, item), name=name)
-        except Exception as exc:  # noqa: BLE001 - raised by Task.result
-            return Task(self, outcome=exc, name=name)
+        return Task(self, call=(fn, shared, item), name=_task_name(fn, label))
+
+    def gather(self, tasks, *, return_exceptions: bool = False) -> list:
+        """The results of ``tasks`` (from :meth:`submit`) in their order.
+
+        The calls no process has started run here first, the latest submitted first
+        (the pool takes the earliest), then the others are waited for.
+        """
+        tasks = list(tasks)
+        while True:
+            queued = [t for t in tasks if t.queued()]
+            if not queued:
+                break
+            max(queued, key=lambda t: t.seq).run_here()
+        out = []
+        for t in tasks:
+            try:
+                out.append(t.result())
+            except Exception as exc:  # noqa: BLE001 - handed back, or raised below
+                if not return_exceptions:
+                    raise
+                out.append(exc)
+        return out
+
+    def _claim(self, task):
+        """``task``'s call if no process has started it (it is then this process's)."""
+        call, task._call = task._call, None
+        return call
+
+    def _queue(self, task) -> None:
+        """A submitted call: the serial path runs it when its result is asked for."""
+
+    def _drop_queued(self, first: int) -> None:
+        """Forget the queued calls submitted since task number ``first``."""
 
     def _map(self, fn, items, shared, return_exceptions):
         out = []
@@ -155,18 +193,38 @@ class Executor:
 
 
 class Task:
-    """A call started by :meth:`Executor.submit`. :meth:`result` waits for it and returns
-    its value or raises its exception; its CPU seconds count on the executor."""
+    """A call of :meth:`Executor.submit`: queued, running in a pool process, or done.
+    :meth:`result` returns its value or raises its exception (running it here when no
+    process has started it); its CPU seconds count on the executor."""
 
-    def __init__(self, executor, *, future=None, outcome=None, name: str = "task"):
-        self._executor, self._future, self._outcome = executor, future, outcome
+    _seq = itertools.count()
+
+    def __init__(self, executor, *, call=None, future=None, outcome=None, name: str = "task"):
+        self._executor, self._call, self._future, self._outcome = executor, call, future, outcome
         self._counted = False
         self.name = name
+        self.seq = next(Task._seq)
+        if call is not None:
+            executor._queue(self)
+
+    def queued(self) -> bool:
+        """No process has started the call yet."""
+        return self._call is not None
 
     def done(self) -> bool:
-        return self._future is None or self._future.done()
+        return self._call is None and (self._future is None or self._future.done())
+
+    def run_here(self) -> None:
+        """Run the call in this process (serial inside) if no process has started it."""
+        call = self._executor._claim(self)
+        if call is not None:
+            try:
+                self._outcome = _run_here(*call)
+            except Exception as exc:  # noqa: BLE001 - raised by result
+                self._outcome = exc
 
     def result(self):
+        self.run_here()
         if self._future is not None:
             with _timeline.span(f"wait: {self.name}", "wait"):
                 self._outcome, self._future = self._executor._settle(self._future), None
@@ -237,7 +295,10 @@ class ProcessExecutor(Executor):
         self._ctx = mp.get_context(self.start_method)
         self._pool = None
         self._pool_version = -1
-        self._submitted: list = []       # futures of submit(): pool processes they occupy
+        self._submitted: list = []       # futures of submitted calls: pool processes they occupy
+        self._queued: deque = deque()    # submitted calls no process has started
+        self._lock = threading.RLock()   # the two above; done-callbacks run in the pool's thread
+        self._mapping = False
         self.pool_starts = 0
         self.pool_start_s = 0.0
 
@@ -248,7 +309,8 @@ class ProcessExecutor(Executor):
         from concurrent.futures import ProcessPoolExecutor
         with _timeline.span("pool start", "wait"):
             if self._pool is not None:
-                self._pool.shutdown(wait=True)
+                # submitted calls still running finish in the old pool, beside the new one
+                self._pool.shutdown(wait=not self._running())
             t = time.perf_counter()
             recipes = () if self.start_method == "fork" else tuple(_shared.recipes())
             self._pool = ProcessPoolExecutor(self._pool_size, mp_context=self._ctx, initializer=_init_worker,
@@ -258,10 +320,50 @@ class ProcessExecutor(Executor):
         self.pool_start_s += time.perf_counter() - t
         return self._pool
 
-    def submit(self, fn, item, *, shared=None, label=None) -> Task:
-        fut = self._ensure_pool().submit(_run, fn, shared, item)
-        self._submitted.append(fut)
-        return Task(self, future=fut, name=_task_name(fn, label))
+    def _queue(self, task) -> None:
+        with self._lock:
+            self._queued.append(task)
+        self._dispatch(self._ensure_pool())
+
+    def _claim(self, task):
+        with self._lock:
+            if task._call is None:
+                return None
+            self._queued.remove(task)
+            return super()._claim(task)
+
+    def _drop_queued(self, first: int) -> None:
+        with self._lock:
+            for task in [t for t in self._queued if t.seq >= first]:
+                self._queued.remove(task)
+                task._call, task._outcome = None, RuntimeError(f"{task.name}: not run, the work it was "
+                                                               "submitted for ended first")
+
+    def _dispatch(self, pool) -> None:
+        """Hand queued calls to free pool processes, none ahead of a busy one (so that
+        this process can still take them); not while a :meth:`map` has the pool."""
+        with self._lock:
+            while pool is self._pool and not self._mapping and self._queued and self._free_processes() > 0:
+                task = self._queued.popleft()
+                fn, shared, item = task._call
+                try:
+                    fut = pool.submit(_run, fn, shared, item)
+                except RuntimeError:                 # the pool is shutting down
+                    self._queued.appendleft(task)
+                    return
+                task._call, task._future = None, fut
+                self._submitted.append(fut)
+                fut.add_done_callback(self._on_done)
+
+    def _on_done(self, _fut) -> None:
+        """A submitted call ended (in the pool's thread): the next queued one may start."""
+        pool = self._pool
+        if pool is not None and self._pool_version == _shared.version():
+            self._dispatch(pool)
+
+    def _running(self) -> int:
+        with self._lock:
+            return sum(not f.done() for f in self._submitted)
 
     def _settle(self, fut):
         """A submitted future's ``(value, pid, cpu, start, end)``, or its exception."""
@@ -274,19 +376,31 @@ class ProcessExecutor(Executor):
         except Exception as exc:  # noqa: BLE001 - raised by Task.result
             return exc
         finally:
-            if fut in self._submitted:
-                self._submitted.remove(fut)
+            with self._lock:
+                if fut in self._submitted:
+                    self._submitted.remove(fut)
 
     def _free_processes(self) -> int:
         """Pool processes not taken by a submitted call still running."""
-        self._submitted = [f for f in self._submitted if not f.done()]
-        return self._pool_size - len(self._submitted)
+        with self._lock:
+            self._submitted = [f for f in self._submitted if not f.done()]
+            return self._pool_size - len(self._submitted)
 
     def _map(self, fn, items, shared, return_exceptions):
-        from collections import deque
+        pool = self._ensure_pool()
+        with self._lock:
+            self._mapping = True
+        try:
+            return self._map_on(pool, fn, items, shared, return_exceptions)
+        finally:
+            with self._lock:
+                self._mapping = False
+            if self._pool is not None:
+                self._dispatch(self._ensure_pool())
+
+    def _map_on(self, pool, fn, items, shared, return_exceptions):
         from concurrent.futures import FIRST_COMPLETED, wait
         from concurrent.futures.process import BrokenProcessPool
-        pool = self._ensure_pool()
         # the pool takes items from the front, one per idle process (nothing queued ahead,
         # so that this process, taking items from the back, gets its share)
         todo, inflight, out = deque(range(len(items))), {}, [None] * len(items)
@@ -317,9 +431,11 @@ class ProcessExecutor(Executor):
             elif inflight:
                 with _timeline.span(f"wait: {getattr(fn, '__name__', 'task')}", "wait"):
                     done = wait(inflight, return_when=FIRST_COMPLETED).done
-            elif todo and first_error is None and self._submitted:
+            elif todo and first_error is None and self._running():
+                with self._lock:
+                    running = list(self._submitted)
                 with _timeline.span("wait: submitted", "wait"):
-                    wait(self._submitted, return_when=FIRST_COMPLETED)     # every process taken by submit()
+                    wait(running, return_when=FIRST_COMPLETED)     # every process taken by submit()
                 continue
             else:
                 break
@@ -460,13 +576,17 @@ def current() -> Executor:
 
 @contextlib.contextmanager
 def use(executor: Executor):
-    """Run the enclosed stages on ``executor``; objects shared inside are released at the end."""
+    """Run the enclosed stages on ``executor``; objects shared inside are released at the
+    end, and calls submitted inside that no process has started are dropped (a plan
+    that ended early leaves no work for the pool)."""
     token = _CURRENT.set(executor)
+    first = next(Task._seq)
     try:
         with _shared.scope(), _blas_share(executor):
             yield executor
     finally:
         _CURRENT.reset(token)
+        executor._drop_queued(first)
 
 
 @contextlib.contextmanager

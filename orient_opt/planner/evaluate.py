@@ -13,9 +13,10 @@ import numpy as np
 from ..errors import OrientOptError
 from ..feed import schedule_with_breaks
 from ..toolpath import arc_length
-from .stages import Poses, make_toolpath, nominal_poses, select_joints, tips_for_axes
+from .stages import Poses
 
-__all__ = ["Verified", "verify", "method_metrics", "measure_methods", "feed_series", "rotary_series"]
+__all__ = ["Verified", "verify", "method_metrics", "measure_methods", "surface_measures_of", "start_surface_measures",
+           "feed_series", "rotary_series"]
 
 
 @dataclass(frozen=True)
@@ -92,25 +93,49 @@ def method_metrics(op, joints, tips, axes, breaks, *, toolpath, collision, sched
                    surface_measures=True) -> dict:
     """DESIGN.md §8 metrics of one method's poses (``cc_points`` from its toolpath).
 
-    ``surface_measures=False`` skips the chord and scallop measurements (they depend
-    on the CC points only; the caller copies them from a method on the same toolpath).
+    ``surface_measures``: True measures the chord error and the scallop here
+    (:func:`surface_measures_of`); False skips them (they depend on the CC points only;
+    the caller copies them from a method on the same toolpath, or from
+    :func:`start_surface_measures`).
     """
-    from .. import parallel
     from ..metrics import compute_metrics
-    # chord and scallop in chunks over the workers (orient_opt.parallel.work), the rest as one
-    split = surface_measures and parallel.current().parallel
     met = compute_metrics(machine=op.machine, joints=joints, tip=tips, tool_axes=axes, s=arc_length(tips),
-                          feed_mm_min=op.feed.feed_mm_min,
-                          surface=op.surface if surface_measures and not split else None, toolpath=toolpath,
+                          feed_mm_min=op.feed.feed_mm_min, surface=None, toolpath=toolpath,
                           tool=op.tool, collision=collision, breaks=breaks, schedule=schedule)
-    if split:
-        from ..metrics.compute import _max_of
-        from ..parallel import work
-        met["chord_error_max_mm"] = _max_of(work.measure_chord_error(op.surface, toolpath))
-        met["scallop_max_mm"] = _max_of(work.measure_scallop(op.surface, toolpath, op.tool))
+    if surface_measures:
+        met.update(surface_measures_of(op, toolpath))
     met["cc_points"] = int(len(toolpath.cc_points))
     met.update(controller_metrics(op, joints, tips, axes, breaks, schedule, met))
     return met
+
+
+def surface_measures_of(op, toolpath) -> dict:
+    """``chord_error_max_mm`` and ``scallop_max_mm`` of ``toolpath`` on the operation's
+    surface, as :func:`orient_opt.metrics.compute_metrics` measures them (no scallop
+    for a flat-bottomed cutter), in chunks over the workers when the executor in use
+    is parallel (:mod:`orient_opt.parallel.work`: the serial values)."""
+    from .. import parallel
+    from ..metrics.compute import _flat_bottom, _max_of
+    from ..parallel import work
+    from ..toolpath import measure
+    split = parallel.current().parallel
+    chord = (work if split else measure).measure_chord_error(op.surface, toolpath)
+    out = {"chord_error_max_mm": _max_of(chord), "scallop_max_mm": None}
+    if op.tool is not None and not _flat_bottom(op.tool):
+        out["scallop_max_mm"] = _max_of((work if split else measure).measure_scallop(op.surface, toolpath, op.tool))
+    return out
+
+
+def _surface_task(item):
+    op, toolpath = item
+    return surface_measures_of(op, toolpath)
+
+
+def start_surface_measures(op, toolpath):
+    """:func:`surface_measures_of` the plan's CC toolpath as a task on the executor in use,
+    submitted once the toolpath exists (on a pool it runs beside the next stages)."""
+    from .. import parallel
+    return parallel.current().submit(_surface_task, (op, toolpath), label="surface measures")
 
 
 def controller_metrics(op, joints, tips, axes, breaks, schedule, met) -> dict:
@@ -153,34 +178,14 @@ def _collision_counts(collider, poses: Poses, report=None) -> dict:
             "min_clearance_mm": None}
 
 
-def _baseline_poses(op, nominal: Poses, frame) -> dict:
-    """name -> Poses of the ``normals`` and ``moving-average`` baselines (on the
-    nominal toolpath) and a callable making the ``uniform`` one (its own toolpath)."""
-    from ..optimize.baselines import moving_average
-    ma = moving_average(nominal.joints[:, 3:5], op.smoothing.moving_average_window, nominal.breaks)
-    ax_ma = op.machine.axis_from_rotary(ma)
-    tips_ma = tips_for_axes(op, nominal.toolpath, ax_ma, frame)
-    moving = Poses(toolpath=nominal.toolpath, tips=tips_ma, tool_axes=ax_ma, breaks=nominal.breaks,
-                   s=nominal.s, joints=op.machine.joints_from_rotary(tips_ma, ma))
-
-    def uniform():
-        tpu = make_toolpath(op, strategy="uniform", n_points=len(nominal.toolpath.cc_points))
-        poses = nominal_poses(op, tpu, frame)
-        return poses.with_joints(select_joints(op, poses).joints)
-
-    return {"normals": nominal, "moving-average": moving, "uniform": uniform}
-
-
-def measure_methods(op, joints, tips, axes, breaks, *, toolpath, collision, schedule, nominal: Poses, frame,
-                    collider, nominal_report=None, poses_out: dict | None = None) -> tuple[dict, dict, dict, dict]:
+def measure_methods(op, joints, tips, axes, breaks, *, toolpath, collision, schedule, nominal: Poses,
+                    surface, baselines: dict, poses_out: dict | None = None) -> tuple[dict, dict, dict, dict]:
     """Metrics of the plan (:func:`method_metrics`) and of the baselines.
 
-    The baselines' poses and collision counts are made here (``nominal_report``, the
-    collision stage's check of the nominal poses, is used for the ``normals``
-    baseline instead of checking them again); the four methods' metrics are
-    independent tasks on the executor in use (:mod:`orient_opt.parallel`; one after
-    the other on the serial path), each its own serial computation; the plan's own
-    task is submitted first and runs while the baselines' poses are made. ``poses_out``
+    ``surface`` (:func:`start_surface_measures` of ``toolpath``) and ``baselines``
+    (:func:`orient_opt.planner.baselines.start_baselines`) are tasks submitted
+    earlier; the plan's own metrics are one more, and every task no pool process has
+    started yet runs here (:meth:`~orient_opt.parallel.Executor.gather`). ``poses_out``
     receives name -> poses of every baseline measured.
 
     Returns
@@ -195,50 +200,28 @@ def measure_methods(op, joints, tips, axes, breaks, *, toolpath, collision, sche
         name -> :func:`feed_series`.
     """
     from .. import parallel
-    from ..parallel import timeline
+    from .baselines import collect_baselines
     ex = parallel.current()
-    # the plan's own metrics start first and run beside the making of the baselines' poses
-    own = ex.submit(_metrics_task, (op, joints, tips, axes, breaks, toolpath, collision, schedule, True),
+    own = ex.submit(_metrics_task, (op, joints, tips, axes, breaks, toolpath, collision, schedule, False),
                     label="optimized")
-    with timeline.span("baseline poses"):
-        poses = _baseline_poses(op, nominal, frame)
-    items, names, failed = [], [], {}
-    for name, p in poses.items():
-        try:
-            with timeline.span(f"baseline poses: {name}"):
-                p = poses[name] = p() if callable(p) else p
-            with timeline.span(f"baseline collisions: {name}"):
-                counts = _collision_counts(collider, p, nominal_report if p is nominal else None)
-        except OrientOptError as exc:
-            if name != "uniform":
-                raise
-            failed[name] = exc
-            continue
-        names.append(name)
-        items.append((op, p.joints, p.tips, p.tool_axes, p.breaks, p.toolpath, counts, None,
-                      p.toolpath is not nominal.toolpath))
-    results = ex.map(_metrics_task, items, return_exceptions=True, label=names)
-    try:
-        results.insert(0, own.result())
-    except Exception as exc:  # noqa: BLE001 - raised below, as the baselines' are
-        results.insert(0, exc)
-    for name, res in zip(["optimized", *names], results):
+    names = list(baselines)
+    results = ex.gather([surface, own, *baselines.values()], return_exceptions=True)
+    for name, res in zip(["surface measures", "optimized", *names], results):
+        if isinstance(res, BaseException) and (name != "uniform" or not isinstance(res, OrientOptError)):
+            raise res
+    metrics = results[1][0]
+    metrics.update(results[0])
+    out, feeds, poses = {}, {}, {}
+    for name, res in zip(names, results[2:]):
         if isinstance(res, BaseException):
-            if name != "uniform" or not isinstance(res, OrientOptError):
-                raise res
-            failed[name] = res
-    metrics = results[0][0]
-    out, feeds = {}, {}
-    for name, res in zip(names, results[1:]):
-        if name in failed:
+            out[name] = {"error": str(res)}
             continue
-        out[name], feeds[name] = res
+        poses[name], out[name], feeds[name] = collect_baselines(name, res, nominal)
         if poses[name].toolpath is nominal.toolpath:
             for k in ("chord_error_max_mm", "scallop_max_mm"):
                 out[name][k] = metrics.get(k)
         if poses_out is not None:
             poses_out[name] = poses[name]
-    out = {name: out[name] if name in out else {"error": str(failed[name])} for name in poses}
     rotary = {name: rotary_series(op.machine, poses[name].joints[:, 3:5])
               for name in ("normals", "moving-average")}
     return metrics, out, rotary, feeds

@@ -170,9 +170,9 @@ class Plan:
         previous complete plan or this one, never a mix; ``plan.json`` records the
         size and SHA-256 of every other file. The G-code program is written only for a
         clean plan, or with ``allow_infeasible`` (its header then lists what is wrong).
-        With ``workers`` > 1 (and at least ``PARALLEL_WRITE_POSES`` poses) the text of
-        ``toolpath.csv`` is made in a second process while this one renders the program
-        and ``plan.json`` (the same bytes). Returns name -> path of the files written.
+        With ``workers`` > 1 (and at least ``PARALLEL_WRITE_POSES`` poses) the texts of
+        ``toolpath.csv`` and ``plan.json`` are made in a second process while this one
+        renders the program (the same bytes). Returns name -> path of the files written.
 
         Raises
         ------
@@ -185,15 +185,15 @@ class Plan:
         from ..post import get_dialect
         out = check_output_dir(out_dir)
         get_dialect(dialect or self.dialect)
-        with _beside(self, workers) as csv_text:
+        with _beside(self, workers) as texts:
             program = None
             if self.status == "ok" or allow_infeasible:
                 with timeline.span("write: program"):
                     program = self.program(dialect, allow_infeasible=allow_infeasible)  # render before writing
             with timeline.span("write: plan data"):
                 data = self.to_dict()
-            with timeline.span("write: toolpath.csv"):
-                csv = csv_text.result()
+            with timeline.span("write: toolpath.csv, plan.json"):
+                csv, data_text = texts.results()
 
         @timeline.spanned("write: files")
         def write_files(folder: Path) -> dict[str, Path]:
@@ -209,26 +209,44 @@ class Plan:
             return written
 
         with timeline.span("write: output set"):
-            return write_output_set(out, write_files, data)
+            return write_output_set(out, write_files, data, manifest_text=data_text)
 
 
-#: Poses from which :meth:`Plan.write` with ``workers`` > 1 makes ``toolpath.csv`` in a
-#: second process (a small plan's text is made in less time than a process starts).
+#: Poses from which :meth:`Plan.write` with ``workers`` > 1 makes the texts of ``toolpath.csv``
+#: and ``plan.json`` in a second process (a small plan's are made in less time than a process starts).
 PARALLEL_WRITE_POSES = 20_000
 
 
 class _Later:
-    """``toolpath_csv()`` made when asked for (the serial path)."""
+    """The serial path's texts: ``toolpath.csv`` made when asked for; ``plan.json``
+    encoded by the writer of the output set."""
 
     def __init__(self, plan):
         self._plan = plan
 
-    def result(self) -> str:
-        return self._plan.toolpath_csv()
+    def results(self) -> tuple[str, None]:
+        return self._plan.toolpath_csv(), None
+
+
+class _Beside:
+    """The texts of ``toolpath.csv`` and ``plan.json`` (without its record of the files)
+    made by tasks of a local pool; those the pool has not started run here."""
+
+    def __init__(self, executor, tasks):
+        self._executor, self._tasks = executor, tasks
+
+    def results(self) -> tuple[str, str]:
+        csv, data_text = self._executor.gather(self._tasks)
+        return csv, data_text
 
 
 def _csv_task(plan, _item) -> str:
     return plan.toolpath_csv()
+
+
+def _json_task(plan, _item) -> str:
+    from .._json import dumps_indented
+    return dumps_indented(plan.to_dict(), indent=1)
 
 
 def _same(plan):
@@ -237,9 +255,10 @@ def _same(plan):
 
 @contextlib.contextmanager
 def _beside(plan, workers: int):
-    """``.result()`` -> the ``toolpath.csv`` text: made in a process of a local pool of
-    two while the caller goes on, or on the serial path when asked for (one worker, a
-    small plan, or inside a pool worker, which may start no processes)."""
+    """``.results()`` -> the ``toolpath.csv`` text and the ``plan.json`` text (or None):
+    made in a process of a local pool of two while the caller renders the program, or
+    on the serial path when asked for (one worker, a small plan, or inside a pool
+    worker, which may start no processes)."""
     import multiprocessing as mp
     if int(workers) < 2 or len(plan.joints) < PARALLEL_WRITE_POSES or mp.current_process().daemon:
         yield _Later(plan)
@@ -247,7 +266,9 @@ def _beside(plan, workers: int):
     from .. import parallel
     with parallel.ProcessExecutor(2) as ex, parallel.use(ex):
         # a forked process inherits the plan (nothing pickled); a spawned one gets it once
-        yield ex.submit(_csv_task, None, shared=parallel.share(plan, _same, plan), label="toolpath.csv")
+        handle = parallel.share(plan, _same, plan)
+        yield _Beside(ex, [ex.submit(_csv_task, None, shared=handle, label="toolpath.csv"),
+                           ex.submit(_json_task, None, shared=handle, label="plan.json")])
 
 
 def _tool_description(tool) -> str:

@@ -29,7 +29,8 @@ import numpy as np
 
 from ..feed import schedule_with_breaks
 from .collide import Collider, load_part
-from .evaluate import feed_series, measure_methods, rotary_series, verify
+from .baselines import start_baselines
+from .evaluate import feed_series, measure_methods, rotary_series, start_surface_measures, verify
 from .frame import Frame
 from .plan import Plan
 from .replan import flags_at, plan_poses
@@ -140,6 +141,10 @@ def _plan(job, progress: bool) -> tuple[Plan, Collider | None]:
         op = operation_of_job(job, frame)
     with stage("toolpath"):
         tp = make_toolpath(op, progress=stage.fraction)
+    # work that needs only the toolpath, or only the checked nominal poses, is started as
+    # soon as they exist: a pool runs it beside the stages in between (the serial path
+    # in the metrics stage, when its result is asked for)
+    surface = start_surface_measures(op, tp)
     nominal, reasons = nominal_joint_poses(op, tp, frame, stage)
     collider, info = None, {"components": [], "before": {}, "after": {}, "poses": []}
     nominal_report = None
@@ -154,6 +159,7 @@ def _plan(job, progress: bool) -> tuple[Plan, Collider | None]:
             collider = Collider.build(part, op.tool, op.machine, frame, job.spec.collision)
             nominal_report = collider.check(nominal.tips, nominal.tool_axes, distances=False)
             info.update(collider.record(nominal_report))
+    baselines = start_baselines(op, nominal, frame, collider, nominal_report)
     planned = plan_poses(op, nominal, frame, collider, stage)
     reasons += planned.reasons
     retract = flags_at(planned.source_index, nominal.breaks)
@@ -164,8 +170,8 @@ def _plan(job, progress: bool) -> tuple[Plan, Collider | None]:
         base_poses = {}
         metrics, base, rotary, feeds = measure_methods(op, planned.joints, planned.tips, planned.tool_axes, retract,
                                                        toolpath=tp, collision=ver.counts, schedule=sched,
-                                                       nominal=nominal, frame=frame, collider=collider,
-                                                       nominal_report=nominal_report, poses_out=base_poses)
+                                                       nominal=nominal, surface=surface, baselines=baselines,
+                                                       poses_out=base_poses)
         if metrics.get("limit_violations"):
             reasons.append(f"{metrics['limit_violations']} poses violate a joint limit")
     series = {"s_mm": nominal.s.tolist(),
