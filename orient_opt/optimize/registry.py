@@ -8,6 +8,8 @@ imported lazily, so ``import orient_opt.optimize`` never imports OSQP or casadi.
 from __future__ import annotations
 
 import importlib
+import importlib.util
+import sys
 
 from ..errors import OptimizerError, UnknownBackendError
 from .problem import SmoothingProblem, SmoothingResult
@@ -31,13 +33,16 @@ def register_backend(name: str, module: str, requires: str = "", install_hint: s
 
 
 def _importable(pkg: str) -> bool:
+    """Whether ``pkg`` is installed: found on the path, not imported (OSQP is only the
+    banded IPM's rescue, and importing it costs a cold plan tenths of a second)."""
     if not pkg:
         return True
+    if pkg in sys.modules:
+        return sys.modules[pkg] is not None
     try:
-        importlib.import_module(pkg)
-    except ImportError:
+        return importlib.util.find_spec(pkg) is not None
+    except (ImportError, ValueError):
         return False
-    return True
 
 
 def available_backends() -> tuple[str, ...]:

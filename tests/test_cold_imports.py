@@ -1,0 +1,61 @@
+"""What a cold plan imports: a surface job's plan (the demo, banded IPM) leaves the
+packages it does not use unimported (each costs a fresh interpreter time before any
+planning work)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+_CHILD = """
+import json, sys
+from pathlib import Path
+from orient_opt.suite import load_case_job, load_suite
+case = next(c for c in load_suite() if Path(c["job"]).stem == "demo_saddle_ac")
+job = load_case_job(case, quick=True)
+import orient_opt
+plan = orient_opt.plan(job, workers=1)
+print(json.dumps({"status": plan.status, "modules": sorted(sys.modules)}))
+"""
+
+
+@pytest.fixture(scope="module")
+def demo_modules() -> set:
+    env = dict(os.environ, PYTHONPATH=str(ROOT), ORIENT_OPT_WORKERS="1")
+    out = subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True, env=env,
+                         cwd=str(ROOT), check=True).stdout
+    rec = json.loads(out.strip().splitlines()[-1])
+    assert rec["status"] == "ok"
+    return set(rec["modules"])
+
+
+def _top(modules: set) -> set:
+    return {m.split(".")[0] for m in modules}
+
+
+def test_the_default_backend_is_checked_without_importing_osqp(demo_modules):
+    assert "osqp" not in _top(demo_modules)
+
+
+def test_a_surface_job_imports_neither_casadi_nor_opencascade(demo_modules):
+    assert not {"casadi", "OCP"} & _top(demo_modules)
+
+
+def test_a_surface_job_does_not_import_the_file_readers(demo_modules):
+    assert "orient_opt.io" not in demo_modules
+
+
+def test_a_missing_package_still_makes_its_backend_unavailable(monkeypatch):
+    from orient_opt.errors import UnknownBackendError
+    from orient_opt.optimize import available_backends, get_backend
+    monkeypatch.setitem(sys.modules, "casadi", None)
+    assert "casadi" not in available_backends()
+    with pytest.raises(UnknownBackendError, match="casadi"):
+        get_backend("casadi")
