@@ -20,6 +20,11 @@ Usage::
      ``profile_suite.py`` reports as the plan), and a second ``plan(job)`` in the same
      interpreter (warm).
 
+3. With ``--marginal MOD ...``: the same rounds, each ``MOD`` imported alone in a fresh
+   interpreter after ``--base`` (numpy, scipy.linalg, scipy.sparse, numba, fcl: what the
+   planner imports itself), so each figure is what that module adds (``trimesh``: with
+   the networkx, shapely, scipy.optimize/spatial/special it imports).
+
 CPU seconds (``resource.getrusage``: user + system of the process); medians over the
 rounds and every round in ``benchmarks/results/import_floor[_JOB].json``.
 """
@@ -94,6 +99,19 @@ print(json.dumps({"process_start": c0, "load_job": c1 - c0, "plan_cold": c2 - c1
 """
 
 
+_MARGINAL = _CPU + """
+import importlib, json, sys
+for m in sys.argv[1].split(","):
+    importlib.import_module(m)
+c0 = cpu()
+importlib.import_module(sys.argv[2])
+print(json.dumps(cpu() - c0))
+"""
+
+#: what the planner itself imports before the modules ``--marginal`` measures
+BASE = ("numpy", "scipy.linalg", "scipy.sparse", "numba", "fcl")
+
+
 def _run(code: str, *args: str) -> dict | list:
     env = {**os.environ, **_ENV, "PYTHONPATH": str(ROOT)}
     r = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, env=env,
@@ -114,6 +132,10 @@ def main(argv=None) -> int:
     ap.add_argument("--job", default="demo_saddle_ac", help="suite case name (default: the demo)")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--out", type=Path)
+    ap.add_argument("--marginal", nargs="*", metavar="MOD",
+                    help="also time importing each MOD alone after --base (e.g. trimesh networkx osqp)")
+    ap.add_argument("--base", nargs="*", default=list(BASE), metavar="MOD",
+                    help=f"modules imported before each --marginal one (default: {' '.join(BASE)})")
     args = ap.parse_args(argv)
     mods = _run(_RECORD, args.job)
     stdlib = set(sys.stdlib_module_names)
@@ -128,6 +150,8 @@ def main(argv=None) -> int:
                 load = f.read().split()[:1]
             rec = {"interpreter": _interpreter(), **_run(_IMPORTS, str(mod_file))}
             rec.update({k_: v for k_, v in _run(_PLAN, args.job).items() if k_ != "process_start"})
+            for m in args.marginal or ():
+                rec[f"marginal:{m}"] = float(_run(_MARGINAL, ",".join(args.base), m))
             rec["load_1min"] = float(load[0]) if load else None
             rounds.append(rec)
             print(f"round {k + 1}: " + ", ".join(f"{n} {v:.3f}" for n, v in rec.items() if isinstance(v, float)),
@@ -140,7 +164,8 @@ def main(argv=None) -> int:
     out = {"command": "python benchmarks/import_floor.py " + " ".join(argv if argv is not None else sys.argv[1:]),
            "date": time.strftime("%Y-%m-%dT%H:%M:%S"), "machine": platform.processor() or platform.machine(),
            "python": platform.python_version(), "job": args.job, "third_party_packages": tops,
-           "third_party_modules": len(third), "median_cpu_s": med, "rounds": rounds}
+           "third_party_modules": len(third), "marginal_base": args.base if args.marginal else None,
+           "median_cpu_s": med, "rounds": rounds}
     path = args.out or HERE / "results" / ("import_floor.json" if args.job == "demo_saddle_ac"
                                            else f"import_floor_{args.job}.json")
     path.write_text(json.dumps(out, indent=1) + "\n")
