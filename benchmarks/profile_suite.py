@@ -25,7 +25,7 @@ tree under test on ``PYTHONPATH``, one BLAS/OpenMP thread, one planner worker un
   (``cProfile`` timed by ``time.process_time``; the profiled run is an extra run,
   not one of the timed ones).
 
-The on-disk cache of STEP reads (``orient_opt.io.mesh_cache``) is set per run by
+The on-disk cache of STEP reads (``orient_opt.disk_cache``) is set per run by
 ``--cache``: ``empty`` (default) gives every run a new empty cache folder, so a STEP
 job pays the reader and the fuse as for a part never planned before; ``warm`` gives
 each tree one folder, filled by an untimed run of each job first, so the timed runs

@@ -7,18 +7,18 @@ import tempfile
 
 import pytest
 
-# The on-disk STEP cache (orient_opt.io.mesh_cache) never in the user's home: a folder of
-# this test session's, set before any test (and any subprocess a test starts) runs.
+# The on-disk cache (orient_opt.disk_cache) never in the user's home, and off unless a test
+# turns it on (tests/test_disk_cache.py: each test its own folder), so no test gets another
+# test's entries; set before any test (and any subprocess a test starts) runs.
 os.environ["ORIENT_OPT_CACHE_DIR"] = tempfile.mkdtemp(prefix="orient_opt_test_cache_")
 atexit.register(shutil.rmtree, os.environ["ORIENT_OPT_CACHE_DIR"], ignore_errors=True)
-os.environ.pop("ORIENT_OPT_CACHE", None)
+os.environ["ORIENT_OPT_CACHE"] = "0"
 
 
-@pytest.fixture(autouse=True)
-def _own_mesh_cache(tmp_path_factory, monkeypatch):
-    """Each test its own empty on-disk cache, on (tests replace reader internals and must not
-    get another test's entries)."""
-    monkeypatch.setenv("ORIENT_OPT_CACHE_DIR", str(tmp_path_factory.mktemp("mesh_cache")))
+@pytest.fixture
+def disk_cache_on(tmp_path_factory, monkeypatch):
+    """The on-disk cache on, in an empty folder of this test's."""
+    monkeypatch.setenv("ORIENT_OPT_CACHE_DIR", str(tmp_path_factory.mktemp("disk_cache")))
     monkeypatch.delenv("ORIENT_OPT_CACHE", raising=False)
 
 

@@ -146,9 +146,17 @@ def _compiled():
     return _spheres
 
 
+_FIELD_KIND = "collision-field"
+_SOURCE_DIGEST: list = []
+
+
 def build_field(mesh, *, cell: float | None = None, max_nodes: int = 300_000,
                 solid: bool | None = None) -> DistanceField:
     """Build a :class:`DistanceField` for ``mesh`` (a ``trimesh.Trimesh``).
+
+    The field is kept in the on-disk cache (:mod:`orient_opt.disk_cache`), keyed by the
+    mesh's vertex and face arrays, the arguments, this module's code and the numpy,
+    scipy and trimesh versions, so the next process building the same field reads it back.
 
     Parameters
     ----------
@@ -162,6 +170,68 @@ def build_field(mesh, *, cell: float | None = None, max_nodes: int = 300_000,
         Classify sides with ray parity (needs a watertight mesh); default
         ``mesh.is_watertight``.
     """
+    from .. import disk_cache
+    key = None
+    if disk_cache.enabled():
+        key = _field_key(mesh, cell, max_nodes, solid)
+        entry = disk_cache.load(_FIELD_KIND, key) if key is not None else None
+        field = _field_from_entry(entry) if entry is not None else None
+        if field is not None:
+            return field
+    field = _build_field(mesh, cell, max_nodes, solid)
+    if key is not None:
+        disk_cache.store(_FIELD_KIND, key, *_field_to_entry(field))
+    return field
+
+
+def _field_key(mesh, cell, max_nodes, solid) -> str | None:
+    """The cache key of a field, or None when the arguments do not make one (the build
+    then raises its own error)."""
+    import hashlib
+    from pathlib import Path
+
+    from .. import disk_cache
+    try:
+        v = np.ascontiguousarray(mesh.vertices, dtype=np.float64)
+        f = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+        settings = {"vertices": [list(v.shape), hashlib.sha256(memoryview(v).cast("B")).hexdigest()],
+                    "faces": [list(f.shape), hashlib.sha256(memoryview(f).cast("B")).hexdigest()],
+                    "cell": None if cell is None else float(cell), "max_nodes": int(max_nodes),
+                    "solid": None if solid is None else bool(solid)}
+        if not _SOURCE_DIGEST:
+            _SOURCE_DIGEST.append(hashlib.sha256(Path(__file__).read_bytes()).hexdigest())
+        settings["code"] = _SOURCE_DIGEST[0]
+        settings["packages"] = disk_cache.package_versions("numpy", "scipy", "trimesh")
+        return disk_cache.make_key(_FIELD_KIND, settings)
+    except (TypeError, ValueError, AttributeError):
+        return None
+
+
+def _field_to_entry(field: DistanceField) -> tuple[dict, dict]:
+    return ({"h": float(field.h), "delta": float(field.delta), "solid": bool(field.solid)},
+            {"origin": field.origin, "lower": field.lower, "side_grid": field.side_grid, "aabb": field.aabb})
+
+
+def _field_from_entry(entry) -> DistanceField | None:
+    """The field of a cache entry, or None when it is not a valid one."""
+    info, a = entry
+    try:
+        h, delta, solid = float(info["h"]), float(info["delta"]), info["solid"]
+        lower, side = a["lower"], a["side_grid"]
+        ok = (np.isfinite(h) and h > 0 and np.isfinite(delta) and delta >= 0 and isinstance(solid, bool)
+              and a["origin"].dtype == np.float64 and a["origin"].shape == (3,)
+              and a["aabb"].dtype == np.float64 and a["aabb"].shape == (2, 3)
+              and lower.dtype == np.float64 and lower.ndim == 3 and side.dtype == np.int8
+              and side.shape == lower.shape and np.isfinite(lower).all() and (lower >= 0).all())
+    except (KeyError, TypeError, ValueError, AttributeError):
+        return None
+    if not ok:
+        return None
+    return DistanceField(origin=a["origin"], h=h, lower=lower, side_grid=side, aabb=a["aabb"],
+                         delta=delta, solid=solid)
+
+
+def _build_field(mesh, cell, max_nodes, solid) -> DistanceField:
     import scipy.ndimage as ndi
     import trimesh
     from scipy.spatial import cKDTree

@@ -27,7 +27,7 @@ a warning), so containment stays right; only when that fails too is
 :class:`StepFileError` raised (never a silent fall-back to the unsafe unfused mesh);
 ``fuse=False`` (the job's ``collision.fuse = false``) meshes the faces as stored.  On the impeller the fuse
 is the slowest part of a STEP read, so the mesh is kept in memory and on disk
-(:mod:`orient_opt.io.mesh_cache`, keyed by the file's content and the settings); it is
+(:mod:`orient_opt.disk_cache`, keyed by the file's content and the settings); it is
 watertight, one body, volume within 0.1 % of OCP's GProp volume of the fused shape.
 """
 
@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, MissingDependencyError, MissingFileError, StepFileError
-from . import mesh_cache
+from .. import disk_cache
 
 __all__ = ["StepFace", "read_step", "read_step_mesh"]
 
@@ -300,7 +300,7 @@ def read_step(path, faces: str = "bspline") -> list[StepFace]:
     """Read the B-spline faces of a STEP file.
 
     Results are cached in memory per (resolved path, size, mtime, faces) and on disk
-    per (file content, faces, reader version) (:mod:`orient_opt.io.mesh_cache`; a
+    per (file content, faces, reader version) (:mod:`orient_opt.disk_cache`; a
     cached read does not import OpenCascade); the faces are immutable (read-only
     arrays), and a new list is returned on every call.
 
@@ -336,9 +336,9 @@ def read_step(path, faces: str = "bspline") -> list[StepFace]:
         if key in _CACHE:
             _require_ocp_found()
             return list(_CACHE[key])
-        if mesh_cache.enabled():
-            disk_key = mesh_cache.make_key(_FACES_KIND, _reader_settings(p, {"faces": faces}))
-            hit = mesh_cache.load(_FACES_KIND, disk_key)
+        if disk_cache.enabled():
+            disk_key = disk_cache.make_key(_FACES_KIND, _reader_settings(p, {"faces": faces}))
+            hit = disk_cache.load(_FACES_KIND, disk_key)
             cached = _faces_from_entry(hit) if hit is not None else None
             if cached is not None:
                 _require_ocp_found()
@@ -348,7 +348,7 @@ def read_step(path, faces: str = "bspline") -> list[StepFace]:
     if key is not None:
         _remember(_CACHE, _CACHE_SIZE, key, tuple(out))
     if disk_key is not None:
-        mesh_cache.store(_FACES_KIND, disk_key, *_faces_to_entry(out))
+        disk_cache.store(_FACES_KIND, disk_key, *_faces_to_entry(out))
     return out
 
 
@@ -358,7 +358,7 @@ def _remember(cache: dict, size: int, key, value) -> None:
     cache[key] = value
 
 
-# --- the on-disk cache's entries (orient_opt.io.mesh_cache) ---------------------------------
+# --- the on-disk cache's entries (orient_opt.disk_cache) ---------------------------------
 _FACES_KIND = "step-faces"
 _MESH_KIND = "step-mesh"
 _SOURCE_DIGEST: list = []
@@ -370,8 +370,8 @@ def _reader_settings(p: Path, settings: dict, packages=("cadquery-ocp",)) -> dic
     if not _SOURCE_DIGEST:
         import hashlib
         _SOURCE_DIGEST.append(hashlib.sha256(Path(__file__).read_bytes()).hexdigest())
-    return {**settings, "file_sha256": mesh_cache.file_sha256(p), "reader": _SOURCE_DIGEST[0],
-            "packages": mesh_cache.package_versions(*packages)}
+    return {**settings, "file_sha256": disk_cache.file_sha256(p), "reader": _SOURCE_DIGEST[0],
+            "packages": disk_cache.package_versions(*packages)}
 
 
 def _faces_to_entry(faces: list) -> tuple[dict, dict]:
@@ -545,7 +545,7 @@ def read_step_mesh(path, tol: float = 0.05, angular_tol: float = 0.3, fuse: bool
 
     Results are cached in memory per (resolved path, size, mtime, tol, angular_tol,
     fuse) and on disk per (file content, tol, angular_tol, fuse, reader and package
-    versions) (:mod:`orient_opt.io.mesh_cache`: a new part pays the fuse once, later
+    versions) (:mod:`orient_opt.disk_cache`: a new part pays the fuse once, later
     runs read the mesh back); a cached read warns as the first read did, and a copy of
     the cached mesh is returned on every call.
 
@@ -584,12 +584,12 @@ def read_step_mesh(path, tol: float = 0.05, angular_tol: float = 0.3, fuse: bool
         st = p.stat()
         key = (str(p.resolve()), st.st_size, st.st_mtime_ns, tol, angular_tol, bool(fuse))
         hit = _MESH_CACHE.get(key)
-        if hit is None and mesh_cache.enabled():
-            disk_key = mesh_cache.make_key(_MESH_KIND, _reader_settings(
+        if hit is None and disk_cache.enabled():
+            disk_key = disk_cache.make_key(_MESH_KIND, _reader_settings(
                 p, {"tol": tol, "angular_tol": angular_tol, "fuse": bool(fuse),
                     "sliver_fraction": _SLIVER_FRACTION, "fuse_fuzzy": _FUSE_FUZZY},
                 packages=("cadquery-ocp", "trimesh", "manifold3d")))
-            entry = mesh_cache.load(_MESH_KIND, disk_key)
+            entry = disk_cache.load(_MESH_KIND, disk_key)
             hit = _mesh_from_entry(entry, path) if entry is not None else None
             if hit is not None:
                 _remember(_MESH_CACHE, _MESH_CACHE_SIZE, key, hit)
@@ -609,7 +609,7 @@ def read_step_mesh(path, tol: float = 0.05, angular_tol: float = 0.3, fuse: bool
     if disk_key is not None:
         entry = _mesh_to_entry(mesh, caught, path)
         if entry is not None:
-            mesh_cache.store(_MESH_KIND, disk_key, *entry)
+            disk_cache.store(_MESH_KIND, disk_key, *entry)
     return mesh
 
 

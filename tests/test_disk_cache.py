@@ -1,4 +1,4 @@
-"""The on-disk cache of STEP reads (orient_opt.io.mesh_cache): a hit gives exactly what a
+"""The on-disk cache of STEP reads (orient_opt.disk_cache): a hit gives exactly what a
 miss computed, without OpenCascade; any change of the file or of a setting misses; a
 corrupt, truncated or foreign entry is ignored and rebuilt; ORIENT_OPT_CACHE=0 neither
 reads nor writes; the folder stays within its bound."""
@@ -16,9 +16,15 @@ import numpy as np
 import pytest
 
 from orient_opt import errors
-from orient_opt.io import mesh_cache, step
+from orient_opt import disk_cache
+from orient_opt.io import step
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(autouse=True)
+def _on(disk_cache_on):
+    """Every test here with the cache on, in its own folder."""
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +92,7 @@ def _read_mesh(path, **kw):
 
 
 def _entries(kind="step-mesh"):
-    return sorted(mesh_cache.cache_dir().glob(f"{kind}-*.npz"))
+    return sorted(disk_cache.cache_dir().glob(f"{kind}-*.npz"))
 
 
 def test_a_hit_gives_the_missed_mesh_and_its_warnings_without_reading_the_file(copy_of, counted):
@@ -130,13 +136,13 @@ def test_other_file_bytes_miss(copy_of, counted):
 
 def test_the_reader_code_and_package_versions_are_part_of_the_key(copy_of, monkeypatch):
     settings = step._reader_settings(copy_of, {"tol": 0.05}, packages=("cadquery-ocp", "trimesh"))
-    assert settings["file_sha256"] == mesh_cache.file_sha256(copy_of)
+    assert settings["file_sha256"] == disk_cache.file_sha256(copy_of)
     assert set(settings["packages"]) == {"cadquery-ocp", "trimesh"} and settings["packages"]["trimesh"]
-    key = mesh_cache.make_key("step-mesh", settings)
-    assert mesh_cache.make_key("step-mesh", {**settings, "reader": "0" * 64}) != key
-    assert mesh_cache.make_key("step-mesh", {**settings, "packages": {"cadquery-ocp": "0", "trimesh": "0"}}) != key
-    monkeypatch.setattr(mesh_cache, "FORMAT", mesh_cache.FORMAT + 1)
-    assert mesh_cache.make_key("step-mesh", settings) != key
+    key = disk_cache.make_key("step-mesh", settings)
+    assert disk_cache.make_key("step-mesh", {**settings, "reader": "0" * 64}) != key
+    assert disk_cache.make_key("step-mesh", {**settings, "packages": {"cadquery-ocp": "0", "trimesh": "0"}}) != key
+    monkeypatch.setattr(disk_cache, "FORMAT", disk_cache.FORMAT + 1)
+    assert disk_cache.make_key("step-mesh", settings) != key
 
 
 def _corrupt_truncated(p: Path):
@@ -159,7 +165,7 @@ def _corrupt_consistent_but_wrong(p: Path):
     with np.load(p) as z:
         meta = json.loads(bytes(z["__meta__"]).decode())
         v, f = z["vertices"], z["faces"]
-    mesh_cache.store("step-mesh", key, meta["info"], {"vertices": v, "faces": f + len(v)})
+    disk_cache.store("step-mesh", key, meta["info"], {"vertices": v, "faces": f + len(v)})
 
 
 def _corrupt_other_key(p: Path):
@@ -167,7 +173,7 @@ def _corrupt_other_key(p: Path):
     with np.load(p) as z:
         meta = json.loads(bytes(z["__meta__"]).decode())
         arrays = {"vertices": z["vertices"], "faces": z["faces"]}
-    mesh_cache.store("step-mesh", "f" * 64, meta["info"], arrays)
+    disk_cache.store("step-mesh", "f" * 64, meta["info"], arrays)
     os.replace(p.with_name("step-mesh-" + "f" * 64 + ".npz"), p)
 
 
@@ -204,14 +210,14 @@ def test_a_bad_setting_is_an_input_error_naming_it(copy_of, monkeypatch, name, v
 
 
 def test_the_folder_is_the_variable_else_xdg_else_home():
-    assert mesh_cache.cache_dir({"ORIENT_OPT_CACHE_DIR": "/a/b", "XDG_CACHE_HOME": "/x"}) == Path("/a/b")
-    assert mesh_cache.cache_dir({"XDG_CACHE_HOME": "/x"}) == Path("/x/orient_opt")
-    assert mesh_cache.cache_dir({"ORIENT_OPT_CACHE_DIR": " ", "XDG_CACHE_HOME": ""}) == \
+    assert disk_cache.cache_dir({"ORIENT_OPT_CACHE_DIR": "/a/b", "XDG_CACHE_HOME": "/x"}) == Path("/a/b")
+    assert disk_cache.cache_dir({"XDG_CACHE_HOME": "/x"}) == Path("/x/orient_opt")
+    assert disk_cache.cache_dir({"ORIENT_OPT_CACHE_DIR": " ", "XDG_CACHE_HOME": ""}) == \
         Path.home() / ".cache" / "orient_opt"
 
 
 def test_the_test_suite_cache_is_not_in_the_home_folder():
-    assert not mesh_cache.cache_dir().resolve().is_relative_to(Path.home().resolve() / ".cache")
+    assert not disk_cache.cache_dir().resolve().is_relative_to(Path.home().resolve() / ".cache")
 
 
 def test_an_unwritable_folder_costs_only_the_time(copy_of, counted, monkeypatch, tmp_path):
@@ -224,15 +230,15 @@ def test_an_unwritable_folder_costs_only_the_time(copy_of, counted, monkeypatch,
 
 
 def test_the_least_recently_used_entries_go_beyond_the_bound(monkeypatch):
-    root = mesh_cache.cache_dir()
+    root = disk_cache.cache_dir()
     big = {"x": np.zeros(2 ** 17)}                                 # 1 MiB an entry
     for i in range(3):
-        assert mesh_cache.store("blob", f"{i:064x}", {}, big)
+        assert disk_cache.store("blob", f"{i:064x}", {}, big)
         os.utime(root / f"blob-{i:064x}.npz", (1000.0 + i, 1000.0 + i))
-    assert mesh_cache.load("blob", f"{0:064x}") is not None        # a hit: now the most recent
+    assert disk_cache.load("blob", f"{0:064x}") is not None        # a hit: now the most recent
     (root / "notes.npz").write_bytes(b"x" * 2 ** 21)               # not an entry: never deleted
     monkeypatch.setenv("ORIENT_OPT_CACHE_MAX_MB", "2.5")
-    assert mesh_cache.store("blob", f"{3:064x}", {}, big)
+    assert disk_cache.store("blob", f"{3:064x}", {}, big)
     assert {p.name for p in root.glob("blob-*.npz")} == {f"blob-{i:064x}.npz" for i in (0, 3)}
     assert (root / "notes.npz").exists()
 
@@ -295,7 +301,7 @@ def test_a_plan_from_a_hit_equals_the_plan_from_a_miss(copy_of, tmp_path):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             plans.append(plan(load_job(job)))
-    assert len(_entries()) == 1
+    assert len(_entries()) == 1 and len(_entries("collision-field")) == 1
     miss, hit = plans
     assert np.array_equal(miss.joints, hit.joints)
     assert json.dumps(miss.metrics, sort_keys=True) == json.dumps(hit.metrics, sort_keys=True)
@@ -315,3 +321,69 @@ def test_the_no_cache_option_of_plan_writes_no_entry_and_leaves_the_setting_as_i
     _forget()
     assert main([*args, "--out", str(tmp_path / "b")]) in (0, 1)
     assert len(_entries()) == 1
+
+
+@pytest.fixture
+def sphere_mesh():
+    import trimesh
+    return trimesh.creation.icosphere(subdivisions=3, radius=20.0)
+
+
+@pytest.fixture
+def field_builds(monkeypatch):
+    """Calls of the field's uncached build: ``field_builds["n"]``."""
+    from orient_opt.collision import field
+    calls = {"n": 0}
+    build = field._build_field
+
+    def counted(*a, **k):
+        calls["n"] += 1
+        return build(*a, **k)
+
+    monkeypatch.setattr(field, "_build_field", counted)
+    return calls
+
+
+def _same_field(a, b) -> bool:
+    return (all(np.array_equal(getattr(a, n), getattr(b, n)) and getattr(a, n).dtype == getattr(b, n).dtype
+                for n in ("origin", "lower", "side_grid", "aabb"))
+            and (a.h, a.delta, a.solid) == (b.h, b.delta, b.solid))
+
+
+def test_a_cached_distance_field_equals_the_built_one(sphere_mesh, field_builds):
+    from orient_opt.collision import build_field
+    built = build_field(sphere_mesh, max_nodes=20_000)
+    hit = build_field(sphere_mesh, max_nodes=20_000)
+    assert field_builds["n"] == 1 and len(_entries("collision-field")) == 1
+    assert _same_field(hit, built) and built.solid
+    pts = np.random.default_rng(3).uniform(-25, 25, (500, 3))
+    assert np.array_equal(hit.lower_bound(pts), built.lower_bound(pts))
+    assert np.array_equal(hit.side(pts), built.side(pts))
+
+
+@pytest.mark.parametrize("change", [{"max_nodes": 30_000}, {"cell": 2.0}, {"solid": False}])
+def test_each_argument_of_the_field_and_the_mesh_are_part_of_its_key(sphere_mesh, field_builds, change):
+    from orient_opt.collision import build_field
+    build_field(sphere_mesh, max_nodes=20_000)
+    other = build_field(sphere_mesh, **{"max_nodes": 20_000, **change})
+    moved = sphere_mesh.copy()
+    moved.vertices = moved.vertices + [1e-9, 0.0, 0.0]
+    build_field(moved, max_nodes=20_000)
+    assert field_builds["n"] == 3 and len(_entries("collision-field")) == 3
+    from orient_opt.collision.field import _build_field
+    assert _same_field(other, _build_field(sphere_mesh, change.get("cell"), change.get("max_nodes", 20_000),
+                                           change.get("solid")))
+
+
+def test_a_field_entry_of_the_wrong_shape_is_rebuilt(sphere_mesh, field_builds):
+    from orient_opt.collision import build_field
+    built = build_field(sphere_mesh, max_nodes=20_000)
+    (entry,) = _entries("collision-field")
+    key = entry.name[len("collision-field-"):-len(".npz")]
+    with np.load(entry) as z:
+        meta = json.loads(bytes(z["__meta__"]).decode())
+        arrays = {n: z[n] for n in z.files if n != "__meta__"}
+    arrays["side_grid"] = arrays["side_grid"][:-1]
+    disk_cache.store("collision-field", key, meta["info"], arrays)
+    again = build_field(sphere_mesh, max_nodes=20_000)
+    assert field_builds["n"] == 2 and _same_field(again, built)

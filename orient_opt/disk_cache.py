@@ -1,24 +1,27 @@
-"""An on-disk, content-addressed cache of what reading a STEP file produces.
+"""An on-disk, content-addressed cache of slow, deterministic set-up results.
 
 Reading a STEP part costs seconds (OpenCascade's reader, the boolean fuse of its solids,
-the tessellation) and gives the same arrays every time for the same bytes and settings.
-:mod:`orient_opt.io.step` stores those arrays here (the fused part mesh; the B-spline
-faces' NURBS data and trim loops) and reads them back on the next run, so a re-planned
-STEP job skips OpenCascade entirely.
+the tessellation), and so does the collision checker's distance field of a large part;
+both give the same arrays every time for the same input and settings.  They are stored
+here and read back by the next run in any process: :mod:`orient_opt.io.step` (the fused
+part mesh; the B-spline faces' NURBS data and trim loops: a re-planned STEP job skips
+OpenCascade entirely) and :mod:`orient_opt.collision.field` (the distance field).
 
 Entries
 -------
 One ``.npz`` file per entry (``numpy.savez``, no pickles), named
 ``<kind>-<key>.npz``.  ``key`` is the SHA-256 of a JSON record of everything that
-changes the result: the SHA-256 of the STEP file's bytes, the reader's settings
-(tolerances, fuse, face selection), :data:`FORMAT`, a digest of the reader's source code
-and the versions of the packages that compute the arrays (cadquery-ocp, which pins
-OpenCascade; trimesh; manifold3d).  A file holds its own key, kind and format, the
-dtype and shape of every array and a SHA-256 of their bytes; an entry that cannot be
-read or does not match in any of them is ignored (and rewritten), so a truncated,
-corrupt or foreign file can cost time but never give a wrong mesh.  Writes go to a
-temporary file in the same folder and are moved into place with :func:`os.replace`,
-so a reader (another process of a batch, a killed run) sees a whole entry or none.
+changes the result (built by the caller with :func:`make_key`): for a STEP read the
+SHA-256 of the file's bytes, the reader's settings (tolerances, fuse, face selection),
+a digest of the reader's source code and the versions of the packages that compute
+the arrays (cadquery-ocp, which pins OpenCascade; trimesh; manifold3d); always
+:data:`FORMAT`.  A file holds its own key, kind and format, the dtype and shape of
+every array and a SHA-256 of their bytes; an entry that cannot be read or does not
+match in any of them is ignored (and rewritten), and the callers check the arrays'
+meaning again, so a truncated, corrupt or foreign file can cost time but never give a
+wrong result.  Writes go to a temporary file in the same folder and are moved into
+place with :func:`os.replace`, so a reader (another process of a batch, a killed run)
+sees a whole entry or none.
 
 Where, how much, how to turn it off
 -----------------------------------
@@ -43,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from .errors import InputError
 
 __all__ = ["FORMAT", "DEFAULT_MAX_MB", "enabled", "cache_dir", "max_bytes", "file_sha256",
            "package_versions", "make_key", "load", "store"]
