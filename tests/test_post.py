@@ -329,10 +329,11 @@ def test_program_starts_and_ends_at_safe_machine_z(prog, dialect):
     first, last = moves[0], moves[-1]
     assert first.machine and first.rapid and first.given == {"Z": pytest.approx(prog.safe_z)}
     assert last.machine and last.rapid and last.given == {"Z": pytest.approx(prog.safe_z)}
-    # the move before the first plunge is the approach point of pose 0 (tip + retract * axis)
+    # the move before the first plunge is the approach point of pose 0 (tip + retract * axis);
+    # both LinuxCNC dialects make it in joint space (the TCP one switches to TCP after it)
     i0 = next(i for i, mv in enumerate(moves) if not mv.rapid)
     app = moves[i0 - 1]
-    if dialect == "linuxcnc-joint":
+    if dialect in ("linuxcnc-joint", "linuxcnc-tcp"):
         q = np.array([[app.pos[a] for a in "XYZAC"]])
         q[:, 3:] = np.radians(q[:, 3:])
         tip = physical_forward(prog.machine, prog.tool_length, q)[0][0]
@@ -348,10 +349,22 @@ def test_start_moves_above_the_approach_point_at_safe_machine_z(prog):
     above, app = moves[i0 - 2], moves[i0 - 1]
     assert above.pos["Z"] == pytest.approx(prog.safe_z)
     assert (above.pos["X"], above.pos["Y"]) == pytest.approx((app.pos["X"], app.pos["Y"]))
-    # the TCP dialect makes the same move in joint space, before it switches to TCP
+    # the TCP dialect makes the same moves in joint space, the descent too, then switches to TCP
     tcp = read_iso(write_program(prog, "linuxcnc-tcp"))
     j0 = next(i for i, mv in enumerate(tcp) if not mv.rapid)
     assert tcp[j0 - 2].pos == pytest.approx(above.pos)
+    assert tcp[j0 - 1].pos == pytest.approx(app.pos)
+
+
+def test_tcp_safe_start_switches_to_tcp_only_at_the_approach_point(prog):
+    lines = write_program(prog, "linuxcnc-tcp").splitlines()
+    m428 = lines.index("M428")
+    plunge = next(i for i, ln in enumerate(lines) if ln.startswith("G1 "))
+    # above, then down to the approach point, both in joint space; then G43 and M428; no
+    # rapid between the switch and the plunge
+    assert lines[m428 - 1] == f"G43 H{prog.tool_number}"
+    assert lines[m428 - 2].startswith("G0 ") and lines[m428 - 3].startswith("G0 ")
+    assert not any(ln.startswith("G0 ") for ln in lines[m428:plunge])
 
 
 # --- dialect specifics -----------------------------------------------------------------
@@ -1161,3 +1174,15 @@ def test_tcp_program_text_repeats_the_rotary_words_of_held_blocks():
     rot = np.round(np.degrees(q.joints[:, 3:]), 4)
     assert not np.any(np.all(rot[1:] == rot[:-1], axis=1))
     assert hold_rotaries(q) is not q
+
+
+def test_tcp_safe_start_is_timed_in_joint_space_down_to_the_approach_point(prog):
+    from orient_opt.post.timing import world_runs
+
+    mo = build_motion(prog)
+    runs, _ = world_runs(prog, "tcp")
+    assert [r.world for r in runs[:3]] == ["joint", "joint", "tcp"]
+    assert mo.kind[3] == pg.APPROACH
+    np.testing.assert_array_equal(runs[1].joints[0, 3:], mo.joints[1, 3:])      # from the rotation
+    np.testing.assert_array_equal(runs[1].joints[1:], mo.joints[2:4])           # above, approach
+    np.testing.assert_array_equal(runs[2].joints[0], mo.joints[3])      # TCP from the approach point

@@ -34,9 +34,11 @@ Assumptions
   ``G64 P`` allows.
 * Safe start: M429, G49, ``G53 G0 Z<safe_z>`` (machine Z, the clearance plane),
   rotaries to the first pose, spindle and coolant with a ``G4`` spin-up dwell,
-  above the first approach point (still in joint space: LinuxCNC checks the TCP
-  world position, tip plus tool length, against the axis limits, and the top of Z
-  travel exceeds them once A tilts), G43, M428, down to the approach point, plunge.  Retracts and
+  above the first approach point and down to it (still in joint space: LinuxCNC
+  checks the TCP world position, tip plus tool length, against the axis limits, and
+  the top of Z travel exceeds them once A tilts; and under TCP it limits only the
+  world axes, so a descent along a tilted axis drives the linear joints past their
+  limits), G43, M428, plunge.  Retracts and
   links are G0 at the retract distance along the tool axis.  A start from where the
   machine stands (``ProgramData.start_joints``, e.g. homed) is one rapid in joint space
   to the first approach point (rotation and traverse at once, each joint within its
@@ -52,7 +54,7 @@ import numpy as np
 
 from ._base import DEG_DECIMALS, MM_DECIMALS, fmt, format_rows
 from .linuxcnc_joint import LinuxCNCBase, joint_words
-from .program import CUT, START_AT, cap_joint_speed, merge_collinear
+from .program import ABOVE, APPROACH, CUT, START_AT, cap_joint_speed, merge_collinear
 
 #: How much farther than ``G64 P`` allows LinuxCNC 2.9 rounds the corner into a block
 #: ending in an exact stop when a rotary axis moves: that block accelerates at twice the
@@ -170,7 +172,11 @@ class LinuxCNCTCP(LinuxCNCBase):
 
     def above(self, st, mv):
         # in joint space: LinuxCNC checks the TCP world position (tip + tool length along
-        # Z) against the axis limits, which the top of Z travel exceeds once A tilts
+        # Z) against the axis limits, which the top of Z travel exceeds once A tilts; the
+        # descent to the approach point too (rapid), then TCP on
+        k = mv.index + 1
+        if k < len(st.motion.kind) and st.motion.kind[k] == APPROACH:
+            return [f"G0 {joint_words(st.letters, mv.joints)}"]
         return [f"G0 {joint_words(st.letters, mv.joints)}"] + self.tcp_on(st)
 
     def start_at(self, st):
@@ -178,14 +184,16 @@ class LinuxCNCTCP(LinuxCNCBase):
         return self.joint_mode(st) + self.spindle_start(st) + self.contour_mode(st)
 
     def rapid(self, st, mv):
-        """``G0`` in TCP words; the one from where the machine stands (after
-        ``START_AT``) in joint space, then TCP on: it turns the rotaries and traverses at
-        once, and LinuxCNC 2.9 limits only the world axes under TCP kinematics, so a TCP
-        rapid that turns A far drives the linear joints past their limits.  In joint
-        space each joint runs at its own limit: no path within the joint limits is
-        quicker."""
-        if mv.index > 0 and st.motion.kind[mv.index - 1] == START_AT:
-            return self.above(st, mv)
+        """``G0`` in TCP words; the first approach of a start in joint space, then TCP
+        on: from where the machine stands (after ``START_AT``) it turns the rotaries and
+        traverses at once, and after the safe start's move above (``ABOVE``) it descends
+        along the tool axis.  LinuxCNC 2.9 limits only the world axes under TCP
+        kinematics, so a TCP rapid that turns A far, or runs along a tilted axis, drives
+        the linear joints past their limits; in joint space each joint runs at its own
+        limit, which no path within the limits beats (with the rotaries still, the tip's
+        path is the same straight line)."""
+        if mv.index > 0 and st.motion.kind[mv.index - 1] in (START_AT, ABOVE):
+            return [f"G0 {joint_words(st.letters, mv.joints)}"] + self.tcp_on(st)
         return super().rapid(st, mv)
 
     def tcp_on(self, st):

@@ -146,12 +146,13 @@ def _safe_start(p, mo, q0, lift_z, mode):
     first = 2                                               # ABOVE
     start_j = rot
     if mode == "tcp":
-        # the move above the part runs in joint space, then the switch to TCP stops the queue
-        above = mo.joints[2]
-        runs.append(_Run(coords=np.round(_deg(np.array([rot, above])), _DECIMALS),
-                         v_request=np.full(1, np.inf), exact_stop=np.zeros(1, bool), pose=np.full(1, -1),
-                         tips=np.full((2, 3), np.nan), world="joint", joints=np.array([rot, above])))
-        first, start_j = 3, above
+        # the move above the part and the descent to the approach point run in joint space,
+        # then the switch to TCP stops the queue
+        pts = np.array([rot, mo.joints[2], mo.joints[3]])
+        runs.append(_Run(coords=np.round(_deg(pts), _DECIMALS), v_request=np.full(2, np.inf),
+                         exact_stop=np.zeros(2, bool), pose=np.full(2, -1), tips=np.full((3, 3), np.nan),
+                         world="joint", joints=pts))
+        first, start_j = 4, mo.joints[3]
     return runs, first, start_j
 
 
