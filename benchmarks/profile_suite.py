@@ -25,12 +25,13 @@ tree under test on ``PYTHONPATH``, one BLAS/OpenMP thread, one planner worker un
   (``cProfile`` timed by ``time.process_time``; the profiled run is an extra run,
   not one of the timed ones).
 
-The on-disk cache of STEP reads (``orient_opt.disk_cache``) is set per run by
-``--cache``: ``empty`` (default) gives every run a new empty cache folder, so a STEP
-job pays the reader and the fuse as for a part never planned before; ``warm`` gives
-each tree one folder, filled by an untimed run of each job first, so the timed runs
-are the cold start of a part planned before (a new interpreter, the mesh and faces
-read back from disk).  Trees without the cache ignore the setting.
+The on-disk cache (``orient_opt.disk_cache``: STEP reads, collision distance fields)
+is set per run by ``--cache``: ``empty`` (default) gives every run a new empty cache
+folder, so a job pays the STEP reader, the fuse and the field as for a part never
+planned before; ``warm`` gives each tree one folder, filled by an untimed run of each
+job first, so the timed runs are the cold start of a part planned before (a new
+interpreter, the mesh, faces and field read back from disk).  Trees without the cache
+ignore the setting.
 
 With ``--rev REV`` the same runs are made with REV checked out in a temporary
 git worktree, alternating (this tree, REV, this tree, ...), and the JSON gets the
@@ -265,7 +266,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rev", help="also time this git revision, alternating with this tree")
     ap.add_argument("--out", type=Path, help="JSON file (default benchmarks/results/profile_suite[_quick].json)")
     ap.add_argument("--cache", choices=("empty", "warm"), default="empty",
-                    help="the on-disk STEP cache of each run: empty (a new part) or warm (filled by an "
+                    help="the on-disk cache of each run: empty (a new part) or warm (filled by an "
                          "untimed run of the job first)")
     ap.add_argument("--workers", type=int, default=1,
                     help="planner workers per run (default 1: one core; the CPU figures are this process's)")
