@@ -8,7 +8,11 @@ Runs alternate between the worker counts (1, 2, 1, 2, ...) so a change of the
 machine's load falls on both; medians and the ratio of medians are reported, with
 the load average before every run. The plans of every run of a job are compared
 with the first 1-worker plan (:func:`orient_opt.parallel.compare.plan_differences`:
-every value of ``plan.json`` and every pose-array element within 1e-12).
+every value of ``plan.json`` and every pose-array element within 1e-12). Every run
+records its timeline (:mod:`orient_opt.parallel.timeline`: each stage, write step and
+pool task with its process, start, end and CPU) and its :func:`timeline_summary`
+(busy and waiting time per process and segment, a text Gantt, printed); the first
+1-worker run of a job gives its :func:`scaling_model`.
 
     python benchmarks/bench_parallel.py                          # large saddle, 3 rounds
     python benchmarks/bench_parallel.py --rounds 5
