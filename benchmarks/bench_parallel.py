@@ -343,8 +343,9 @@ def scaling_model(run: dict, workers=(1, 2, 4, 8, 16, 32, 64)) -> dict:
       stage, the three baselines from the end of the collision stage) run on the
       ``n - 1`` pool lanes beside this process's stages, and this process, once done
       with the plan's own metrics, takes those not started (:func:`_schedule`);
-    - writing: at 1 worker as measured; from 2 workers the program here and
-      ``toolpath.csv`` plus the ``plan.json`` text in the second process.
+    - writing: at 1 worker as measured; from 2 workers the program here, the
+      ``plan.json`` text and the two halves of ``toolpath.csv`` in the second process
+      (this process taking a half not started).
     """
     cpu = run["stages_main_cpu_s"]
     chunks = {"collision": -(-run["poses"] // 8192), "verify": -(-run["poses"] // 8192),
@@ -382,7 +383,10 @@ def scaling_model(run: dict, workers=(1, 2, 4, 8, 16, 32, 64)) -> dict:
             if n == 1:
                 return t + head + chain + surf + sum(base) + w
             t += _schedule(n, head, [(0.0, surf)] + [(head, b) for b in base], head + chain)
-            return t + max(program, texts + encode) + max(w - program - texts - encode, 0.0)
+            # the program here; the plan.json text and the csv's two halves on the pool
+            # process, this process taking the last half not started
+            return (t + max(program, encode, (program + texts + encode) / 2)
+                    + max(w - program - texts - encode, 0.0))
 
         out[str(n)] = round(total(cpu.get("smoothing", 0.0)), 2)
         # not built: the smoothing solved per run between retracts, the runs over the workers

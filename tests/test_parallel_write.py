@@ -156,6 +156,15 @@ def demo_plan():
     return plan(demo_job())
 
 
+@pytest.mark.parametrize("cut", [0, 1, 0.5, -1])
+def test_csv_rows_of_two_consecutive_ranges_join_into_the_whole_csv(demo_plan, cut):
+    n = len(demo_plan.joints)
+    k = int(cut * n) if isinstance(cut, float) else cut % (n + 1)
+    text = demo_plan._csv_header() + demo_plan._csv_rows(0, k) + demo_plan._csv_rows(k, n)
+    assert text == demo_plan.toolpath_csv()
+    assert demo_plan._csv_rows(k, k) == ""
+
+
 def test_plan_json_of_a_plan_equals_json_dumps(demo_plan, tmp_path):
     written = demo_plan.write(tmp_path / "out", report=False)
     text = written["plan.json"].read_text()

@@ -106,11 +106,19 @@ class Plan:
 
     def toolpath_csv(self) -> str:
         """One row a pose: pass, cc, tip, axis, joints (degrees for rotaries), feed."""
+        return self._csv_header() + self._csv_rows(0, len(self.joints))
+
+    def _csv_header(self) -> str:
         names = list(self.machine.axis_names)
         header = ["index", "pass", "inserted", "retract_before", "cc_x", "cc_y", "cc_z",
                   "tip_x", "tip_y", "tip_z", "axis_i", "axis_j", "axis_k",
                   *(f"{n}_mm" for n in names[:3]), *(f"{n}_deg" for n in names[3:]),
                   "block_time_s", "feed_mm_min"]
+        return ",".join(header) + "\n"
+
+    def _csv_rows(self, start: int, stop: int) -> str:
+        """The lines of ``toolpath.csv`` of poses ``start..stop-1`` (consecutive ranges
+        join into the whole body)."""
         n = len(self.joints)
         seg = np.linalg.norm(np.diff(self.tip, axis=0), axis=1)
         feeds = np.where(self.block_times > 0, seg / np.maximum(self.block_times, 1e-12) * 60, 0)
@@ -123,8 +131,7 @@ class Plan:
         # one %-format per row: no field needs csv quoting, and a row is one C-level format
         row = ",".join(["%d"] * 4 + ["%.5f"] * 6 + ["%.7f"] * 3 + ["%.5f"] * (3 + n_rot)
                        + ["%.6f", "%.3f"]) + "\n"
-        body = "".join(row % r for r in zip(*(c.tolist() for c in cols)))
-        return ",".join(header) + "\n" + body
+        return "".join(row % r for r in zip(*(c[start:stop].tolist() for c in cols)))
 
     def program(self, dialect: str | None = None, allow_infeasible: bool = False) -> tuple[str, str]:
         """Render the G-code program; returns ``(text, extension)``.
@@ -230,18 +237,21 @@ class _Later:
 
 class _Beside:
     """The texts of ``toolpath.csv`` and ``plan.json`` (without its record of the files)
-    made by tasks of a local pool; those the pool has not started run here."""
+    made by tasks of a local pool: the ``plan.json`` text, then the csv rows in two
+    halves (the pool takes the first ones; this process, done with the program, the
+    last one not started)."""
 
-    def __init__(self, executor, tasks):
-        self._executor, self._tasks = executor, tasks
+    def __init__(self, executor, header: str, tasks):
+        self._executor, self._header, self._tasks = executor, header, tasks
 
     def results(self) -> tuple[str, str]:
-        csv, data_text = self._executor.gather(self._tasks)
-        return csv, data_text
+        data_text, *rows = self._executor.gather(self._tasks)
+        return self._header + "".join(rows), data_text
 
 
-def _csv_task(plan, _item) -> str:
-    return plan.toolpath_csv()
+def _csv_task(plan, item) -> str:
+    start, stop = item
+    return plan._csv_rows(start, stop)
 
 
 def _json_task(plan, _item) -> str:
@@ -267,8 +277,12 @@ def _beside(plan, workers: int):
     with parallel.ProcessExecutor(2) as ex, parallel.use(ex):
         # a forked process inherits the plan (nothing pickled); a spawned one gets it once
         handle = parallel.share(plan, _same, plan)
-        yield _Beside(ex, [ex.submit(_csv_task, None, shared=handle, label="toolpath.csv"),
-                           ex.submit(_json_task, None, shared=handle, label="plan.json")])
+        n = len(plan.joints)
+        halves = [(0, n // 2), (n // 2, n)]
+        yield _Beside(ex, plan._csv_header(),
+                      [ex.submit(_json_task, None, shared=handle, label="plan.json"),
+                       *(ex.submit(_csv_task, h, shared=handle, label=f"toolpath.csv rows {h[0]}-{h[1]}")
+                         for h in halves)])
 
 
 def _tool_description(tool) -> str:
