@@ -484,18 +484,23 @@ class Job:
 
         Each operation's tool and machine are built, its smoothing backend looked up,
         the G-code dialect (``dialect`` or ``output.dialect``) looked up and checked
-        against each machine's family, and the
-        optional packages its files need found (STEP: the ``step`` extra).
+        against each machine's family, the
+        optional packages its files need found (STEP: the ``step`` extra), and the
+        on-disk cache's environment settings read (:mod:`orient_opt.disk_cache`).
 
         Raises
         ------
-        JobError, MissingDependencyError
-            Naming the field and, for a missing package, the extra to install.
+        JobError, MissingDependencyError, InputError
+            Naming the field and, for a missing package, the extra to install (an
+            ``InputError`` names a bad cache setting).
         """
+        from . import disk_cache
         from .errors import PostError, UnknownBackendError
         from .optimize.registry import get_backend
         from .post import get_dialect
         w = self._where()
+        disk_cache.enabled()                  # the cache's environment settings, named when bad
+        disk_cache.max_bytes()
         try:
             post = get_dialect(dialect or self.spec.output.dialect)
         except PostError as exc:

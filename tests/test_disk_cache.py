@@ -387,3 +387,12 @@ def test_a_field_entry_of_the_wrong_shape_is_rebuilt(sphere_mesh, field_builds):
     disk_cache.store("collision-field", key, meta["info"], arrays)
     again = build_field(sphere_mesh, max_nodes=20_000)
     assert field_builds["n"] == 2 and _same_field(again, built)
+
+
+@pytest.mark.parametrize("name, value", [("ORIENT_OPT_CACHE", "off"), ("ORIENT_OPT_CACHE_MAX_MB", "1e999")])
+def test_a_bad_cache_setting_is_refused_before_any_work(monkeypatch, capsys, name, value):
+    from orient_opt.cli import main
+    monkeypatch.setenv(name, value)
+    assert main(["check", str(ROOT / "problems" / "demo_saddle_ac.toml")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and name in err and "InputError" in err
