@@ -25,7 +25,8 @@ Usage::
    planner imports itself), so each figure is what that module adds (``trimesh``: with
    the networkx, shapely, scipy.optimize/spatial/special it imports).
 
-CPU seconds (``resource.getrusage``: user + system of the process); medians over the
+Every run has an empty on-disk cache (``orient_opt.disk_cache``), as for a part never
+planned before.  CPU seconds (``resource.getrusage``: user + system of the process); medians over the
 rounds and every round in ``benchmarks/results/import_floor[_JOB].json``.
 """
 
@@ -38,6 +39,7 @@ import platform
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -114,8 +116,11 @@ BASE = ("numpy", "scipy.linalg", "scipy.sparse", "numba", "fcl")
 
 def _run(code: str, *args: str) -> dict | list:
     env = {**os.environ, **_ENV, "PYTHONPATH": str(ROOT)}
-    r = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, env=env,
-                       cwd=str(ROOT))
+    env.pop("ORIENT_OPT_CACHE", None)
+    with tempfile.TemporaryDirectory(prefix="import_floor_cache_") as cache:
+        env["ORIENT_OPT_CACHE_DIR"] = cache          # every run a new part: nothing read back from disk
+        r = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, env=env,
+                           cwd=str(ROOT))
     if r.returncode != 0:
         raise SystemExit(f"import_floor: a run failed:\n{r.stderr[-2000:]}")
     return json.loads(r.stdout.strip().splitlines()[-1])
