@@ -54,9 +54,10 @@ def _encode(o, level: int, indent: int, parts: list, active: set) -> None:
     inner = "\n" + " " * (indent * (level + 1))
     close = "\n" + " " * (indent * level)
     values = o.values() if isinstance(o, dict) else o
-    if not any(isinstance(v, _CONTAINERS) for v in values):
-        if isinstance(o, dict) and not all(isinstance(k, str) for k in o):
-            o = {_key(k): v for k, v in o.items()}
+    # Only str keys go to the C encoder whole: keys it would turn into the same string
+    # (False and "false") stay separate entries in the walk below, as in ``json.dumps``.
+    str_keys = not isinstance(o, dict) or all(isinstance(k, str) for k in o)
+    if str_keys and not any(isinstance(v, _CONTAINERS) for v in values):
         text = _leaf_encoder("," + inner)(o)
         parts.append(text[0] + inner + text[1:-1] + close + text[-1])
         return

@@ -118,6 +118,12 @@ _json = st.recursive(_scalars, lambda inner: st.one_of(
                               st.booleans(), st.none()), inner, max_size=5)), max_leaves=40)
 
 
+@pytest.mark.parametrize("indent", [0, 1, 2])
+def test_keys_that_encode_to_the_same_string_stay_separate_entries(indent):
+    obj = {"a": {"false": None, False: None, 1: 2, "1": 3}, "b": [{None: 1, "null": 2}]}
+    assert dumps_indented(obj, indent) == json.dumps(obj, indent=indent)
+
+
 @settings(max_examples=400, deadline=None)
 @given(_json, st.integers(0, 4))
 def test_indented_json_equals_json_dumps(obj, indent):
