@@ -56,6 +56,7 @@ Results go to ``benchmarks/results/bench_replan.json`` (and the folder of progra
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import re
@@ -170,34 +171,86 @@ def run_sim(program: Path, mode: str, limit: float, out_dir: Path, tool_length: 
     t0 = time.time()
     r = subprocess.run(["flock", LOCK, str(SIM), str(program), mode, str(int(limit))], capture_output=True,
                        text=True, env=env, timeout=limit + 3600)
-    log = r.stdout + r.stderr
+    return {**sim_log_figures(r.stdout + r.stderr), "program": program.name, "start_mode": mode,
+            "tool_length": tool_length, "wall_s": round(time.time() - t0, 1)}
+
+
+def sim_log_figures(log: str) -> dict:
+    """What ``run.sh`` printed: RUNTIME, the interpreter's line when it went idle, the
+    controller errors, whether the time limit stopped it."""
     m = ([None] + list(re.finditer(r"RUNTIME ([0-9.]+) s, line (\d+), errors (\d+)", log)))[-1]
     errors = [ln for ln in log.splitlines() if ln.startswith("CONTROLLER:")]
-    return {"program": program.name, "start_mode": mode, "tool_length": tool_length, "runtime_s": float(m.group(1)) if m else None,
+    return {"runtime_s": float(m.group(1)) if m else None, "line": int(m.group(2)) if m else None,
             "errors": int(m.group(3)) if m else None, "controller_messages": errors[:5],
-            "limit_reached": "LIMIT reached" in log, "wall_s": round(time.time() - t0, 1)}
+            "limit_reached": "LIMIT reached" in log}
 
 
-#: A run whose executed tips miss the program's by more than this (mm) did not run to the end.
+def recorded_sim(program: Path, mode: str, out_dir: Path, tool_length: float) -> dict:
+    """The figures of a run made before by hand (``flock LOCK run.sh program mode limit`` with
+    ``LCNC_OUT=out_dir``, ``LCNC_TOOL_LENGTH=tool_length``), from its ``runner.log``."""
+    log = out_dir / "runner.log"
+    if not log.is_file():
+        raise SystemExit(f"bench_replan: --recorded: {log} not found (run {program.name} on the simulator first)")
+    return {**sim_log_figures(log.read_text()), "program": program.name, "start_mode": mode,
+            "tool_length": tool_length, "recorded": True}
+
+
+#: A source tip the executed tips miss by more than this (mm) was not reached.
 INCOMPLETE_MM = 0.5
+#: A complete run may miss at most this share of the source tips (mm): corners its controller
+#: rounds by more than :data:`INCOMPLETE_MM` (LinuxCNC's blend without ``G64 P`` rounds a corner by up
+#: to a quarter of its shorter block).
+MISSED_SHARE = 0.01
 
 
-def run_checked(program: Path, mode: str, limit: float, out_dir: Path, tool_length: float, deviation,
-                tries: int = 3, cut_time=None) -> dict:
-    """:func:`run_sim` until a run is complete: it moved (a RUNTIME over 3 s) and its
-    executed tips are within :data:`INCOMPLETE_MM` of the program's (``deviation(samples)
-    -> mm``): the headless sim can end a program at once, stop it part way without an
-    error message, or fail to leave E-stop. Every attempt is kept in ``attempts``."""
+def run_complete(runtime_s: float | None, limit_reached: bool, deviations) -> tuple[bool, str]:
+    """Whether a simulator run went through the whole program, and why not.
+
+    A run is complete when it moved (a RUNTIME over 3 s, the time limit not reached), its
+    executed tips reach the program's last source tip within :data:`INCOMPLETE_MM`, and they
+    miss at most :data:`MISSED_SHARE` of its source tips by more (``deviations (N,)``: each
+    source tip's distance from the executed tip polyline, in program order). A run stopped
+    part way misses every tip after the stop, the last one included; one that rounds a few
+    corners more freely than the threshold misses those corners only. The threshold is a
+    test of completeness, not of accuracy: the largest deviation is reported separately."""
+    if not runtime_s or runtime_s <= 3:
+        return False, f"no motion (RUNTIME {runtime_s})"
+    if limit_reached:
+        return False, "time limit reached"
+    if deviations is None or len(deviations) == 0:
+        return False, "no samples"
+    d = np.asarray(deviations, dtype=float)
+    if not d[-1] <= INCOMPLETE_MM:
+        return False, f"the last source tip missed by {d[-1]:.3g} mm"
+    missed = int(np.count_nonzero(~(d <= INCOMPLETE_MM)))
+    if missed > MISSED_SHARE * len(d):
+        return False, f"{missed} of {len(d)} source tips missed by more than {INCOMPLETE_MM} mm"
+    return True, f"{missed} of {len(d)} source tips missed by more than {INCOMPLETE_MM} mm"
+
+
+def run_checked(program: Path, mode: str, limit: float, out_dir: Path, tool_length: float, deviations,
+                tries: int = 3, cut_time=None, recorded: bool = False) -> dict:
+    """:func:`run_sim` until a run is complete (:func:`run_complete`; ``deviations(samples)
+    -> (N,) mm``, each source tip's distance from the executed tips): the headless sim can
+    end a program at once, stop it part way without an error message, or fail to leave
+    E-stop. Every attempt is kept in ``attempts``. ``recorded``: the figures of the run
+    already in ``out_dir`` (:func:`recorded_sim`), no new run."""
     attempts = []
-    for _ in range(tries):
-        r = run_sim(program, mode, limit, out_dir, tool_length)
-        r["executed_tip_deviation_max_mm"] = deviation(out_dir / "samples.txt")
-        r["executed_rotary_jerk_max"] = executed_rotary_jerk(out_dir / "samples.txt")
-        r["joint_speed_max"] = executed_joint_speed(out_dir / "samples.txt")
-        r.update((cut_time and cut_time(out_dir / "samples.txt")) or {})
-        dev = r["executed_tip_deviation_max_mm"]
-        r["complete"] = bool(r["runtime_s"] and r["runtime_s"] > 3 and dev is not None and dev <= INCOMPLETE_MM)
-        attempts.append({k: r[k] for k in ("runtime_s", "errors", "executed_tip_deviation_max_mm", "complete")})
+    for _ in range(1 if recorded else tries):
+        r = (recorded_sim(program, mode, out_dir, tool_length) if recorded
+             else run_sim(program, mode, limit, out_dir, tool_length))
+        samples = out_dir / "samples.txt"
+        if samples.is_file():
+            r["program_sha256"] = hashlib.sha256(program.read_bytes()).hexdigest()
+        dev = deviations(samples)
+        r["executed_tip_deviation_max_mm"] = None if dev is None or not len(dev) else float(np.max(dev))
+        r["executed_tips_missed"] = None if dev is None else int(np.count_nonzero(~(np.asarray(dev) <= INCOMPLETE_MM)))
+        r["executed_rotary_jerk_max"] = executed_rotary_jerk(samples)
+        r["joint_speed_max"] = executed_joint_speed(samples)
+        r.update((cut_time and cut_time(samples)) or {})
+        r["complete"], r["completeness"] = run_complete(r["runtime_s"], r["limit_reached"], dev)
+        attempts.append({k: r[k] for k in ("runtime_s", "line", "errors", "executed_tip_deviation_max_mm",
+                                           "complete", "completeness")})
         if r["complete"]:
             break
     r["attempts"] = attempts
@@ -247,8 +300,8 @@ def _joint_speed(q: np.ndarray, window_ms: int = 10) -> list | None:
     return [float(x) for x in v.max(axis=0)]
 
 
-def executed_deviation(samples: Path, machine, src_tips: np.ndarray) -> float | None:
-    """Largest distance of the source's tips from the executed tip polyline (1 ms samples)."""
+def executed_tip_deviations(samples: Path, machine, src_tips: np.ndarray) -> np.ndarray | None:
+    """Each source tip's distance from the executed tip polyline (1 ms samples), ``(N,)`` mm."""
     from scipy.spatial import cKDTree
     if not samples.is_file():
         return None
@@ -268,7 +321,7 @@ def executed_deviation(samples: Path, machine, src_tips: np.ndarray) -> float | 
         d = p1 - p0
         t = np.clip(np.sum((src_tips - p0) * d, axis=1) / np.maximum(np.sum(d * d, axis=1), 1e-300), 0, 1)
         best = np.minimum(best, np.linalg.norm(p0 + t[:, None] * d - src_tips, axis=1))
-    return float(best.max())
+    return best
 
 
 #: The simulator's joints after homing: where a program with ``links.start = "home"`` starts.
@@ -362,7 +415,10 @@ def bench_source(args, d: Path, rec: dict) -> None:
     for name, src_name in (("source_f1000_like", "source_f1000_retract"), ("source_own_like", "source_own_retract")):
         progs[name] = (with_joint_start(progs[src_name][0], m_tl), "M429")
     for name, (prog, _) in progs.items():
-        (d / f"{name}.ngc").write_text(prog)
+        f = d / f"{name}.ngc"
+        if args.recorded and name in (args.rerun or ()) and (not f.is_file() or f.read_text() != prog):
+            raise SystemExit(f"bench_replan: --recorded: {f} is not the program this revision writes")
+        f.write_text(prog)
     out["sim"] = dict(old)
     if args.no_sim:
         return
@@ -374,8 +430,9 @@ def bench_source(args, d: Path, rec: dict) -> None:
         limit = 1.5 * max(plans["own_feeds"].metrics["cycle_time_s"], 60) + 60
         # the frozen program has the same tips (TCP: X Y Z are the tip whatever A and C)
         r = run_checked(d / f"{name}.ngc", mode, limit, d / name, tl,
-                        lambda f: executed_deviation(f, m0, src.tips[keep]),
-                        cut_time=lambda f: executed_cut(f, m0, src.tips[keep][0], src.tips[keep][-1]))
+                        lambda f: executed_tip_deviations(f, m0, src.tips[keep]),
+                        cut_time=lambda f: executed_cut(f, m0, src.tips[keep][0], src.tips[keep][-1]),
+                        recorded=args.recorded)
         out["sim"][name] = r
         print(name, json.dumps(r), flush=True)
     s = out["sim"]
@@ -548,12 +605,12 @@ def bench_two_op(args, d: Path, rec: dict) -> None:
     if args.no_sim:
         return
     tl = float(p.tool_changes[0]["tool_length"])
-    def deviation(samples):
+    def deviation(samples):                   # the operations' cut tips in program order
         dev = []
         for k, t in enumerate(p.tool_changes):
             rows = (p.operation_index == t["operation"]) & (p.moves == CUT)
-            dev.append(executed_deviation(samples, p._machines[k], p.tip[rows]))
-        return None if None in dev else max(dev)
+            dev.append(executed_tip_deviations(samples, p._machines[k], p.tip[rows]))
+        return None if any(d is None for d in dev) else np.concatenate(dev)
     r = run_checked(f, "M428", 1.5 * out["predicted_s"] + 120, d / "two_blades", tl, deviation)
     out["sim"] = r
     print("two_op sim", json.dumps(r), flush=True)
@@ -737,10 +794,16 @@ def main(argv=None) -> int:
     ap.add_argument("--readme", action="store_true", help="write the table into README.md")
     ap.add_argument("--rerun", nargs="+", metavar="PROGRAM",
                     help="run only these programs of the source section again, into the figures of --out")
+    ap.add_argument("--recorded", action="store_true",
+                    help="with --rerun: take each program's run from its folder under --programs (runner.log, "
+                         "samples.txt of a run made by hand with run.sh) instead of running the simulator; the "
+                         "program there must be the one this revision writes")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "bench_replan.json")
     ap.add_argument("--programs", type=Path, default=Path("/tmp/bench_replan"),
                     help="folder for the programs and the simulator's samples")
     args = ap.parse_args(argv)
+    if args.recorded and not args.rerun:
+        ap.error("--recorded needs --rerun PROGRAM...")
     if "source" in args.only and not args.program.is_file():
         print(f"bench_replan: {args.program} not found (Debian package linuxcnc-uspace)", file=sys.stderr)
         return 2
