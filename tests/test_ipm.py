@@ -187,6 +187,19 @@ def test_near_convergence_factorisation_failure_is_regularised_not_an_error():
     assert abs(_objective(d, res.x) - _objective(d, ref)) <= 1e-7 * abs(_objective(d, ref))
 
 
+@pytest.mark.parametrize("n,seed", [(200, 12), (1000, 2), (1000, 13)])
+def test_cold_solve_whose_dual_residual_stalls_near_the_optimum_ends_solved(n, seed):
+    # far from the optimum, cold, |q| ~ 1e3: near the end the band solve's accuracy
+    # limits the dual residual before mu reaches the absolute tol_mu (without the
+    # relative test these end at max_iter); the point is still OSQP's optimum
+    d = _banded_qp(n=n, seed=seed, x_shift=10.0, cone=3.0, rate=1.0, box=30.0)
+    res = _solve(d)
+    ref = _osqp(d)
+    assert res.status == "solved"
+    assert abs(_objective(d, res.x) - _objective(d, ref)) <= 1e-9 * abs(_objective(d, ref))
+    assert np.max(np.abs(res.x - ref)) <= 3e-5 * np.max(np.abs(ref))
+
+
 def test_screened_solve_without_binding_rows_refines_a_near_optimal_start():
     # no row binds (wide limits): the screened working set is empty, and a start that
     # already meets the relative dual tolerance must still be moved to the minimiser

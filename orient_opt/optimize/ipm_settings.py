@@ -17,7 +17,10 @@ class IPMSettings:
     ----------
     tol_p, tol_d, tol_mu : float
         Stopping: max primal residual, max dual residual relative to ``max(1, |q|_inf)``,
-        mean complementarity.
+        mean complementarity (absolute; relative to ``max(1, |q|_inf)`` too from ten
+        iterations after the dual residual has grown between two iterations with the
+        same working set, which an exact Newton step cannot do: the band solves have then
+        reached their accuracy; see ``ipm_solve._Stall``).
     max_iter : int
     warm_floor : float
         Floor of the warm start's slacks and multipliers ...

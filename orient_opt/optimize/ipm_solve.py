@@ -172,12 +172,18 @@ class Solve:
         cfg = self.cfg
         status, it = "max_iter", 0
         rp = rd = mu = np.inf
+        stall = _Stall()
         while it < cfg.max_iter:
             it += 1
+            rd_prev = rd
             rd_v, rp_v, mu, rp, rd = self._residuals()
             # at least one Newton step per solve: x0 returned unchanged would read as a
             # zero step to the SQP's convergence test
-            if rp < cfg.tol_p and rd < cfg.tol_d * self.qn and mu < cfg.tol_mu and it > 1:
+            met = rp < cfg.tol_p and rd < cfg.tol_d * self.qn and it > 1
+            settled = stall.settled(self, it, rd > rd_prev, met, mu)
+            if settled or (met and mu < cfg.tol_mu):
+                if settled:                 # the kept iterate's own residuals
+                    rd_v, rp_v, mu, rp, rd = self._residuals()
                 if self._grow_at_convergence():
                     continue
                 status = "solved"
@@ -370,6 +376,40 @@ class Solve:
         self.qp._excluded_rows = self.mf - ws.m     # rows never in the working set (0 unscreened)
         zfull = np.bincount(rs.rows[ws.idx], z * rs.sg[ws.idx], minlength=self.qp.m)
         return IPMResult(status, self.x, it, rp, rd, mu, zfull)
+
+
+class _Stall:
+    """The relative complementarity test of a solve whose band solves have reached their
+    accuracy.  An exact Newton step shrinks the dual residual by ``1 - alpha``, so its
+    growth with the working set unchanged means the solves lose accuracy (``w = z / s``
+    spread over many orders): then ``mu < tol_mu max(1, |q|_inf)``, the scaling of the
+    dual test, is accepted, but only ``patience`` iterations later, so that a solve that
+    still meets the absolute test soon after ends as before; the first iterate that met
+    the relative test is kept for it, since the later ones wander."""
+
+    patience = 10
+
+    def __init__(self):
+        self.since = None                   # first iteration with a stall
+        self.m = -1                         # the working set size at the last call
+        self.kept = None                    # (x, s, z) meeting the relative test
+
+    def settled(self, sol, it, rd_grew, met, mu) -> bool:
+        """Whether to stop at a relative-test iterate (restored into ``sol``); ``met``:
+        the primal and dual tests hold."""
+        if sol.s.size != self.m:
+            self.m, self.kept, self.since = sol.s.size, None, None
+            rd_grew = False
+        if rd_grew and self.since is None:
+            self.since = it
+        if self.since is None:
+            return False
+        if self.kept is None and met and mu < sol.cfg.tol_mu * sol.qn:
+            self.kept = (sol.x.copy(), sol.s.copy(), sol.z.copy())
+        if self.kept is None or it < self.since + self.patience:
+            return False
+        sol.x, sol.s, sol.z = self.kept
+        return True
 
 
 def _step(v, dv):
