@@ -75,6 +75,9 @@ DEMOS = Path("/usr/share/doc/linuxcnc/examples/sample-configs/sim/axis/vismach/5
              "table-rotary-tilting/demos")
 PROGRAM = DEMOS / "impeller-7bl-xyzac.ngc"
 SIM = Path("/work/shared/lcnc/run.sh")
+RESULTS = ROOT / "benchmarks" / "results"
+#: The part of the program run by default: the start of operation 1 (592 points).
+DEFAULT_LINES = (1, 600)
 LOCK = "/tmp/lcnc.lock"
 #: The demo names no tool; the gauge length must keep its Z joint inside the sim's travel
 #: (at 60 mm it leaves it).
@@ -229,7 +232,7 @@ def run_complete(runtime_s: float | None, limit_reached: bool, deviations) -> tu
 
 
 def run_checked(program: Path, mode: str, limit: float, out_dir: Path, tool_length: float, deviations,
-                tries: int = 3, cut_time=None, recorded: bool = False) -> dict:
+                tries: int = 3, cut_time=None, recorded: bool = False, excursions=None) -> dict:
     """:func:`run_sim` until a run is complete (:func:`run_complete`; ``deviations(samples)
     -> (N,) mm``, each source tip's distance from the executed tips): the headless sim can
     end a program at once, stop it part way without an error message, or fail to leave
@@ -247,6 +250,7 @@ def run_checked(program: Path, mode: str, limit: float, out_dir: Path, tool_leng
         r["executed_tips_missed"] = None if dev is None else int(np.count_nonzero(~(np.asarray(dev) <= INCOMPLETE_MM)))
         r["executed_rotary_jerk_max"] = executed_rotary_jerk(samples)
         r["joint_speed_max"] = executed_joint_speed(samples)
+        r["joint_excursions"] = excursions(samples) if excursions else None
         r.update((cut_time and cut_time(samples)) or {})
         r["complete"], r["completeness"] = run_complete(r["runtime_s"], r["limit_reached"], dev)
         attempts.append({k: r[k] for k in ("runtime_s", "line", "errors", "executed_tip_deviation_max_mm",
@@ -298,6 +302,41 @@ def _joint_speed(q: np.ndarray, window_ms: int = 10) -> list | None:
         return None
     v = np.abs(q[window_ms:] - q[:-window_ms]) / (window_ms * 1e-3)
     return [float(x) for x in v.max(axis=0)]
+
+
+def executed_joint_excursions(samples: Path, machine, window_ms: int = 10, margin: float = 0.02) -> dict | None:
+    """Where the executed joints leave ``machine``'s limits: each joint's travel (min, max
+    against the position limits, mm / deg) and the stretches where its speed (over
+    ``window_ms`` windows) exceeds its velocity limit by more than ``margin``: joint, start
+    (s after the first motion), duration (s), peak speed; the stretches' total seconds per
+    joint. Under TCP kinematics LinuxCNC 2.9 limits the world axes only, so the joints
+    can exceed their own limits."""
+    if not samples.is_file():
+        return None
+    q = np.loadtxt(samples)
+    q = q[np.any(q != 0, axis=1)]
+    if len(q) < 2 * window_ms:
+        return None
+    moving = np.flatnonzero(np.any(np.abs(np.diff(q, axis=0)) > 1e-7, axis=1))
+    t0 = int(moving[0]) if moving.size else 0
+    v = np.abs(q[window_ms:] - q[:-window_ms]) / (window_ms * 1e-3)
+    vmax = np.r_[machine.velocity[:3], np.degrees(machine.velocity[3:])]
+    names = list(machine.axis_names)
+    over, seconds = [], {}
+    for j in range(q.shape[1]):
+        hot = np.r_[False, v[:, j] > vmax[j] * (1 + margin), False]
+        edges = np.flatnonzero(np.diff(hot.astype(int)))
+        for a, b in zip(edges[::2], edges[1::2]):
+            over.append({"joint": names[j], "start_s": (a - t0) * 1e-3, "duration_s": (b - a) * 1e-3,
+                         "peak": float(v[a:b, j].max()), "limit": float(vmax[j])})
+        seconds[names[j]] = sum(o["duration_s"] for o in over if o["joint"] == names[j])
+    over.sort(key=lambda o: o["start_s"])
+    return {"travel": {n: [float(q[:, j].min()), float(q[:, j].max())] for j, n in enumerate(names)},
+            "travel_limits": {n: [float(a), float(b)] for n, a, b in zip(names, machine.position_min_deg,
+                                                                       machine.position_max_deg)},
+            "position_ok": bool(np.all(q >= machine.position_min_deg) and np.all(q <= machine.position_max_deg)),
+            "over_speed": over[:20], "over_speed_count": len(over), "over_speed_s": seconds,
+            "window_ms": window_ms, "margin": margin}
 
 
 def executed_tip_deviations(samples: Path, machine, src_tips: np.ndarray) -> np.ndarray | None:
@@ -405,14 +444,20 @@ def bench_source(args, d: Path, rec: dict) -> None:
     }
     src = orient_opt.io.read_gcode(args.program, machine=load_machine("xyzac-trt"), form="tcp")
     keep = (src.line_numbers >= first) & (src.line_numbers <= last) & src.cutting
-    # a like-for-like end: the source with the re-optimised programs' final retract appended
-    # (lines first..last of it end in the material)
-    ours = plans["f1000_home_c15"].program("linuxcnc-tcp")[0]
-    for name, src_name in (("source_f1000_retract", "source_f1000"), ("source_own_retract", "source_own")):
-        progs[name] = (with_retract(progs[src_name][0], ours, src.tool_axes[keep][-1]), "M429")
-    # like for like at both ends: the retract, and the start from home in joint space
     m_tl = load_machine("xyzac-trt", tool_length=float(TOOL["gauge_length"]))
-    for name, src_name in (("source_f1000_like", "source_f1000_retract"), ("source_own_like", "source_own_retract")):
+    if last < int(src.line_numbers.max()):
+        # a like-for-like end: the source with the re-optimised programs' final retract appended
+        # (lines first..last of it end in the material)
+        ours = plans["f1000_home_c15"].program("linuxcnc-tcp")[0]
+        for name, src_name in (("source_f1000_retract", "source_f1000"), ("source_own_retract", "source_own")):
+            progs[name] = (with_retract(progs[src_name][0], ours, src.tool_axes[keep][-1]), "M429")
+        # like for like at both ends: the retract, and the start from home in joint space
+        like = (("source_f1000_like", "source_f1000_retract"), ("source_own_like", "source_own_retract"))
+    else:
+        # the whole program ends with its own retract: like for like at the start only
+        like = (("source_f1000_like", "source_f1000"), ("source_own_like", "source_own"))
+    out["whole_program"] = last >= int(src.line_numbers.max())
+    for name, src_name in like:
         progs[name] = (with_joint_start(progs[src_name][0], m_tl), "M429")
     for name, (prog, _) in progs.items():
         f = d / f"{name}.ngc"
@@ -432,7 +477,7 @@ def bench_source(args, d: Path, rec: dict) -> None:
         r = run_checked(d / f"{name}.ngc", mode, limit, d / name, tl,
                         lambda f: executed_tip_deviations(f, m0, src.tips[keep]),
                         cut_time=lambda f: executed_cut(f, m0, src.tips[keep][0], src.tips[keep][-1]),
-                        recorded=args.recorded)
+                        recorded=args.recorded, excursions=lambda f: executed_joint_excursions(f, m0))
         out["sim"][name] = r
         print(name, json.dumps(r), flush=True)
     s = out["sim"]
@@ -443,6 +488,7 @@ def bench_source(args, d: Path, rec: dict) -> None:
                 r.update(executed_cut(f, m0, src.tips[keep][0], src.tips[keep][-1]) or {})
             r.setdefault("joint_speed_max", executed_joint_speed(f))
             r.setdefault("executed_rotary_jerk_max", executed_rotary_jerk(f))
+            r.setdefault("joint_excursions", executed_joint_excursions(f, m0))
 
     def ratio(a, b, key="runtime_s"):
         x, y = s.get(a, {}).get(key), s.get(b, {}).get(key)
@@ -460,6 +506,7 @@ def bench_source(args, d: Path, rec: dict) -> None:
              "rotary_frozen_vs_source": ("source_f1000_rotary_frozen", "source_f1000"),
              "f1000_tcp_home_c15_vs_source_retract": ("replan_f1000_tcp_home_c15", "source_f1000_retract"),
              "own_feeds_tcp_home_vs_source_retract": ("replan_own_tcp_home", "source_own_retract"),
+             "f1000_tcp_home_vs_source_like": ("replan_f1000_tcp_home", "source_f1000_like"),
              "f1000_tcp_home_c15_vs_source_like": ("replan_f1000_tcp_home_c15", "source_f1000_like"),
              "f1000_tcp_home_c20_vs_source_like": ("replan_f1000_tcp_home_c20", "source_f1000_like"),
              "own_feeds_tcp_home_vs_source_like": ("replan_own_tcp_home", "source_own_like")}
@@ -696,11 +743,91 @@ def _speeds(run) -> str:
     return "–" if not v else " ".join(f"{x:.1f}" for x in v)
 
 
+def _over_s(run) -> str:
+    ex = (run or {}).get("joint_excursions")
+    if not ex:
+        return "–"
+    sec = ex["over_speed_s"]
+    return " ".join(f"{sec.get(k, 0):.2f}" for k in ("X", "Y", "Z")) + ("" if ex["position_ok"] else " (travel left)")
+
+
+def _whole_rows(s: dict) -> list[str]:
+    """README rows of a run of the whole source program (``s["whole_program"]``): F1000 at each
+    cone from the sim's home and the source's own feeds, as is and like for like at the start."""
+    b, r, cr = s.get("sim", {}), s.get("ratios", {}), s.get("cut_ratios", {})
+    rt = lambda k: _f(b.get(k, {}).get("runtime_s"), "{:.1f}")      # noqa: E731
+    ct = lambda k: _f(b.get(k, {}).get("cut_s"), "{:.1f}")          # noqa: E731
+    x = lambda d, k: _f(d.get(k), "{:.3f}")                         # noqa: E731
+    cones = [(n, pk, key) for n, pk, key in (
+        ("replan_f1000_tcp_home", "f1000_home", "f1000_tcp_home"),
+        ("replan_f1000_tcp_home_c15", "f1000_home_c15", "f1000_tcp_home_c15"),
+        ("replan_f1000_tcp_home_c20", "f1000_home_c20", "f1000_tcp_home_c20")) if pk in s]
+    ran = [c for c in cones if c[0] in b]
+    cone = lambda pk: f"{s[pk]['cone_deg']:g}°"                     # noqa: E731
+    sp = lambda k: _f(max((b.get(k, {}).get("start_joint_speed_max") or [None])[1:3], default=None), "{:.1f}")  # noqa: E731
+    pts = s["f1000"]["source_points"]
+    rows = [
+        f"| CAM program, the whole `{Path(s['program']).name}` (lines {s['lines'][0]}–{s['lines'][1]}: 3 operations, "
+        f"{pts} points, its own start and end) | tips kept (plan); axes vs the source's (plan), cones "
+        + ", ".join(cone(pk) for _, pk, _ in cones) + " | "
+        + f"{max(s[pk]['tip_deviation_max_mm'] for _, pk, _ in cones):.1e} mm; "
+        + ", ".join(f"{s[pk]['axis_deviation_max_deg']:.3f}°" for _, pk, _ in cones) + " | ≤ 0.005 mm; ≤ cone |",
+        "| | max rotary jerk / source's (plan, A; C), same cones | "
+        + ", ".join(f"{s[pk]['jerk_ratio_a']:.4f}; {s[pk]['jerk_ratio_c']:.3f}" for _, pk, _ in cones) + " | ≤ 0.3 |"]
+    if ran:
+        rows += [
+            "| | sim runtime at F1000 from the sim's home, **as is**: source / re-opt TCP at cones "
+            + ", ".join(cone(pk) for _, pk, _ in ran) + f" | {rt('source_f1000')} / "
+            + " / ".join(rt(n) for n, _, _ in ran) + " s ("
+            + ", ".join(x(r, f"{key}_vs_source") + "×" for _, _, key in ran) + ") | ≤ 0.8× |",
+            "| | cutting part alone (first to last source tip), same runs | "
+            + f"{ct('source_f1000')} / " + " / ".join(ct(n) for n, _, _ in ran) + " s ("
+            + ", ".join(x(cr, f"{key}_vs_source") + "×" for _, _, key in ran) + ") | ≤ 0.8× |"]
+    if "source_f1000_like" in b:
+        rows.append(
+            "| | **like for like**: the source with its rapid from home in joint space as ours (as is it runs the "
+            f"Y Z joints at {sp('source_f1000')} mm/s, limit 20; both end as written): source / re-opt, same cones | "
+            f"{rt('source_f1000_like')} s; " + ", ".join(x(r, f"{key}_vs_source_like") + "×" for _, _, key in ran)
+            + " | ≤ 0.8× |")
+    if "replan_own_tcp_home" in b or "source_own" in b:
+        like = (f"; like for like {rt('source_own_like')} s ({x(r, 'own_feeds_tcp_home_vs_source_like')}×)"
+                if "source_own_like" in b else "")
+        rows.append(
+            f"| | source's own feeds as the cap (cone {s['own_feeds_home']['cone_deg']:g}°), re-opt TCP from home: "
+            f"sim runtime source / re-opt, cutting part | {rt('source_own')} / {rt('replan_own_tcp_home')} s "
+            f"({x(r, 'own_feeds_tcp_home_vs_source')}×); {ct('source_own')} / {ct('replan_own_tcp_home')} s "
+            f"({x(cr, 'own_feeds_tcp_home_vs_source')}×){like} | ≤ 1× |")
+    runs = [k for k in ("source_f1000", *(n for n, _, _ in ran), "source_f1000_like", "source_own", "replan_own_tcp_home",
+                        "source_own_like") if k in b]
+    if runs:
+        rows += [
+            "| | executed tips vs the source's: " + ", ".join(runs) + " | "
+            + " / ".join(_f(b[k].get("executed_tip_deviation_max_mm"), "{:.4f}") for k in runs) + " mm | – |",
+            "| | joint speed over its limit (by > 2 %, 10 ms windows; LinuxCNC 2.9 limits world axes only under TCP): "
+            "seconds X Y Z, same runs | " + " / ".join(_over_s(b[k]) for k in runs) + " | 0 |",
+            "| | before the first tip / after the last, same runs | "
+            + " / ".join(f"{_f(b[k].get('before_cut_s'), '{:.1f}')}, {_f(b[k].get('after_cut_s'), '{:.1f}')}"
+                         for k in runs) + " s | – |",
+            "| | executed rotary jerk in the cutting part, A; C, re-opt / source at F1000, same cones | "
+            + ", ".join(_jerk_pair(b.get(n), b.get("source_f1000")) for n, _, _ in ran) + " | ≤ 0.3 |",
+            f"| | controller errors (all {len(runs)} runs) | {sum((b[k].get('errors') or 0) for k in runs)} | 0 |"]
+    return rows
+
+
+def _jerk_pair(a, src) -> str:
+    a, src = (a or {}).get("rotary_jerk_max_cut"), (src or {}).get("rotary_jerk_max_cut")
+    if not a or not src:
+        return "–"
+    return f"{a['a_deg_s3'] / src['a_deg_s3']:.2f}; {a['c_deg_s3'] / src['c_deg_s3']:.2f}"
+
+
 def readme_table(rec: dict) -> str:
     """The README table of the figures in ``rec`` (missing sections are left out)."""
     rows = ["| Must show | figure | measured | target |", "|---|---|---|---|"]
     s = rec.get("source")
-    if s:
+    if s and s.get("whole_program"):
+        rows += _whole_rows(s)
+    elif s:
         a, b = s["f1000"], s.get("sim", {})
         r = s.get("ratios", {})
         rt = lambda k: _f(b.get(k, {}).get("runtime_s"), "{:.1f}")      # noqa: E731
@@ -767,7 +894,25 @@ def readme_table(rec: dict) -> str:
     return "\n".join(rows)
 
 
-def write_readme(table: str, rec: dict) -> None:
+def result_path(lines) -> Path:
+    """The JSON of a run of ``lines``: ``bench_replan.json`` for the default part (1-600),
+    ``bench_replan_lines<first>-<last>.json`` for another."""
+    first, last = lines
+    return RESULTS / ("bench_replan.json" if (first, last) == DEFAULT_LINES else f"bench_replan_lines{first}-{last}.json")
+
+
+def readme_records(rec: dict, out: Path) -> list[tuple[Path, dict]]:
+    """The records the README table shows: ``bench_replan.json`` (every section), then each
+    ``bench_replan_lines*.json`` (its source rows); ``rec``, just written to ``out``, for its file."""
+    paths = [RESULTS / "bench_replan.json", *sorted(RESULTS.glob("bench_replan_lines*.json"))]
+    if out.resolve() not in [q.resolve() for q in paths]:
+        paths.append(out)
+    return [(q, rec if q.resolve() == out.resolve() else json.loads(q.read_text())) for q in paths if q.is_file()]
+
+
+def write_readme(records: list[tuple[Path, dict]]) -> None:
+    """The table of ``records`` (:func:`readme_records`) between the README's markers, each
+    record's commands above it."""
     path = ROOT / "README.md"
     text = path.read_text()
     a, b = "<!-- replan-table:begin -->", "<!-- replan-table:end -->"
@@ -776,10 +921,14 @@ def write_readme(table: str, rec: dict) -> None:
         return
     head, rest = text.split(a, 1)
     _, tail = rest.split(b, 1)
-    note = (f"\n`{rec['command']}` ({rec['date']} UTC, rev {rec.get('rev', '?')}, load average "
-            f"{rec['load_avg']:.1f}; `benchmarks/results/bench_replan.json`"
-            + "".join(f"; then `{r['command']}` ({r['date']} UTC)" for r in rec.get("reruns", [])) + "):\n\n")
-    path.write_text(head + a + note + table + "\n" + b + tail)
+    notes, rows = [], []
+    for k, (q, rec) in enumerate(records):
+        notes.append(f"`{rec['command']}` ({rec['date']} UTC, rev {rec.get('rev', '?')}, load average "
+                     f"{rec['load_avg']:.1f}; `benchmarks/results/{q.name}`"
+                     + "".join(f"; then `{r['command']}` ({r['date']} UTC)" for r in rec.get("reruns", [])) + ")")
+        rows += readme_table(rec).splitlines()[0 if k == 0 else 2:]
+    note = "\n" + ";\n\n".join(notes) + ":\n\n"
+    path.write_text(head + a + note + "\n".join(rows) + "\n" + b + tail)
 
 
 SECTIONS = ("source", "cl", "links", "two_op")
@@ -788,7 +937,7 @@ SECTIONS = ("source", "cl", "links", "two_op")
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--program", type=Path, default=PROGRAM)
-    ap.add_argument("--lines", type=int, nargs=2, default=(1, 600), metavar=("FIRST", "LAST"))
+    ap.add_argument("--lines", type=int, nargs=2, default=DEFAULT_LINES, metavar=("FIRST", "LAST"))
     ap.add_argument("--only", nargs="+", choices=SECTIONS, default=list(SECTIONS))
     ap.add_argument("--no-sim", action="store_true", help="plan and write the programs only")
     ap.add_argument("--readme", action="store_true", help="write the table into README.md")
@@ -798,10 +947,14 @@ def main(argv=None) -> int:
                     help="with --rerun: take each program's run from its folder under --programs (runner.log, "
                          "samples.txt of a run made by hand with run.sh) instead of running the simulator; the "
                          "program there must be the one this revision writes")
-    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "bench_replan.json")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="the JSON (default benchmarks/results/bench_replan.json for lines 1-600, "
+                         "bench_replan_lines<first>-<last>.json for others)")
     ap.add_argument("--programs", type=Path, default=Path("/tmp/bench_replan"),
                     help="folder for the programs and the simulator's samples")
     args = ap.parse_args(argv)
+    args.lines = tuple(args.lines)
+    args.out = args.out or result_path(args.lines)
     if args.recorded and not args.rerun:
         ap.error("--recorded needs --rerun PROGRAM...")
     if "source" in args.only and not args.program.is_file():
@@ -835,7 +988,7 @@ def main(argv=None) -> int:
     table = readme_table(rec)
     print(table)
     if args.readme:
-        write_readme(table, rec)
+        write_readme(readme_records(rec, args.out))
     print("wrote", args.out)
     return 0
 
