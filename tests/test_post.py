@@ -19,6 +19,7 @@ from orient_opt.errors import InputError, PostError, ShapeError, ToolAxisError, 
 from orient_opt.kinematics import load_machine
 from orient_opt.post import DIALECTS, ProgramData, build_motion, get_dialect, write_program
 from orient_opt.post import program as pg
+from orient_opt.post.linuxcnc_tcp import CAPPED_RAPID
 
 TOL_MM = 1e-3
 TOL_DEG = 1e-3
@@ -103,6 +104,7 @@ def read_iso(text: str) -> list[Move]:
     """LinuxCNC / Fanuc reader: parenthesis comments, modal G0/G1, G93/G94, F."""
     motion, g93, feed, pos, moves = None, False, None, {}, []
     for raw in text.splitlines():
+        capped = raw.rstrip().endswith(CAPPED_RAPID)       # a rapid the TCP post slows to the joints' limits
         line = re.sub(r"\([^)]*\)", "", raw).strip()
         if not line or line == "%" or re.fullmatch(r"O\d+", line):
             continue
@@ -121,7 +123,7 @@ def read_iso(text: str) -> list[Move]:
         given = {k: v for k, v in ws if k in ("X", "Y", "Z", "A", "B", "C", "I", "J", "K")}
         if given:
             pos = {**pos, **given}
-            moves.append(Move(motion == 0, 53 in gs, pos, given, feed, g93, line))
+            moves.append(Move(motion == 0 or capped, 53 in gs, pos, given, feed, g93, line))
     return moves
 
 
@@ -667,7 +669,7 @@ def test_tcp_program_switches_to_tcp_after_the_tool_length_and_back_for_the_end_
     lines = _code(write_program(prog, "linuxcnc-tcp"))
     on, off = lines.index("M428"), len(lines) - 1 - lines[::-1].index("M429")
     assert lines.index("M429") < _first(lines, r"^G53 G0") < lines.index("G43 H3") < on
-    feeds = [i for i, ln in enumerate(lines) if ln.startswith("G1 ")]
+    feeds = [i for i, ln in enumerate(lines) if ln.startswith("G1 ") and not ln.endswith(CAPPED_RAPID)]
     assert on < feeds[0] and feeds[-1] < off < _first(lines, r"^G53 G0", off)
     assert lines[off + 1] == "G49"
 
@@ -789,7 +791,7 @@ def test_tcp_program_text_stops_at_the_sharp_corners_then_blends_again():
     d = DIALECTS["linuxcnc-tcp"]
     p = zigzag_program(blend_tol=0.0125)
     lines = write_program(p, "linuxcnc-tcp").splitlines()
-    feeds = [i for i, ln in enumerate(lines) if ln.startswith("G1 ")]
+    feeds = [i for i, ln in enumerate(lines) if ln.startswith("G1 ") and not ln.endswith(CAPPED_RAPID)]
     assert len(feeds) == p.n_poses                 # the plunge, then one block per pose
     stop = d.exact_stops(d.prepare(p))
     for i, s in zip(feeds, stop):
@@ -804,7 +806,7 @@ def test_tcp_program_blends_into_each_exact_stop_at_the_reduced_tolerance_then_r
     d = DIALECTS["linuxcnc-tcp"]
     p = zigzag_program(blend_tol=0.0125)
     lines = write_program(p, "linuxcnc-tcp").splitlines()
-    feeds = [i for i, ln in enumerate(lines) if ln.startswith("G1 ")]
+    feeds = [i for i, ln in enumerate(lines) if ln.startswith("G1 ") and not ln.endswith(CAPPED_RAPID)]
     stop = d.exact_stops(d.prepare(p))
     reduced = f"G64 P{np.floor(0.0125 / STOP_BLEND_ROUNDING * 1e4) / 1e4:.4f}"
     assert reduced == "G64 P0.0091"
@@ -1186,3 +1188,98 @@ def test_tcp_safe_start_is_timed_in_joint_space_down_to_the_approach_point(prog)
     np.testing.assert_array_equal(runs[1].joints[0, 3:], mo.joints[1, 3:])      # from the rotation
     np.testing.assert_array_equal(runs[1].joints[1:], mo.joints[2:4])           # above, approach
     np.testing.assert_array_equal(runs[2].joints[0], mo.joints[3])      # TCP from the approach point
+
+
+# --- the TCP post's rapids and plunges within the linear joints' limits ----------------
+def _tcp_moves(text):
+    """(kind, start words, end words, F) of every move under TCP (between M428 and M429):
+    kind "G0", "capped" (a G1 marked as a rapid) or "G1"."""
+    out, tcp, pos, feed = [], False, None, None
+    for raw in text.splitlines():
+        if raw.startswith("M428"):
+            tcp = True
+        elif raw.startswith("M429"):
+            tcp, pos = False, None
+        ws = dict(words(re.sub(r"\([^)]*\)", "", raw)))
+        if "F" in ws:
+            feed = ws["F"]
+        if not re.match(r"G[01] ", raw) or not all(k in ws for k in "XYZAC"):
+            continue
+        new = np.array([ws[k] for k in "XYZAC"])
+        if tcp and pos is not None:
+            kind = "G0" if raw.startswith("G0") else ("capped" if raw.endswith(CAPPED_RAPID) else "G1")
+            out.append((kind, pos, new, feed))
+        pos = new
+    return out
+
+
+def _peak_joint_speed(machine, a, b, seconds):
+    """Largest linear joint speed (mm/s) of a TCP move a -> b (X Y Z tip, A C deg) lasting ``seconds``."""
+    s = np.linspace(0.0, 1.0, 401)[:, None]
+    w = a + s * (b - a)
+    q = machine.joints_from_rotary(w[:, :3], np.radians(w[:, 3:]))[:, :3]
+    return np.abs(np.diff(q, axis=0)).max(axis=0) / (seconds / 400)
+
+
+def test_tcp_rapids_that_would_outrun_a_linear_joint_become_feed_moves_within_its_limit():
+    from orient_opt.post.program import JOINT_SPEED_MARGIN
+
+    p = make_program()
+    v = p.machine.velocity
+    moves = _tcp_moves(write_program(p, "linuxcnc-tcp"))
+    capped = [m for m in moves if m[0] == "capped"]
+    assert capped                                   # the fixture's retracts along tilted axes need it
+    for _, a, b, f in capped:
+        t = np.linalg.norm(b[:3] - a[:3]) / (f / 60.0)
+        assert _peak_joint_speed(p.machine, a, b, t).max() <= JOINT_SPEED_MARGIN * v[0] * (1 + 1e-2)
+    for kind, a, b, _ in moves:
+        if kind == "G0":                            # at the world axes' limits, within the joints'
+            t = max(np.max(np.abs(b[:3] - a[:3]) / v[:3]), np.max(np.radians(np.abs(b[3:] - a[3:])) / v[3:]))
+            if t > 0:
+                assert _peak_joint_speed(p.machine, a, b, t).max() <= v[0] * (1 + 1e-2)
+
+
+def _first_feeds_after_rapids(text):
+    """The first feed move (``G1`` not marked as a rapid) after each run of rapids under TCP:
+    the plunges."""
+    out, after = [], False
+    for ln in text.splitlines():
+        if ln.startswith("M428") or ln.startswith("G0 ") or ln.endswith(CAPPED_RAPID):
+            after = True
+        elif ln.startswith("G1 "):
+            if after:
+                out.append(ln)
+            after = False
+    return out
+
+
+def test_the_feed_after_a_capped_rapid_is_written_again():
+    text = write_program(make_program(), "linuxcnc-tcp")
+    assert CAPPED_RAPID in text
+    first = _first_feeds_after_rapids(text)
+    assert len(first) == 3 and all(" F" in ln for ln in first)
+
+
+def test_a_tcp_plunge_faster_than_the_z_joint_allows_is_slowed_to_it():
+    from orient_opt.post.program import JOINT_SPEED_MARGIN
+
+    p = make_program(plunge_mm_min=3000.0)
+    f = np.array([dict(words(ln))["F"] for ln in _first_feeds_after_rapids(write_program(p, "linuxcnc-tcp"))])
+    # along the tool axis with the rotaries still the Z joint runs at the tip's speed
+    assert len(f) == 3 and np.all(f <= JOINT_SPEED_MARGIN * p.machine.velocity[2] * 60.0 + 1e-3)
+    slow = np.array([dict(words(ln))["F"] for ln in _first_feeds_after_rapids(
+        write_program(make_program(plunge_mm_min=600.0), "linuxcnc-tcp"))])
+    assert np.all(slow == 600.0)                    # a plunge within the limit keeps its feed
+
+
+def test_the_tcp_timing_model_runs_the_capped_rapids_at_their_feeds():
+    from orient_opt.post.linuxcnc_tcp import LinuxCNCTCP
+    from orient_opt.post.timing import program_timing
+
+    class Uncapped(LinuxCNCTCP):
+        def joint_speed_caps(self, program, motion):
+            return np.full(len(motion.kind), np.inf)
+
+    p = make_program()
+    assert "(rapid)" not in Uncapped().render(p)
+    assert program_timing(p, DIALECTS["linuxcnc-tcp"]).cycle_time_s > program_timing(p, Uncapped()).cycle_time_s

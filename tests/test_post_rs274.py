@@ -19,6 +19,7 @@ import pytest
 
 from oracles import find_oracle, require_oracle
 from orient_opt.post import DIALECTS, write_program
+from orient_opt.post.linuxcnc_tcp import CAPPED_RAPID
 from test_post import make_program, physical_forward, zigzag_program
 
 RS274 = find_oracle("rs274")
@@ -59,11 +60,18 @@ def run_rs274(tmp_path, text: str, tool_number: int = 3, var: dict | None = None
         cmd += ["-v", str(tmp_path / "params.var")]
     res = subprocess.run(cmd + [str(prog)], capture_output=True, text=True,
                          stdin=subprocess.DEVNULL, timeout=120, cwd=cfg)
-    out = []
+    out, capped = [], False
     for ln in res.stdout.splitlines():
         m = _CANON.match(ln)
         if m:
-            out.append((m.group(1), m.group(2)))
+            name = m.group(1)
+            # a rapid the TCP post writes as a feed move at the joints' speed limit (its
+            # comment comes first): STRAIGHT_FEED_RAPID, so that STRAIGHT_FEED is the poses
+            if name == "COMMENT" and m.group(2) == f'"{CAPPED_RAPID[1:-1]}"':
+                capped = True
+            elif name in ("STRAIGHT_FEED", "STRAIGHT_TRAVERSE"):
+                name, capped = (name + "_RAPID" if capped else name), False
+            out.append((name, m.group(2)))
     if not ok:
         return out, res.stdout + res.stderr
     assert res.returncode == 0, f"rs274 failed ({res.returncode}): {res.stderr.strip()[-500:]}"

@@ -54,7 +54,8 @@ import numpy as np
 
 from ._base import DEG_DECIMALS, MM_DECIMALS, fmt, format_rows
 from .linuxcnc_joint import LinuxCNCBase, joint_words
-from .program import ABOVE, APPROACH, CUT, START_AT, cap_joint_speed, merge_collinear
+from .program import (ABOVE, APPROACH, CUT, END_LIFT, JOINT_SPEED_MARGIN, LINK, PLUNGE, RETRACT, START_AT, START_LIFT,
+                      START_ROTATE, TOOL_CHANGE, cap_joint_speed, merge_collinear)
 
 #: How much farther than ``G64 P`` allows LinuxCNC 2.9 rounds the corner into a block
 #: ending in an exact stop when a rotary axis moves: that block accelerates at twice the
@@ -136,6 +137,73 @@ def hold_rotaries(program):
     return dataclasses.replace(p, joints=joints, tool_axes=tool_axes)
 
 
+#: The comment that marks a rapid written as a feed move (:func:`joint_speed_caps`).
+CAPPED_RAPID = "(rapid)"
+#: Samples along a move at which :func:`joint_speed_caps` evaluates its joint path.
+CAP_SAMPLES = 16
+
+
+def joint_speed_caps(program, motion, margin: float = JOINT_SPEED_MARGIN) -> np.ndarray:
+    """The tip feed (mm/min) that keeps every linear joint within its limit, per motion slot.
+
+    Under TCP kinematics LinuxCNC 2.9 limits only the world axes: a ``G0`` runs the tip
+    and the rotaries at the world axes' limits, and a retract along a tilted tool axis,
+    or a link that turns the table, then drives a linear joint past its own limit (the
+    move is split among the world axes, but the joint moves along one).  For each
+    plunge, retract, approach and link that runs under TCP (not the first approach of a
+    start, which runs in joint space), the joints along the move are the kinematics'
+    inverse at ``CAP_SAMPLES`` points of the straight tip line and the linearly
+    interpolated rotaries; at tip feed ``F`` over tip length ``l`` the joint ``j`` runs
+    at ``max_s |dq_j/ds| F / l``, within ``margin * v_j`` when
+    ``F <= margin v_j l / max_s |dq_j/ds|``.
+
+    Returns
+    -------
+    (M,) float
+        That feed for a plunge; for a rapid the feed when its ``G0`` (each world axis at
+        the machine's velocity limit) would drive a linear joint past its limit, else
+        inf; inf for every other slot and for moves whose tip does not move (a G94 feed
+        cannot be given to them).
+    """
+    m = motion
+    kind = np.asarray(m.kind)
+    n = len(kind)
+    caps = np.full(n, np.inf)
+    prev = np.r_[-1, kind[:-1]]
+    joint_space = np.isin(prev, (START_AT, ABOVE, START_LIFT, START_ROTATE, TOOL_CHANGE, END_LIFT))
+    cand = np.flatnonzero(np.isin(kind, (PLUNGE, RETRACT, APPROACH, LINK)) & ~joint_space & (np.arange(n) > 0))
+    if cand.size == 0:
+        return caps
+    tool = np.cumsum(kind == TOOL_CHANGE)
+    machines = [program.machine] + [c.machine for c in program.tool_changes]
+    tips = np.asarray(m.tips, float)
+    rot = np.asarray(m.joints, float)[:, 3:]
+    d_tip = tips[cand] - tips[cand - 1]
+    d_rot = rot[cand] - rot[cand - 1]
+    ell = np.linalg.norm(d_tip, axis=1)
+    ok = np.isfinite(ell) & (ell > 0) & np.isfinite(d_rot).all(axis=1)
+    cand, d_tip, d_rot, ell = cand[ok], d_tip[ok], d_rot[ok], ell[ok]
+    s = np.linspace(0.0, 1.0, CAP_SAMPLES + 1)
+    peak = np.zeros((len(cand), 3))
+    for t in np.unique(tool[cand]):
+        sel = np.flatnonzero(tool[cand] == t)
+        k = cand[sel]
+        pts = tips[k - 1][:, None, :] + s[None, :, None] * d_tip[sel][:, None, :]
+        ang = rot[k - 1][:, None, :] + s[None, :, None] * d_rot[sel][:, None, :]
+        q = np.asarray(machines[t].joints_from_rotary(pts.reshape(-1, 3), ang.reshape(-1, 2)), float)
+        q = q.reshape(len(k), len(s), 5)[:, :, :3]
+        peak[sel] = np.abs(np.diff(q, axis=1)).max(axis=1) * CAP_SAMPLES      # max |dq/ds|, mm
+    v = np.asarray(program.machine.velocity, float)                        # mm/s, rad/s
+    with np.errstate(divide="ignore"):
+        cap = np.where(peak > 0, margin * v[:3] * ell[:, None] / peak, np.inf).min(axis=1) * 60.0
+        # the G0's duration: each world axis (tip X Y Z, the rotaries) at its limit
+        t_g0 = np.maximum((np.abs(d_tip) / v[:3]).max(axis=1), (np.abs(d_rot) / v[3:]).max(axis=1))
+        over = (peak / np.maximum(t_g0, 1e-12)[:, None] > v[:3]).any(axis=1)
+    rapid = kind[cand] != PLUNGE
+    caps[cand] = np.where(rapid & ~over, np.inf, cap)
+    return caps
+
+
 class LinuxCNCTCP(LinuxCNCBase):
     name = "linuxcnc-tcp"
     description = "LinuxCNC xyzac-trt TCP kinematics: tip X Y Z in work coordinates + A C, G94"
@@ -194,7 +262,20 @@ class LinuxCNCTCP(LinuxCNCBase):
         path is the same straight line)."""
         if mv.index > 0 and st.motion.kind[mv.index - 1] in (START_AT, ABOVE):
             return [f"G0 {joint_words(st.letters, mv.joints)}"] + self.tcp_on(st)
+        f = self._joint_speed_cap(st, mv)
+        if math.isfinite(f):
+            # its G0 would outrun a linear joint (:func:`joint_speed_caps`): a feed move
+            w = fmt(math.floor(f * 1e3) / 1e3, 3)
+            st.modal["feed"] = w
+            return [f"G1 {self.motion_words(st, mv)} F{w} {CAPPED_RAPID}"]
         return super().rapid(st, mv)
+
+    def joint_speed_caps(self, program, motion):
+        """The tip feeds of :func:`joint_speed_caps` (the timing model's hook too)."""
+        return joint_speed_caps(program, motion)
+
+    def _joint_speed_cap(self, st, mv) -> float:
+        return st.rows("joint_speed_caps", lambda m: self.joint_speed_caps(st.program, m))[mv.index]
 
     def tcp_on(self, st):
         return [f"G43 H{st.program.tool_number}"] + self._switch(st, "tcp")
@@ -206,7 +287,14 @@ class LinuxCNCTCP(LinuxCNCBase):
         return st.rows("tcp_words", lambda m: tcp_words_rows(st.letters, m.tips, m.joints))[mv.index]
 
     def plunge(self, st, mv):
-        return self._stopped(st, mv, super().plunge(st, mv))
+        f = self._joint_speed_cap(st, mv)
+        if f < st.program.plunge_mm_min:
+            # a plunge along a tilted axis runs the Z joint faster than the tip
+            st.modal["feed"] = "plunge"
+            lines = [f"G1 {self.motion_words(st, mv)} F{fmt(math.floor(f * 1e3) / 1e3, 3)}"]
+        else:
+            lines = super().plunge(st, mv)
+        return self._stopped(st, mv, lines)
 
     def cut(self, st, mv):
         return self._stopped(st, mv, super().cut(st, mv))

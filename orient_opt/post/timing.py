@@ -89,7 +89,7 @@ def _deg(j):
     return np.concatenate([j[..., :3], np.degrees(j[..., 3:])], axis=-1)
 
 
-def world_runs(program: ProgramData, mode: str, start=None, stops=None) -> tuple[list[_Run], float]:
+def world_runs(program: ProgramData, mode: str, start=None, stops=None, caps=None) -> tuple[list[_Run], float]:
     """The program's moves as the controller plans them, split where it stops.
 
     Parameters
@@ -103,6 +103,9 @@ def world_runs(program: ProgramData, mode: str, start=None, stops=None) -> tuple
         Machine joints (mm, rad) before the program; default zeros (homed).
     stops : (N,) bool, optional
         Poses the feed move ending on them stops at exactly (``Dialect.exact_stops``).
+    caps : callable, optional
+        ``caps(program, motion) -> (M,)`` tip feeds (mm/min) the dialect lowers the TCP
+        plunges and rapids to (``Dialect.joint_speed_caps``; inf: unchanged).
 
     Returns
     -------
@@ -126,7 +129,8 @@ def world_runs(program: ProgramData, mode: str, start=None, stops=None) -> tuple
             first, start_j = 2, mo.joints[1]
     else:
         runs, first, start_j = _safe_start(p, mo, q0, lift_z, mode)
-    return _body_runs(p, mo, runs, first, start_j, lift_z, mode, stops), dwell
+    cap = None if caps is None else np.asarray(caps(p, mo), float)
+    return _body_runs(p, mo, runs, first, start_j, lift_z, mode, stops, cap), dwell
 
 
 def _safe_start(p, mo, q0, lift_z, mode):
@@ -156,7 +160,7 @@ def _safe_start(p, mo, q0, lift_z, mode):
     return runs, first, start_j
 
 
-def _body_runs(p, mo, runs, first, start_j, lift_z, mode, stops):
+def _body_runs(p, mo, runs, first, start_j, lift_z, mode, stops, cap=None):
     """``runs`` and the program's runs from motion slot ``first`` (joints ``start_j``
     before it) to the end lift."""
     body = slice(first, len(mo.kind) - 1)                   # .. the final RETRACT
@@ -182,8 +186,9 @@ def _body_runs(p, mo, runs, first, start_j, lift_z, mode, stops):
         if p.block_feeds is not None:
             cut_pose = pose[kind == pg.CUT]
             f_cut[kind == pg.CUT] = p.block_feeds[cut_pose - 1]
-        v = np.where(kind == pg.PLUNGE, p.plunge_mm_min / 60.0,
-                     np.where(kind == pg.CUT, f_cut / 60.0, np.inf))
+        c = np.full(len(kind), np.inf) if cap is None else cap[body]
+        v = np.where(kind == pg.PLUNGE, np.minimum(p.plunge_mm_min, c) / 60.0,
+                     np.where(kind == pg.CUT, f_cut / 60.0, c / 60.0))
     exact = np.zeros(len(kind), bool)
     if p.spindle_rpm is not None:                           # the first feed waits for the spindle
         first_feed = int(np.flatnonzero(feed)[0])
@@ -293,7 +298,7 @@ def program_timing(program: ProgramData, dialect, start=None) -> ProgramTiming:
 
 def _prepared_timing(p, d, start) -> ProgramTiming:
     stops = d.exact_stops(p) if hasattr(d, "exact_stops") else None
-    runs, dwell = world_runs(p, d.mode, start, stops=stops)
+    runs, dwell = world_runs(p, d.mode, start, stops=stops, caps=getattr(d, "joint_speed_caps", None))
     n = p.n_poses
     pose_t = np.full(n, np.nan)
     corner = np.full(n, np.nan if d.controller == "look-ahead" else 0.0)
