@@ -197,9 +197,11 @@ def timeline_summary(tl: dict, width: int = 100) -> dict:
     again), the time between them, and the steps of ``Plan.write``. This process is
     busy in a segment except while it waits for other processes' tasks (``wait``
     events); another process is busy while one of its tasks runs. The critical path
-    is this process's own work plus the tasks it waits for; ``idle_s`` is, per
-    process, the segment time it was not busy (an idle core when the machine has as
-    many cores as workers).
+    is this process's own work plus the tasks it waits for; a segment's wall time a
+    process was not busy is an idle core (when the machine has as many cores as
+    workers). ``main_cpu_s`` (segments that are a stage or step) and
+    ``pN_cpu_s`` are CPU seconds: on a loaded machine (a run under ``/work/wt/yield``)
+    they, not the wall times, say how the work is shared.
     """
     ev = tl["events"]
     main = tl["pid"]
@@ -239,10 +241,13 @@ def timeline_summary(tl: dict, width: int = 100) -> dict:
             segs.append(("write: (other)", at, w["end"]))
     rows, totals = [], {"wall_s": 0.0, "main_busy_s": 0.0, "main_wait_s": 0.0,
                         **{f"{names[p]}_busy_s": 0.0 for p in others}}
+    span_cpu = {(e["name"], e["start"]): e.get("cpu") for e in ev if e["pid"] == main and e["kind"] != "task"}
     for name, a, b in segs:
         wait = _overlap(waits, a, b)
         row = {"segment": name, "start_s": round(a - t0, 3), "wall_s": round(b - a, 3),
                "main_busy_s": round(b - a - wait, 3), "main_wait_s": round(wait, 3)}
+        if span_cpu.get((name, a)) is not None:
+            row["main_cpu_s"] = round(span_cpu[(name, a)], 3)
         totals["wall_s"] += b - a
         totals["main_busy_s"] += b - a - wait
         totals["main_wait_s"] += wait
@@ -250,6 +255,10 @@ def timeline_summary(tl: dict, width: int = 100) -> dict:
             x = _overlap(busy[pid], a, b)
             row[f"{names[pid]}_busy_s"] = round(x, 3)
             totals[f"{names[pid]}_busy_s"] += x
+            # its tasks' CPU, each spread evenly over the task's wall time
+            row[f"{names[pid]}_cpu_s"] = round(sum((e["cpu"] or 0.0) * _overlap([(e["start"], e["end"])], a, b)
+                                                   / max(e["end"] - e["start"], 1e-9) for e in ev
+                                                   if e["pid"] == pid and e["kind"] == "task"), 3)
         rows.append(row)
     totals = {k: round(v, 3) for k, v in totals.items()}
     steps = {}
@@ -343,9 +352,8 @@ def scaling_model(run: dict, workers=(1, 2, 4, 8, 16, 32, 64)) -> dict:
       stage, the three baselines from the end of the collision stage) run on the
       ``n - 1`` pool lanes beside this process's stages, and this process, once done
       with the plan's own metrics, takes those not started (:func:`_schedule`);
-    - writing: at 1 worker as measured; from 2 workers the program here, the
-      ``plan.json`` text and the two halves of ``toolpath.csv`` in the second process
-      (this process taking a half not started).
+    - writing: at 1 worker as measured; from 2 workers the program in the second
+      process, the ``plan.json`` text here, the pieces of ``toolpath.csv`` on both.
     """
     cpu = run["stages_main_cpu_s"]
     chunks = {"collision": -(-run["poses"] // 8192), "verify": -(-run["poses"] // 8192),
@@ -367,7 +375,7 @@ def scaling_model(run: dict, workers=(1, 2, 4, 8, 16, 32, 64)) -> dict:
     other = max(run.get("plan_cpu_s", 0.0) - sum(cpu.values()), 0.0)
     # the write steps' CPU: the write's CPU in the proportions of their wall times
     w = run["write_cpu_s"]
-    walls = [steps.get(k, 0.0) for k in ("write: program", "write: toolpath.csv, plan.json", "write: plan.json text")]
+    walls = [steps.get(k, 0.0) for k in ("write: program", "write: toolpath.csv", "write: plan.json text")]
     total = next((e["end"] - e["start"] for e in ev if e["kind"] == "run" and e["name"] == "write"), sum(walls))
     program, texts, encode = (w * x / total if total > 0 else 0.0 for x in walls)
     out, split = {}, {}
@@ -383,8 +391,8 @@ def scaling_model(run: dict, workers=(1, 2, 4, 8, 16, 32, 64)) -> dict:
             if n == 1:
                 return t + head + chain + surf + sum(base) + w
             t += _schedule(n, head, [(0.0, surf)] + [(head, b) for b in base], head + chain)
-            # the program here; the plan.json text and the csv's two halves on the pool
-            # process, this process taking the last half not started
+            # the program on the pool process, the plan.json text here, the csv's pieces
+            # on both (fine enough to balance)
             return (t + max(program, encode, (program + texts + encode) / 2)
                     + max(w - program - texts - encode, 0.0))
 

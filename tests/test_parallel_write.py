@@ -277,12 +277,60 @@ def test_a_pool_of_submitted_tasks_only_waits_then_maps(monkeypatch):
         assert first.result() and second.result()
 
 
+def _big(n):
+    import os
+    return os.getpid(), np.arange(n, dtype=float), "x" * n
+
+
+def test_a_large_result_comes_back_through_a_file_that_is_removed_once_read():
+    import os
+
+    from orient_opt.parallel import ProcessExecutor, executors
+    n = executors.SPILL_BYTES // 4                      # ~2.5 SPILL_BYTES pickled
+    with ProcessExecutor(2) as ex:
+        task = ex.submit(_big, n)
+        pid, arr, text = task.result()
+        folder = ex._spill
+        assert pid != os.getpid() and folder is not None and os.path.isdir(folder)
+        assert np.array_equal(arr, np.arange(n, dtype=float)) and text == "x" * n
+        assert os.listdir(folder) == []                 # read, then removed
+        small = ex.map(_big, [3, 4])                    # below the threshold: through the pipe
+        assert [len(a) for _, a, _ in small] == [3, 4]
+        left = ex.submit(_big, n)                       # never asked for
+        while not left.done():
+            __import__("time").sleep(0.01)
+    assert not os.path.exists(folder)                   # close() removes what is left
+
+
 def test_write_with_two_workers_writes_the_same_files(demo_plan, tmp_path, monkeypatch):
     import importlib
     plan_module = importlib.import_module("orient_opt.planner.plan")
     monkeypatch.setattr(plan_module, "PARALLEL_WRITE_POSES", 0)
+    monkeypatch.setattr(plan_module, "CSV_PIECE_ROWS", len(demo_plan.joints) // 5)   # 6 pieces
     one = demo_plan.write(tmp_path / "one", workers=1)
     two = demo_plan.write(tmp_path / "two", workers=2)
     assert sorted(one) == sorted(two)
     for k in one:
         assert one[k].read_bytes() == two[k].read_bytes(), k
+
+
+def test_a_program_that_fails_in_the_second_process_leaves_the_folder_as_it_was(demo_plan, tmp_path,
+                                                                                   monkeypatch):
+    import importlib
+    import os
+
+    import orient_opt.post
+    from orient_opt.errors import PostError
+    plan_module = importlib.import_module("orient_opt.planner.plan")
+    monkeypatch.setattr(plan_module, "PARALLEL_WRITE_POSES", 0)
+    before = demo_plan.write(tmp_path / "out", workers=1)
+    kept = {k: p.read_bytes() for k, p in before.items()}
+
+    def refuse(program, dialect="linuxcnc-joint", *, verify=True):
+        raise PostError("refused in the pool process")
+
+    monkeypatch.setattr(orient_opt.post, "write_program", refuse)   # inherited by the forked process
+    with pytest.raises(PostError, match="refused in the pool process"):
+        demo_plan.write(tmp_path / "out", workers=2)
+    assert {k: p.read_bytes() for k, p in before.items()} == kept
+    assert sorted(os.listdir(tmp_path)) == ["out"]                  # no staging folder left

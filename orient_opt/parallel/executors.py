@@ -17,6 +17,11 @@ is the same whichever executor runs it.
   this process until a pool process is free (one done-callback hands on the next), so
   this process can still take them itself.
   Elsewhere (``spawn``) each worker rebuilds the shared objects from their recipes.
+  A large result (a baseline's poses, a program's text) comes back through a file of
+  the pool's own temporary folder (in memory where ``/dev/shm`` exists), read by the
+  process that asks for it, not through the pool's pipe: the pipe is read in ~64 kB
+  pieces by the pool's thread, each waiting for the interpreter lock while this
+  process computes, and the pool process cannot start its next call until it is read.
 - :class:`DaskExecutor`: a Dask ``distributed`` client (``cluster = tcp://...``);
   shared objects are scattered to every worker once (``broadcast``) and built there
   on first use.
@@ -33,6 +38,9 @@ import contextlib
 import contextvars
 import itertools
 import os
+import pickle
+import shutil
+import tempfile
 import threading
 import time
 from collections import defaultdict, deque
@@ -57,6 +65,55 @@ def _run(fn, handle, item):
     t, w = time.thread_time(), _timeline.clock()
     out = fn(handle.get(), item) if handle is not None else fn(item)
     return out, os.getpid(), time.thread_time() - t, w, _timeline.clock()
+
+
+#: Pickled results from this many bytes come back from a pool process through a file.
+SPILL_BYTES = 1 << 20
+
+
+class _Spilled:
+    """A pool call's result left in a file (``path``) of the pool's spill folder."""
+
+    __slots__ = ("path",)
+
+    def __init__(self, path: str):
+        self.path = path
+
+
+def _run_pooled(spill, fn, handle, item):
+    """:func:`_run` in a pool process; a result that pickles to ``SPILL_BYTES`` or more is
+    written to a file in the folder ``spill`` and handed back as a :class:`_Spilled`."""
+    value, pid, cpu, t0, _ = _run(fn, handle, item)
+    if spill is not None:
+        data = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
+        if len(data) >= SPILL_BYTES:
+            fd, path = tempfile.mkstemp(dir=spill, suffix=".pickle")
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+            value = _Spilled(path)
+    return value, pid, cpu, t0, _timeline.clock()
+
+
+def _unspill(outcome):
+    """A pool call's ``(value, pid, cpu, start, end)`` with a spilled value read back
+    (and its file removed); anything else as it is."""
+    if isinstance(outcome, tuple) and outcome and isinstance(outcome[0], _Spilled):
+        path = outcome[0].path
+        try:
+            with open(path, "rb") as fh:
+                value = pickle.loads(fh.read())
+        finally:
+            with contextlib.suppress(OSError):
+                os.unlink(path)
+        return (value, *outcome[1:])
+    return outcome
+
+
+def _spill_folder() -> str:
+    """A new folder for the spilled results of one pool: in ``/dev/shm`` (memory) when
+    it is a writable folder, else the system's temporary folder."""
+    root = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
+    return tempfile.mkdtemp(prefix="orient-opt-results-", dir=root)
 
 
 def _task_name(fn, label, k=None) -> str:
@@ -228,6 +285,7 @@ class Task:
         if self._future is not None:
             with _timeline.span(f"wait: {self.name}", "wait"):
                 self._outcome, self._future = self._executor._settle(self._future), None
+            self._outcome = _unspill(self._outcome)
         o = self._outcome
         if isinstance(o, BaseException):
             raise o
@@ -299,6 +357,7 @@ class ProcessExecutor(Executor):
         self._queued: deque = deque()    # submitted calls no process has started
         self._lock = threading.RLock()   # the two above; done-callbacks run in the pool's thread
         self._mapping = False
+        self._spill = None               # the folder of results handed back through files
         self.pool_starts = 0
         self.pool_start_s = 0.0
 
@@ -312,6 +371,8 @@ class ProcessExecutor(Executor):
                 # submitted calls still running finish in the old pool, beside the new one
                 self._pool.shutdown(wait=not self._running())
             t = time.perf_counter()
+            if self._spill is None:
+                self._spill = _spill_folder()
             recipes = () if self.start_method == "fork" else tuple(_shared.recipes())
             self._pool = ProcessPoolExecutor(self._pool_size, mp_context=self._ctx, initializer=_init_worker,
                                              initargs=(recipes,))
@@ -347,7 +408,7 @@ class ProcessExecutor(Executor):
                 task = self._queued.popleft()
                 fn, shared, item = task._call
                 try:
-                    fut = pool.submit(_run, fn, shared, item)
+                    fut = pool.submit(_run_pooled, self._spill, fn, shared, item)
                 except RuntimeError:                 # the pool is shutting down
                     self._queued.appendleft(task)
                     return
@@ -409,7 +470,7 @@ class ProcessExecutor(Executor):
         def settle(f):
             k = inflight.pop(f)
             try:
-                out[k] = f.result()
+                out[k] = _unspill(f.result())
             except BrokenProcessPool as exc:
                 self._discard()
                 out[k] = WorkerError(f"a worker process died: {exc}")
@@ -420,7 +481,7 @@ class ProcessExecutor(Executor):
         while todo or inflight:
             while todo and len(inflight) < self._free_processes() and first_error is None:
                 k = todo.popleft()
-                inflight[pool.submit(_run, fn, shared, items[k])] = k
+                inflight[pool.submit(_run_pooled, self._spill, fn, shared, items[k])] = k
             if self.participate and todo and first_error is None:
                 k = todo.pop()
                 try:
@@ -463,6 +524,9 @@ class ProcessExecutor(Executor):
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
+        if self._spill is not None:
+            shutil.rmtree(self._spill, ignore_errors=True)     # results nobody asked for
+            self._spill = None
 
     def describe(self) -> dict:
         return {"engine": self.name, "workers": self.workers, "pool_processes": self._pool_size,

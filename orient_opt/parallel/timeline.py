@@ -42,7 +42,8 @@ class Event:
     start, end : float
         Monotonic-clock seconds.
     cpu : float or None
-        CPU seconds of a task (its thread's, in its process).
+        CPU seconds of the thread that ran it: a task's in its process; a stage's,
+        step's or wait's in this process (tasks run here inside it included).
     """
 
     name: str
@@ -93,11 +94,11 @@ def span(name: str, kind: str = "step"):
     if not _ACTIVE:
         yield
         return
-    t = clock()
+    t, c = clock(), time.thread_time()
     try:
         yield
     finally:
-        _add(Event(name, kind, os.getpid(), t, clock()))
+        _add(Event(name, kind, os.getpid(), t, clock(), time.thread_time() - c))
 
 
 def task(name: str, pid: int, start: float, end: float, cpu: float) -> None:

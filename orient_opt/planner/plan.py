@@ -177,9 +177,10 @@ class Plan:
         previous complete plan or this one, never a mix; ``plan.json`` records the
         size and SHA-256 of every other file. The G-code program is written only for a
         clean plan, or with ``allow_infeasible`` (its header then lists what is wrong).
-        With ``workers`` > 1 (and at least ``PARALLEL_WRITE_POSES`` poses) the texts of
-        ``toolpath.csv`` and ``plan.json`` are made in a second process while this one
-        renders the program (the same bytes). Returns name -> path of the files written.
+        With ``workers`` > 1 (and at least ``PARALLEL_WRITE_POSES`` poses) a second
+        process renders the program while this one encodes ``plan.json``, and both make
+        ``toolpath.csv``'s rows in pieces (the same bytes). Returns name -> path of the
+        files written.
 
         Raises
         ------
@@ -192,15 +193,11 @@ class Plan:
         from ..post import get_dialect
         out = check_output_dir(out_dir)
         get_dialect(dialect or self.dialect)
-        with _beside(self, workers) as texts:
-            program = None
-            if self.status == "ok" or allow_infeasible:
-                with timeline.span("write: program"):
-                    program = self.program(dialect, allow_infeasible=allow_infeasible)  # render before writing
+        program_args = (dialect, allow_infeasible) if self.status == "ok" or allow_infeasible else None
+        with _texts(self, workers, program_args) as texts:
             with timeline.span("write: plan data"):
                 data = self.to_dict()
-            with timeline.span("write: toolpath.csv, plan.json"):
-                csv, data_text = texts.results()
+            program, csv, data_text = texts.results(data)   # the program rendered before writing
 
         @timeline.spanned("write: files")
         def write_files(folder: Path) -> dict[str, Path]:
@@ -219,34 +216,55 @@ class Plan:
             return write_output_set(out, write_files, data, manifest_text=data_text)
 
 
-#: Poses from which :meth:`Plan.write` with ``workers`` > 1 makes the texts of ``toolpath.csv``
-#: and ``plan.json`` in a second process (a small plan's are made in less time than a process starts).
+#: Poses from which :meth:`Plan.write` with ``workers`` > 1 makes its texts in two processes
+#: (a small plan's are made in less time than a process starts).
 PARALLEL_WRITE_POSES = 20_000
+#: Rows of ``toolpath.csv`` per piece made by one task of :meth:`Plan.write` with two processes.
+CSV_PIECE_ROWS = 20_000
 
 
-class _Later:
-    """The serial path's texts: ``toolpath.csv`` made when asked for; ``plan.json``
-    encoded by the writer of the output set."""
+class _Here:
+    """The serial path's texts: the program and ``toolpath.csv`` made in this process;
+    ``plan.json`` encoded by the writer of the output set."""
 
-    def __init__(self, plan):
-        self._plan = plan
+    def __init__(self, plan, program_args):
+        self._plan, self._program_args = plan, program_args
 
-    def results(self) -> tuple[str, None]:
-        return self._plan.toolpath_csv(), None
+    def results(self, data) -> tuple:
+        from ..parallel import timeline
+        program = None
+        if self._program_args is not None:
+            dialect, allow_infeasible = self._program_args
+            with timeline.span("write: program"):
+                program = self._plan.program(dialect, allow_infeasible=allow_infeasible)
+        with timeline.span("write: toolpath.csv"):
+            return program, self._plan.toolpath_csv(), None
 
 
 class _Beside:
-    """The texts of ``toolpath.csv`` and ``plan.json`` (without its record of the files)
-    made by tasks of a local pool: the ``plan.json`` text, then the csv rows in two
-    halves (the pool takes the first ones; this process, done with the program, the
-    last one not started)."""
+    """The texts made by the tasks of a local pool of two: the program first (the pool
+    process takes it), then ``toolpath.csv`` in pieces of :data:`CSV_PIECE_ROWS` rows;
+    this process encodes ``plan.json`` (without its record of the files), then makes
+    the pieces no process has started, from the last."""
 
-    def __init__(self, executor, header: str, tasks):
-        self._executor, self._header, self._tasks = executor, header, tasks
+    def __init__(self, executor, header: str, program, pieces):
+        self._executor, self._header, self._program, self._pieces = executor, header, program, pieces
 
-    def results(self) -> tuple[str, str]:
-        data_text, *rows = self._executor.gather(self._tasks)
-        return self._header + "".join(rows), data_text
+    def results(self, data) -> tuple:
+        from .._json import dumps_indented
+        from ..parallel import timeline
+        with timeline.span("write: plan.json"):
+            data_text = dumps_indented(data, indent=1)
+        with timeline.span("write: program, toolpath.csv"):
+            tasks = ([] if self._program is None else [self._program]) + self._pieces
+            out = self._executor.gather(tasks)
+        program = None if self._program is None else out[0]
+        return program, self._header + "".join(out[len(out) - len(self._pieces):]), data_text
+
+
+def _program_task(plan, item) -> tuple[str, str]:
+    dialect, allow_infeasible = item
+    return plan.program(dialect, allow_infeasible=allow_infeasible)
 
 
 def _csv_task(plan, item) -> str:
@@ -254,35 +272,32 @@ def _csv_task(plan, item) -> str:
     return plan._csv_rows(start, stop)
 
 
-def _json_task(plan, _item) -> str:
-    from .._json import dumps_indented
-    return dumps_indented(plan.to_dict(), indent=1)
-
-
 def _same(plan):
     return plan
 
 
 @contextlib.contextmanager
-def _beside(plan, workers: int):
-    """``.results()`` -> the ``toolpath.csv`` text and the ``plan.json`` text (or None):
-    made in a process of a local pool of two while the caller renders the program, or
-    on the serial path when asked for (one worker, a small plan, or inside a pool
-    worker, which may start no processes)."""
+def _texts(plan, workers: int, program_args):
+    """``.results(plan_data)`` -> the program (``(text, extension)`` or None when
+    ``program_args`` is None), the ``toolpath.csv`` text and the ``plan.json`` text (or
+    None): made with a process of a local pool of two (started on entering), or in
+    this process when asked for (one worker, a small plan, or inside a pool worker,
+    which may start no processes)."""
     import multiprocessing as mp
     if int(workers) < 2 or len(plan.joints) < PARALLEL_WRITE_POSES or mp.current_process().daemon:
-        yield _Later(plan)
+        yield _Here(plan, program_args)
         return
     from .. import parallel
     with parallel.ProcessExecutor(2) as ex, parallel.use(ex):
         # a forked process inherits the plan (nothing pickled); a spawned one gets it once
         handle = parallel.share(plan, _same, plan)
+        program = (None if program_args is None
+                   else ex.submit(_program_task, program_args, shared=handle, label="program"))
         n = len(plan.joints)
-        halves = [(0, n // 2), (n // 2, n)]
-        yield _Beside(ex, plan._csv_header(),
-                      [ex.submit(_json_task, None, shared=handle, label="plan.json"),
-                       *(ex.submit(_csv_task, h, shared=handle, label=f"toolpath.csv rows {h[0]}-{h[1]}")
-                         for h in halves)])
+        cuts = list(range(0, n, CSV_PIECE_ROWS)) + [n]
+        pieces = [ex.submit(_csv_task, (a, b), shared=handle, label=f"toolpath.csv rows {a}-{b}")
+                  for a, b in zip(cuts, cuts[1:])]
+        yield _Beside(ex, plan._csv_header(), program, pieces)
 
 
 def _tool_description(tool) -> str:
