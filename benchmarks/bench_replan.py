@@ -36,7 +36,17 @@ write the programs; and run on the simulator (``/work/shared/lcnc/run.sh`` under
   theirs (``with_joint_start``).
 
 Every run's non-cutting part is measured too: from its first motion to the first source
-tip and from the last source tip to rest, and the joint speeds before the first tip.
+tip and from the last source tip to rest, the joint speeds before the first tip, and
+where the joints leave their limits (travel, and the stretches over a joint's speed
+limit: under TCP LinuxCNC 2.9 limits the world axes only).
+
+``--lines 1 4510``: the whole program (three operations, its own start and end), so that
+neither program's start or end dominates; like for like at the start only (its end is
+its own), JSON ``bench_replan_lines1-4510.json``. The sim takes ~6 min a program at F1000,
+~20 min at the source's own feeds: ``--rerun NAME... --recorded`` takes runs made by hand
+(``LCNC_OUT=<programs>/<NAME> LCNC_TOOL_LENGTH=50 flock /tmp/lcnc.lock run.sh
+<programs>/<NAME>.ngc M429 LIMIT``, one at a time) instead of running them.
+A run counts when it is complete (:func:`run_complete`), else it is run again.
 
 ``cl``: a one-way saddle job planned, written as APT CL (``JobPlan.cl``) and re-planned
 from that file without smoothing (tips, axes and cycle time against the plan), and
