@@ -298,6 +298,41 @@ def executed_cut(samples: Path, machine, first_tip, last_tip) -> dict | None:
             "start_joint_speed_max": _joint_speed(q[int(moving[0]):i0 + 1]) if moving.size else None}
 
 
+def operation_lines(text: str, first: int, last: int) -> list[list[int]]:
+    """``[first line, last line]`` of each operation of the source within ``first..last``
+    (its ``( --- Operation N )`` comments; one operation when it has none)."""
+    starts = [i + 1 for i, ln in enumerate(text.splitlines()) if re.match(r"\s*\(\s*-+\s*Operation\b", ln)]
+    starts = [a for a in starts if first <= a <= last] or [first]
+    return [[a, b - 1] for a, b in zip(starts, starts[1:] + [last + 1])]
+
+
+def executed_operation_times(samples: Path, machine, tips: np.ndarray, lines: np.ndarray, ops) -> dict | None:
+    """Seconds from each operation's first source tip to its last, and between operations,
+    from the samples: each tip's passage is its nearest sample at or after the previous
+    tip's (among its 8 nearest), so that a tip the path crosses again later keeps its
+    first visit."""
+    from scipy.spatial import cKDTree
+    if not samples.is_file():
+        return None
+    q = np.loadtxt(samples)
+    q = q[np.any(q != 0, axis=1)]
+    if len(q) < 2:
+        return None
+    q[:, 3:] = np.radians(q[:, 3:])
+    _, idx = cKDTree(machine.forward(q)[0]).query(tips, k=min(8, len(q)))
+    t, last = np.empty(len(tips)), 0
+    for n, cands in enumerate(np.sort(idx, axis=1)):
+        later = cands[cands >= last]
+        last = int(later[0]) if later.size else last
+        t[n] = last * 1e-3
+    rows = [(lines >= a) & (lines <= b) for a, b in ops]
+    have = [r.any() for r in rows]
+    op_s = [float(t[r][-1] - t[r][0]) if h else None for r, h in zip(rows, have)]
+    gaps = [float(t[rows[k + 1]][0] - t[rows[k]][-1]) if have[k] and have[k + 1] else None
+            for k in range(len(ops) - 1)]
+    return {"operation_lines": ops, "operation_s": op_s, "between_s": gaps}
+
+
 def executed_joint_speed(samples: Path, window_ms: int = 10) -> list | None:
     """Largest speed of each joint (X Y Z mm/s, A C deg/s) over ``window_ms`` windows of
     the samples (the whole run: rapids, homing moves and the start included)."""
@@ -479,6 +514,14 @@ def bench_source(args, d: Path, rec: dict) -> None:
         return
     tl = float(TOOL["gauge_length"])
     m0 = load_machine("xyzac-trt", tool_length=tl)
+    ops = operation_lines(text, first, last)
+    out["operations"] = ops
+
+    def cut_figures(f):
+        r = executed_cut(f, m0, src.tips[keep][0], src.tips[keep][-1]) or {}
+        if len(ops) > 1:
+            r.update(executed_operation_times(f, m0, src.tips[keep], src.line_numbers[keep], ops) or {})
+        return r
     for name, (_, mode) in progs.items():
         if args.rerun and name not in args.rerun:
             continue
@@ -486,7 +529,7 @@ def bench_source(args, d: Path, rec: dict) -> None:
         # the frozen program has the same tips (TCP: X Y Z are the tip whatever A and C)
         r = run_checked(d / f"{name}.ngc", mode, limit, d / name, tl,
                         lambda f: executed_tip_deviations(f, m0, src.tips[keep]),
-                        cut_time=lambda f: executed_cut(f, m0, src.tips[keep][0], src.tips[keep][-1]),
+                        cut_time=lambda f: cut_figures(f),
                         recorded=args.recorded, excursions=lambda f: executed_joint_excursions(f, m0))
         out["sim"][name] = r
         print(name, json.dumps(r), flush=True)
@@ -512,6 +555,8 @@ def bench_source(args, d: Path, rec: dict) -> None:
              "f1000_tcp_home_c15_vs_source": ("replan_f1000_tcp_home_c15", "source_f1000"),
              "f1000_tcp_home_c20_vs_source": ("replan_f1000_tcp_home_c20", "source_f1000"),
              "f1000_tcp_home_c20_vs_source_p4": ("replan_f1000_tcp_home_c20", "source_f1000_p4"),
+             "f1000_tcp_home_vs_source_p4": ("replan_f1000_tcp_home", "source_f1000_p4"),
+             "f1000_tcp_home_c15_vs_source_p4": ("replan_f1000_tcp_home_c15", "source_f1000_p4"),
              "own_feeds_tcp_home_vs_source": ("replan_own_tcp_home", "source_own"),
              "rotary_frozen_vs_source": ("source_f1000_rotary_frozen", "source_f1000"),
              "f1000_tcp_home_c15_vs_source_retract": ("replan_f1000_tcp_home_c15", "source_f1000_retract"),
@@ -807,8 +852,21 @@ def _whole_rows(s: dict) -> list[str]:
             f"sim runtime source / re-opt, cutting part | {rt('source_own')} / {rt('replan_own_tcp_home')} s "
             f"({x(r, 'own_feeds_tcp_home_vs_source')}×); {ct('source_own')} / {ct('replan_own_tcp_home')} s "
             f"({x(cr, 'own_feeds_tcp_home_vs_source')}×){like} | ≤ 1× |")
-    runs = [k for k in ("source_f1000", *(n for n, _, _ in ran), "source_f1000_like", "source_own", "replan_own_tcp_home",
-                        "source_own_like") if k in b]
+    if "source_f1000_p4" in b:
+        rows.append(
+            "| | the source at the programs' `G64 P0.004` (it has none: LinuxCNC then rounds its corners by up to a "
+            "quarter of the shorter block): sim runtime; re-opt against it, same cones | "
+            f"{rt('source_f1000_p4')} s; " + ", ".join(x(r, f"{key}_vs_source_p4") + "×" for _, _, key in ran)
+            + " | ≤ 0.8× |")
+    per_op = [k for k in ("source_f1000", *(n for n, _, _ in ran), "source_f1000_p4", "source_own", "replan_own_tcp_home")
+              if b.get(k, {}).get("operation_s")]
+    if per_op:
+        fmt_op = lambda k: (" + ".join(_f(v, "{:.1f}") for v in b[k]["operation_s"]) + " (between "  # noqa: E731
+                            + " + ".join(_f(v, "{:.1f}") for v in b[k]["between_s"]) + ")")
+        rows.append("| | each operation's first to last tip (between operations): " + ", ".join(per_op) + " | "
+                    + " / ".join(fmt_op(k) for k in per_op) + " s | – |")
+    runs = [k for k in ("source_f1000", *(n for n, _, _ in ran), "source_f1000_like", "source_f1000_p4", "source_own",
+                        "replan_own_tcp_home", "source_own_like") if k in b]
     if runs:
         rows += [
             "| | executed tips vs the source's: " + ", ".join(runs) + " | "
