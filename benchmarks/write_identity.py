@@ -14,6 +14,8 @@ writes, for every dialect, the program (``allow_infeasible``), and the plan fold
 ``report_data.npz``; ``--no-report`` leaves the report out). Compares the SHA-256 of
 every text and file and reports the CPU seconds of ``Plan.write`` in each tree.
 Writes ``benchmarks/results/write_identity.json``; exits 1 when any output differs.
+A tree from before ``orient_opt.collision.mesh`` loads this tree's array meshes
+(``TriangleMesh``, a surface job's part) as ``trimesh.Trimesh`` of the same arrays.
 """
 
 from __future__ import annotations
@@ -49,6 +51,17 @@ import orient_opt
 from orient_opt.post import DIALECTS
 root, tmp, report, workers = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3] == "1", int(sys.argv[4])
 assert Path(orient_opt.__file__).resolve().is_relative_to(root.resolve()), orient_opt.__file__
+try:
+    import orient_opt.collision.mesh
+except ImportError:     # a tree before collision.mesh: this tree's array meshes load as trimesh meshes
+    import types, trimesh
+    shim = types.ModuleType("orient_opt.collision.mesh")
+    def _triangle_mesh(v, f, n, meta):
+        m = trimesh.Trimesh(vertices=v, faces=f, process=False, **({} if n is None else {"vertex_normals": n}))
+        m.metadata.update(meta)
+        return m
+    shim._triangle_mesh = _triangle_mesh
+    sys.modules[shim.__name__] = shim
 res = {"hashes": {}, "write_cpu_s": {}, "program_cpu_s": {}}
 for name in sys.argv[5:]:
     p = pickle.loads((tmp / f"{name}.pkl").read_bytes())

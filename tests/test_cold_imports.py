@@ -59,3 +59,8 @@ def test_a_missing_package_still_makes_its_backend_unavailable(monkeypatch):
     assert "casadi" not in available_backends()
     with pytest.raises(UnknownBackendError, match="casadi"):
         get_backend("casadi")
+
+
+def test_a_surface_job_plans_without_trimesh_or_networkx(demo_modules):
+    # the part is the surface's own tessellation: plain arrays (collision.mesh.TriangleMesh)
+    assert not {"trimesh", "networkx", "shapely", "rtree"} & _top(demo_modules)

@@ -250,10 +250,11 @@ class _QuatRows:
 
 
 def _as_mesh(name: str, mesh):
-    import trimesh
+    from .mesh import is_mesh
 
-    if not isinstance(mesh, trimesh.Trimesh):
-        raise MeshError(f"{name} must be a trimesh.Trimesh; received {type(mesh).__name__}")
+    if not is_mesh(mesh):
+        raise MeshError(f"{name} must be a trimesh.Trimesh or an orient_opt TriangleMesh; "
+                        f"received {type(mesh).__name__}")
     if len(mesh.faces) == 0:
         raise MeshError(f"{name} has no triangles; expected a non-empty mesh")
     return mesh
@@ -264,11 +265,11 @@ class CollisionChecker:
 
     Parameters
     ----------
-    part_mesh : trimesh.Trimesh
+    part_mesh : trimesh.Trimesh or TriangleMesh
         Part surface in workpiece coordinates.  Watertight -> containment is tested.
     tool : orient_opt.tools.ToolAssembly or sequence of Component
         Tool components in the tool frame (tip at the origin, +Z toward the spindle).
-    fixtures : sequence of trimesh.Trimesh
+    fixtures : sequence of trimesh.Trimesh or TriangleMesh
         Fixture / stock meshes, checked like the part (merged into one BVH).
     clearance : float
         Minimum distance shank, holder and spindle must keep (mm, >= 0).
@@ -301,7 +302,6 @@ class CollisionChecker:
                  gouge_tol: float = 0.01, n_sides: int = 16, field_nodes: int = 300_000,
                  solid: bool | None = None, block: int = 8192, prefilter: str = "spheres"):
         import fcl
-        import trimesh
 
         if prefilter not in ("spheres", "grid", "none"):
             raise CollisionSetupError(f"prefilter must be 'spheres', 'grid' or 'none'; "
@@ -312,7 +312,12 @@ class CollisionChecker:
         self.clearance = positive("clearance", clearance, allow_zero=True)
         self.gouge_tol = positive("gouge_tol", gouge_tol, allow_zero=True)
         meshes = [part, *fx]
-        self.mesh = trimesh.util.concatenate(meshes) if fx else part
+        if fx:
+            import trimesh
+            from .mesh import as_trimesh
+            self.mesh = trimesh.util.concatenate([as_trimesh(m) for m in meshes])
+        else:
+            self.mesh = part
         self.solid = all(m.is_watertight for m in meshes) if solid is None else bool(solid)
 
         self.tool_components = tool_components(tool)
@@ -700,10 +705,11 @@ class CollisionChecker:
             if len(nc):
                 import trimesh
 
+                from .mesh import as_trimesh
                 probe = tips[nc] + axes[nc] * np.array(
                     [self.pieces[np.flatnonzero(self._piece_comp == k)[0]].cover_z[0] for k in kc]
                 )[:, None]
-                closest, dist, _ = trimesh.proximity.closest_point(self.mesh, probe)
+                closest, dist, _ = trimesh.proximity.closest_point(as_trimesh(self.mesh), probe)
                 pen[nc, kc] = np.maximum(pen[nc, kc], dist)
                 cpts[nc, kc] = closest
             if penetration == "bisect":

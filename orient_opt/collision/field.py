@@ -14,7 +14,7 @@ vectorised questions for any batch of points:
 
 Construction (written here because no library offers a *conservative* bound):
 
-1. Surface samples: the mesh vertices after ``trimesh.remesh.subdivide_to_size`` to
+1. Surface samples: the mesh vertices after :func:`.mesh.subdivide_to_size` to
    a maximum edge ``delta``.  Every surface point lies inside a triangle all of whose
    edges are ``<= delta``; that triangle lies in the ball of radius ``delta`` around
    each of its vertices, so ``d_surf(p) >= d_samples(p) - delta`` (triangle
@@ -31,7 +31,7 @@ Construction (written here because no library offers a *conservative* bound):
    nodes cannot cross the surface (each point of the edge is within ``h/2`` of an
    end).  ``scipy.ndimage.label`` (6-connectivity) splits the far nodes into
    components of constant side; one representative per component is classified with
-   ``trimesh.Trimesh.contains`` (ray parity; the mesh must be watertight).  A point
+   the mesh's ``contains`` (trimesh's ray parity; the mesh must be watertight).  A point
    ``p`` inherits the side of its nearest node when ``L_g - |p - x_g| > 0`` (the ball
    around ``x_g`` holds no surface, so ``p`` and ``x_g`` are on the same side).
 
@@ -152,7 +152,8 @@ _SOURCE_DIGEST: list = []
 
 def build_field(mesh, *, cell: float | None = None, max_nodes: int = 300_000,
                 solid: bool | None = None) -> DistanceField:
-    """Build a :class:`DistanceField` for ``mesh`` (a ``trimesh.Trimesh``).
+    """Build a :class:`DistanceField` for ``mesh`` (a ``trimesh.Trimesh`` or a
+    :class:`~orient_opt.collision.mesh.TriangleMesh`).
 
     The field is kept in the on-disk cache (:mod:`orient_opt.disk_cache`), keyed by the
     mesh's vertex and face arrays, the arguments, this module's code and the numpy,
@@ -160,7 +161,7 @@ def build_field(mesh, *, cell: float | None = None, max_nodes: int = 300_000,
 
     Parameters
     ----------
-    mesh : trimesh.Trimesh
+    mesh : trimesh.Trimesh or TriangleMesh
         Part (plus fixtures) surface.
     cell : float, optional
         Grid spacing in mm; default: the spacing that gives about ``max_nodes`` nodes.
@@ -199,7 +200,8 @@ def _field_key(mesh, cell, max_nodes, solid) -> str | None:
                     "cell": None if cell is None else float(cell), "max_nodes": int(max_nodes),
                     "solid": None if solid is None else bool(solid)}
         if not _SOURCE_DIGEST:
-            _SOURCE_DIGEST.append(hashlib.sha256(Path(__file__).read_bytes()).hexdigest())
+            code = Path(__file__).read_bytes() + Path(__file__).with_name("mesh.py").read_bytes()
+            _SOURCE_DIGEST.append(hashlib.sha256(code).hexdigest())
         settings["code"] = _SOURCE_DIGEST[0]
         settings["packages"] = disk_cache.package_versions("numpy", "scipy", "trimesh")
         return disk_cache.make_key(_FIELD_KIND, settings)
@@ -233,8 +235,9 @@ def _field_from_entry(entry) -> DistanceField | None:
 
 def _build_field(mesh, cell, max_nodes, solid) -> DistanceField:
     import scipy.ndimage as ndi
-    import trimesh
     from scipy.spatial import cKDTree
+
+    from .mesh import subdivide_to_size
 
     aabb = np.asarray(mesh.bounds, dtype=np.float64)
     ext = np.maximum(aabb[1] - aabb[0], 1e-9)
@@ -254,8 +257,7 @@ def _build_field(mesh, cell, max_nodes, solid) -> DistanceField:
     shape = (np.ceil((aabb[1] + 2.0 * h - origin) / h).astype(int) + 1)
 
     delta = h
-    v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=delta,
-                                            max_iter=20)
+    v, f = subdivide_to_size(mesh.vertices, mesh.faces, max_edge=delta, max_iter=20)
     edges = v[f[:, [1, 2, 0]]] - v[f]
     delta = float(np.sqrt((edges ** 2).sum(-1)).max()) if len(f) else 0.0
     tree = cKDTree(v)

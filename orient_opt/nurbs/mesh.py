@@ -1,7 +1,8 @@
 """Tessellation of a :class:`NurbsSurface` within a chord tolerance.
 
 trimesh stores and processes meshes but has no NURBS tessellator, so the grid
-choice is written here:
+choice is written here (:func:`tessellate` gives plain arrays, :func:`to_mesh` a
+``trimesh.Trimesh``):
 
 1. Per knot span, bound the second derivatives ``|Suu|``, ``|Svv|``, ``|Suv|`` by
    sampling them (``grid(..., order=2)``) and pick a segment count so that the
@@ -19,7 +20,7 @@ import numpy as np
 
 from ..errors import InputError, ToleranceError
 
-__all__ = ["to_mesh", "tessellation_grid", "chord_errors"]
+__all__ = ["to_mesh", "tessellate", "tessellation_grid", "chord_errors"]
 
 
 def _spans(knots: np.ndarray, lo: float, hi: float) -> np.ndarray:
@@ -163,9 +164,26 @@ def to_mesh(surface, tol: float, max_vertices: int = 4_000_000, normals: bool = 
     Returns
     -------
     trimesh.Trimesh
-        Grid vertices in row-major ``(u, v)`` order (``process=False``), faces
-        oriented like ``Su x Sv``; ``mesh.metadata["uv"]`` holds ``(V, 2)``
-        parameters and ``mesh.metadata["chord_error"]`` the measured deviation.
+        :func:`tessellate`'s mesh as a ``trimesh.Trimesh`` (``process=False``): grid
+        vertices in row-major ``(u, v)`` order, faces oriented like ``Su x Sv``;
+        ``mesh.metadata["uv"]`` holds ``(V, 2)`` parameters and
+        ``mesh.metadata["chord_error"]`` the measured deviation.
+    """
+    return tessellate(surface, tol, max_vertices=max_vertices, normals=normals).to_trimesh()
+
+
+def tessellate(surface, tol: float, max_vertices: int = 4_000_000, normals: bool = True):
+    """:func:`to_mesh`'s triangulation as a :class:`~orient_opt.collision.mesh.TriangleMesh`
+    (plain arrays; trimesh is not imported).
+
+    Returns
+    -------
+    TriangleMesh
+        Vertices ``(m n, 3)`` of the :func:`tessellation_grid` lines in row-major
+        ``(u, v)`` order; faces ``(2 (m-1)(n-1), 3)``, first every cell's ``(a, b, c)``
+        then its ``(a, c, d)`` triangle, oriented like ``Su x Sv``; the exact surface
+        normals as ``vertex_normals`` when ``normals``; ``metadata`` ``uv`` ``(V, 2)``,
+        ``chord_error`` (the measured deviation) and ``tol``.
     """
     try:
         tol = float(tol)
@@ -175,7 +193,7 @@ def to_mesh(surface, tol: float, max_vertices: int = 4_000_000, normals: bool = 
         raise ToleranceError(f"tol must be a finite chord tolerance > 0 mm; received {tol}")
     if not isinstance(max_vertices, (int, np.integer)) or max_vertices < 4:
         raise InputError(f"max_vertices must be an integer >= 4; received {max_vertices!r}")
-    import trimesh
+    from ..collision.mesh import TriangleMesh
 
     us, vs, err = tessellation_grid(surface, tol, max_vertices=int(max_vertices))
     m, n = len(us), len(vs)
@@ -185,11 +203,6 @@ def to_mesh(surface, tol: float, max_vertices: int = 4_000_000, normals: bool = 
     faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
                             np.stack([a, c, d], -1).reshape(-1, 3)])
     uu, vv = np.meshgrid(us, vs, indexing="ij")
-    kw = {}
-    if normals:
-        kw["vertex_normals"] = surface.normals(uu, vv, on_degenerate="nearby").reshape(-1, 3)
-    mesh = trimesh.Trimesh(vertices=pts, faces=faces, process=False, **kw)
-    mesh.metadata["uv"] = np.stack([uu.ravel(), vv.ravel()], axis=1)
-    mesh.metadata["chord_error"] = err
-    mesh.metadata["tol"] = tol
-    return mesh
+    vn = surface.normals(uu, vv, on_degenerate="nearby").reshape(-1, 3) if normals else None
+    meta = {"uv": np.stack([uu.ravel(), vv.ravel()], axis=1), "chord_error": err, "tol": tol}
+    return TriangleMesh(vertices=pts, faces=faces, vertex_normals=vn, metadata=meta)

@@ -21,7 +21,9 @@ class Part:
 
     Attributes
     ----------
-    mesh : trimesh.Trimesh
+    mesh : trimesh.Trimesh or TriangleMesh
+        A mesh file's or STEP part's trimesh mesh, or the surface's own tessellation
+        (:func:`orient_opt.nurbs.mesh.tessellate`).
     fixtures : tuple of trimesh.Trimesh
     tessellated : bool
         True when ``mesh`` is a tessellation of the true surface (up to ``mesh_tol`` off it).
@@ -63,7 +65,8 @@ def load_part(job, surface) -> Part | None:
         p = job.resolve(c.part_mesh)
         mesh, tessellated = load_mesh(p, c.mesh_tol, c.fuse), p.suffix.lower() in (".step", ".stp")
     else:
-        mesh, tessellated = surface.to_mesh(c.mesh_tol), True
+        from ..nurbs.mesh import tessellate      # plain arrays: no trimesh import
+        mesh, tessellated = tessellate(surface, c.mesh_tol), True
     fixtures = tuple(load_mesh(job.resolve(f), c.mesh_tol, c.fuse) for f in c.fixtures)
     return Part(mesh=mesh, fixtures=fixtures, tessellated=tessellated)
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -51,10 +51,16 @@ class Frame:
         return vectors @ self.rotation
 
     def place(self, mesh):
-        """A copy of ``mesh`` (``trimesh.Trimesh``, part frame) placed on the table."""
-        m = mesh.copy()
+        """A copy of ``mesh`` (``trimesh.Trimesh`` or ``TriangleMesh``, part frame) placed
+        on the table."""
         T = np.eye(4)
         T[:3, :3] = self.rotation
         T[:3, 3] = self.origin
+        if hasattr(mesh, "transformed"):         # TriangleMesh: a new mesh
+            # without the given vertex normals, as trimesh's copy() leaves them behind
+            bare = replace(mesh, vertex_normals=None)
+            placed = bare.transformed(T)
+            return placed.copy() if placed is bare else placed
+        m = mesh.copy()
         m.apply_transform(T)
         return m

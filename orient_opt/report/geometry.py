@@ -22,16 +22,18 @@ def decimate(mesh, max_faces: int):
 
     Parameters
     ----------
-    mesh : trimesh.Trimesh
+    mesh : trimesh.Trimesh or TriangleMesh
     max_faces : int
 
     Returns
     -------
-    trimesh.Trimesh
+    trimesh.Trimesh or TriangleMesh
+        ``mesh`` itself when within the budget.
     """
     if len(mesh.faces) <= max_faces:
         return mesh
-    out = mesh.simplify_quadric_decimation(face_count=int(max_faces))
+    from ..collision.mesh import as_trimesh
+    out = as_trimesh(mesh).simplify_quadric_decimation(face_count=int(max_faces))
     if len(out.faces) > max_faces:      # the library may stop a little above the target
         out = out.simplify_quadric_decimation(face_count=int(max_faces * 0.95))
     return out
