@@ -64,3 +64,8 @@ def test_a_missing_package_still_makes_its_backend_unavailable(monkeypatch):
 def test_a_surface_job_plans_without_trimesh_or_networkx(demo_modules):
     # the part is the surface's own tessellation: plain arrays (collision.mesh.TriangleMesh)
     assert not {"trimesh", "networkx", "shapely", "rtree"} & _top(demo_modules)
+
+
+def test_densification_does_not_import_scipy_interpolate(demo_modules):
+    # kinematics._cubic gives CubicSpline's bits; scipy.interpolate pulls scipy.optimize and scipy.fft
+    assert not {"scipy.interpolate", "scipy.optimize", "scipy.fft"} & demo_modules

@@ -14,8 +14,9 @@ error of every engaged block is within the tolerance.
 
 A spline through the smoothed angles is what the controller would follow with
 spline interpolation of the rotaries; writing it out as short linear blocks is the
-G1-only equivalent. No library offers this planner-specific step; scipy's
-``CubicSpline`` does the interpolation.
+G1-only equivalent. No library offers this planner-specific step; the interpolation
+is scipy's not-a-knot ``CubicSpline`` (``interp1d`` below four points), computed by
+:mod:`._cubic` with the same arithmetic so a plan does not import ``scipy.interpolate``.
 """
 
 from __future__ import annotations
@@ -71,7 +72,7 @@ class _Curve:
     """Rotary spline and pivot chord of one engaged segment, evaluated at fractional index."""
 
     def __init__(self, s, rotary, pivot):
-        from scipy.interpolate import CubicSpline, interp1d
+        from ._cubic import linear, not_a_knot      # scipy.interpolate's, without its import
 
         self.s = s
         self.pivot = pivot
@@ -80,9 +81,9 @@ class _Curve:
         keep = np.concatenate([[True], np.diff(s) > 1e-12])
         sk, rk = s[keep], rotary[keep]
         if len(sk) >= 4:
-            self.spline = CubicSpline(sk, rk, axis=0, bc_type="not-a-knot")
+            self.spline = not_a_knot(sk, rk)
         elif len(sk) >= 2:
-            self.spline = interp1d(sk, rk, axis=0)
+            self.spline = linear(sk, rk)
         else:
             self.spline = None
 
