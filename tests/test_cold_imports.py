@@ -69,3 +69,8 @@ def test_a_surface_job_plans_without_trimesh_or_networkx(demo_modules):
 def test_densification_does_not_import_scipy_interpolate(demo_modules):
     # kinematics._cubic gives CubicSpline's bits; scipy.interpolate pulls scipy.optimize and scipy.fft
     assert not {"scipy.interpolate", "scipy.optimize", "scipy.fft"} & demo_modules
+
+
+def test_the_distance_field_of_an_open_surface_does_not_import_scipy_ndimage(demo_modules):
+    # collision._edt is the exact transform; labels are needed only inside a closed mesh
+    assert "scipy.ndimage" not in demo_modules

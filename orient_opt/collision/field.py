@@ -22,8 +22,9 @@ Construction (written here because no library offers a *conservative* bound):
 2. Grid nodes ``x_g`` (spacing ``h``, padded two cells beyond the mesh AABB) store
    ``L_g = max(d_samples(x_g) - delta, 0)`` for nodes within four cells of a sample
    (k-d tree), and ``max(EDT_g - delta - h sqrt(3)/2, 0)`` elsewhere, where ``EDT_g``
-   is the ``scipy.ndimage.distance_transform_edt`` distance to the nearest node that
-   is the rounding of some sample (each surface point is within
+   is the exact Euclidean distance transform (:mod:`._edt`, the bits of
+   ``scipy.ndimage.distance_transform_edt``) to the nearest node that is the rounding of
+   some sample (each surface point is within
    ``delta + h sqrt(3)/2`` of such a node).  For any point ``p`` with nearest node
    ``g``: ``d_surf(p) >= L_g - |p - x_g|`` (1-Lipschitz).  Points outside the grid use
    the distance to the mesh AABB (the mesh lies inside its AABB).
@@ -200,7 +201,8 @@ def _field_key(mesh, cell, max_nodes, solid) -> str | None:
                     "cell": None if cell is None else float(cell), "max_nodes": int(max_nodes),
                     "solid": None if solid is None else bool(solid)}
         if not _SOURCE_DIGEST:
-            code = Path(__file__).read_bytes() + Path(__file__).with_name("mesh.py").read_bytes()
+            here = Path(__file__)
+            code = b"".join(here.with_name(f).read_bytes() for f in ("field.py", "mesh.py", "_edt.py"))
             _SOURCE_DIGEST.append(hashlib.sha256(code).hexdigest())
         settings["code"] = _SOURCE_DIGEST[0]
         settings["packages"] = disk_cache.package_versions("numpy", "scipy", "trimesh")
@@ -233,8 +235,18 @@ def _field_from_entry(entry) -> DistanceField | None:
                          delta=delta, solid=solid)
 
 
+def _distance_to_marked(marked: np.ndarray) -> np.ndarray:
+    """Node distance to the nearest marked node: the compiled exact transform, else
+    ``scipy.ndimage``'s (the same bits)."""
+    try:
+        from ._edt import distance_to_marked
+    except ImportError:
+        import scipy.ndimage as ndi
+        return ndi.distance_transform_edt(~marked)
+    return distance_to_marked(marked)
+
+
 def _build_field(mesh, cell, max_nodes, solid) -> DistanceField:
-    import scipy.ndimage as ndi
     from scipy.spatial import cKDTree
 
     from .mesh import subdivide_to_size
@@ -269,18 +281,21 @@ def _build_field(mesh, cell, max_nodes, solid) -> DistanceField:
     marked = np.zeros(tuple(shape), dtype=bool)
     mi = np.clip(np.rint((v - origin) / h).astype(np.int64), 0, shape - 1)
     marked[mi[:, 0], mi[:, 1], mi[:, 2]] = True
-    edt = ndi.distance_transform_edt(~marked) * h
+    edt = _distance_to_marked(marked) * h
     lower = np.maximum(edt - (delta + 0.5 * np.sqrt(3.0) * h), 0.0)
     near = np.flatnonzero(edt.ravel() <= 4.0 * h)
     ii = np.stack(np.unravel_index(near, tuple(shape)), axis=1)
     d, _ = tree.query(origin + ii * h, distance_upper_bound=6.0 * h, workers=1)
     lower.ravel()[near] = np.maximum(lower.ravel()[near], np.where(np.isfinite(d), d - delta, 0.0))
-    nodes = None
 
     far = lower > 0.5 * h
+    solid = bool(mesh.is_watertight) if solid is None else bool(solid)
+    if not solid:               # no inside: every far node is outside, whatever its component
+        return DistanceField(origin=origin, h=h, lower=lower, side_grid=far.astype(np.int8), aabb=aabb,
+                             delta=delta, solid=solid)
+    import scipy.ndimage as ndi
     labels, nlab = ndi.label(far)
     side_grid = np.zeros(tuple(shape), dtype=np.int8)
-    solid = bool(mesh.is_watertight) if solid is None else bool(solid)
     if nlab:
         # one representative node per component: the first one in C order
         flat = labels.ravel()
@@ -288,10 +303,9 @@ def _build_field(mesh, cell, max_nodes, solid) -> DistanceField:
         sorted_lab = flat[order]
         first = order[np.searchsorted(sorted_lab, np.arange(1, nlab + 1))]
         lab_side = np.ones(nlab + 1, dtype=np.int8)
-        if solid:
-            reps = origin + np.stack(np.unravel_index(first, tuple(shape)), axis=1) * h
-            inside = np.asarray(mesh.contains(reps), dtype=bool)
-            lab_side[1:] = np.where(inside, -1, 1)
+        reps = origin + np.stack(np.unravel_index(first, tuple(shape)), axis=1) * h
+        inside = np.asarray(mesh.contains(reps), dtype=bool)
+        lab_side[1:] = np.where(inside, -1, 1)
         lab_side[0] = 0
         side_grid = lab_side[labels]
     return DistanceField(origin=origin, h=h, lower=lower, side_grid=side_grid, aabb=aabb,
