@@ -300,6 +300,9 @@ class NurbsSurface:
             iu = np.broadcast_to(np.arange(u.size).reshape(u.shape), shape).ravel()
             iv = np.broadcast_to(np.arange(v.size).reshape(v.shape), shape).ravel()
             uf, vf = u.ravel(), v.ravel()
+        elif u.shape == shape and v.shape == shape:     # nothing to broadcast: no read-only views
+            iu = iv = _NO_INDEX
+            uf, vf = u.ravel(), v.ravel()
         else:
             iu = iv = _NO_INDEX
             uf, vf = np.broadcast_to(u, shape).ravel(), np.broadcast_to(v, shape).ravel()

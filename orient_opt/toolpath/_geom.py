@@ -28,9 +28,11 @@ def clip_domain(surface, uv: np.ndarray) -> np.ndarray:
 
 
 def evaluate_uv(surface, uv: np.ndarray) -> np.ndarray:
-    """Surface points at ``uv (..., 2)`` -> ``(..., 3)``."""
-    uv = clip_domain(surface, uv)
-    return surface.evaluate(uv[..., 0], uv[..., 1])
+    """Surface points at ``uv (..., 2)`` -> ``(..., 3)`` (``uv`` clipped to the domain)."""
+    uv = np.asarray(uv, float)
+    (u0, u1), (v0, v1) = surface.domain
+    # clipped columns are new contiguous arrays: the kernel takes them without a copy
+    return surface.evaluate(np.clip(uv[..., 0], u0, u1), np.clip(uv[..., 1], v0, v1))
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
