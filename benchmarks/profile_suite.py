@@ -25,6 +25,12 @@ tree under test on ``PYTHONPATH``, one BLAS/OpenMP thread, one planner worker un
   (``cProfile`` timed by ``time.process_time``; the profiled run is an extra run,
   not one of the timed ones).
 
+Each tree's modules are compiled to bytecode once, by an untimed warm-up run (with the
+numba kernels' caches), into a temporary ``PYTHONPYCACHEPREFIX`` folder that the timed
+runs read, as an installed package has its bytecode (``pip install`` compiles it);
+``--bytecode source`` makes every run compile the tree's sources instead (what a source
+tree gives with ``PYTHONDONTWRITEBYTECODE`` set).
+
 The on-disk cache (``orient_opt.disk_cache``: STEP reads, collision distance fields)
 is set per run by ``--cache``: ``empty`` (default) gives every run a new empty cache
 folder, so a job pays the STEP reader, the fuse and the field as for a part never
@@ -177,9 +183,21 @@ WORKERS = 1
 CACHE_DIRS: dict = {}
 
 
+#: each tree's bytecode folder (``PYTHONPYCACHEPREFIX``; ``--bytecode compiled``), None: sources compiled per run
+PYCACHE_DIRS: dict = {}
+
+
 def _env(root: Path, cache_dir: Path | None = None) -> dict:
     env = dict(os.environ, PYTHONPATH=str(root), ORIENT_OPT_WORKERS=str(WORKERS))
     env.pop("ORIENT_OPT_CACHE", None)
+    if str(root) in PYCACHE_DIRS:
+        # bytecode written by the tree's warm-up run and read by the timed ones, as an
+        # installed package has it (pip compiles it); PYTHONDONTWRITEBYTECODE would make
+        # every run compile the tree's sources again
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = str(PYCACHE_DIRS[str(root)])
+    else:
+        env["PYTHONDONTWRITEBYTECODE"] = "1"
     if cache_dir is not None:
         env["ORIENT_OPT_CACHE_DIR"] = str(cache_dir)
     for v in THREAD_VARS:
@@ -268,6 +286,10 @@ def main(argv=None) -> int:
     ap.add_argument("--cache", choices=("empty", "warm"), default="empty",
                     help="the on-disk cache of each run: empty (a new part) or warm (filled by an "
                          "untimed run of the job first)")
+    ap.add_argument("--bytecode", choices=("compiled", "source"), default="compiled",
+                    help="compiled (default): each tree's modules compiled once by its warm-up run, in "
+                         "a temporary PYTHONPYCACHEPREFIX folder, and read by the timed runs (an installed "
+                         "package); source: every run compiles the tree's sources (no bytecode written)")
     ap.add_argument("--workers", type=int, default=1,
                     help="planner workers per run (default 1: one core; the CPU figures are this process's)")
     args = ap.parse_args(argv)
@@ -288,7 +310,7 @@ def main(argv=None) -> int:
                                                                          else sys.argv[1:]),
               "date": time.strftime("%Y-%m-%dT%H:%M:%S"), "machine": machine_info(),
               "threads": 1, "workers": WORKERS, "quick": args.quick, "rev": args.rev, "cache": args.cache,
-              "jobs": {}}
+              "bytecode": args.bytecode, "jobs": {}}
     tmp = None
     trees = {"this": ROOT}
     cache_tmp = tempfile.TemporaryDirectory(prefix="profile_suite_cache_")
@@ -301,10 +323,13 @@ def main(argv=None) -> int:
                 print(f"profile_suite: cannot check out {args.rev}: {r.stderr.strip()}", file=sys.stderr)
                 return 2
             trees[args.rev] = tmp / "rev"
-            # a warm-up run per tree: compiled-kernel caches and .pyc files written outside the timing
-            for job in jobs[:1]:
-                for root in trees.values():
-                    run_once(root, job, args.quick)
+        if args.bytecode == "compiled":
+            for t, root in trees.items():
+                PYCACHE_DIRS[str(root)] = Path(cache_tmp.name) / ("pycache_" + t.replace("/", "_"))
+        # a warm-up run per tree: compiled-kernel caches and bytecode written outside the timing
+        for job in jobs[:1]:
+            for root in trees.values():
+                run_once(root, job, args.quick)
         if args.cache == "warm":
             for t, root in trees.items():
                 CACHE_DIRS[str(root)] = Path(cache_tmp.name) / t.replace("/", "_")
