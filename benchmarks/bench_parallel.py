@@ -69,16 +69,6 @@ class _CpuStages(_Base):
         finally:
             stage_cpu[name] = stage_cpu.get(name, 0.0) + time.process_time() - c
 _run._Stages = _CpuStages
-from orient_opt.planner import evaluate as _ev
-task_cpu = []
-_task = _ev._metrics_task
-def _timed_task(item):
-    c = time.process_time()
-    try:
-        return _task(item)
-    finally:
-        task_cpu.append(time.process_time() - c)     # recorded on the serial path (this process)
-_ev._metrics_task = _timed_task
 case = next(c for c in load_suite() if Path(c["job"]).stem == job_name)
 over = json.loads(million) if million != "-" else None
 job = load_case_job(case, overrides={"job": {"name": over["name"]}, "toolpath": over["toolpath"]} if over else None)
@@ -99,7 +89,7 @@ print("BENCH_PARALLEL " + json.dumps({
     "status": p.status, "cc_points": int(p.metrics["cc_points"]), "poses": int(len(p.joints)),
     "setup_s": t1 - t0, "plan_s": t2 - t1, "write_s": t3 - t2, "end_to_end_s": t3 - t0,
     "stages_s": {k: v for k, v in p.timings.items() if k != "total"},
-    "stages_main_cpu_s": stage_cpu, "metrics_task_cpu_s": task_cpu, "write_cpu_s": c3 - c2, "plan_cpu_s": plan_cpu,
+    "stages_main_cpu_s": stage_cpu, "write_cpu_s": c3 - c2, "plan_cpu_s": plan_cpu,
     "passes": int(np.max(p.pass_index)) + 1 if len(p.pass_index) else 0,
     "retract_segments": int(np.count_nonzero(p.retract_before[1:])) + 1 if len(p.retract_before) else 0,
     "peak_rss_main_bytes": self_ru.ru_maxrss * 1024, "peak_rss_worker_bytes": kids_ru.ru_maxrss * 1024,
@@ -348,8 +338,8 @@ def scaling_model(run: dict, workers=(1, 2, 4, 8, 16, 32, 64)) -> dict:
     - a stage of ``k`` independent chunks takes ``t / min(n, k)`` (toolpath: passes;
       collision, densify, verify: 8192-pose chunks); surface, axes, kinematics,
       smoothing and feed stay serial;
-    - the submitted tasks (the plan's surface measures from the end of the toolpath
-      stage, the three baselines from the end of the collision stage) run on the
+    - the submitted tasks (the plan's scallop and chord error from the end of the
+      toolpath stage, the baselines' parts from the end of the collision stage) run on the
       ``n - 1`` pool lanes beside this process's stages, and this process, once done
       with the plan's own metrics, takes those not started (:func:`_schedule`);
     - writing: at 1 worker as measured; from 2 workers the program in the second
@@ -368,9 +358,12 @@ def scaling_model(run: dict, workers=(1, 2, 4, 8, 16, 32, 64)) -> dict:
     for e in ev:
         if e["kind"] == "step":
             steps[e["name"]] = steps.get(e["name"], 0.0) + e["end"] - e["start"]
-    surf, own = task.get("surface measures", 0.0), task.get("optimized", 0.0)
-    base = [task.get(k, 0.0) for k in ("uniform", "moving-average", "normals")]
-    residual = max(cpu.get("metrics", 0.0) - surf - own - sum(base), 0.0)
+    surf = [task.get(f"surface {k}", 0.0) for k in ("scallop", "chord")]
+    own = sum(v for k, v in task.items() if k.startswith("optimized"))
+    # in the order start_baselines submits them
+    base = [task.get("uniform", 0.0)] + [task.get(f"{b} {part}", 0.0) for part in ("collisions", "motion", "controller")
+                                         for b in ("moving-average", "normals")]
+    residual = max(cpu.get("metrics", 0.0) - sum(surf) - own - sum(base), 0.0)
     # between the stages (the re-plan loop's checks of the densified poses), counted serial
     other = max(run.get("plan_cpu_s", 0.0) - sum(cpu.values()), 0.0)
     # the write steps' CPU: the write's CPU in the proportions of their wall times
@@ -389,8 +382,8 @@ def scaling_model(run: dict, workers=(1, 2, 4, 8, 16, 32, 64)) -> dict:
             head = cpu.get("axes", 0.0) + cpu.get("kinematics", 0.0) + par("collision")
             chain = smoothing + par("densify") + cpu.get("feed", 0.0) + par("verify") + own + residual + other
             if n == 1:
-                return t + head + chain + surf + sum(base) + w
-            t += _schedule(n, head, [(0.0, surf)] + [(head, b) for b in base], head + chain)
+                return t + head + chain + sum(surf) + sum(base) + w
+            t += _schedule(n, head, [(0.0, c) for c in surf] + [(head, b) for b in base], head + chain)
             # the program on the pool process, the plan.json text here, the csv's pieces
             # on both (fine enough to balance)
             return (t + max(program, encode, (program + texts + encode) / 2)

@@ -79,3 +79,31 @@ def test_a_cached_step_mesh_warns_as_its_first_read_did():
         warnings.simplefilter("always")
         step.read_step_mesh(path, 0.05)
     assert [str(w.message) for w in again] == [str(w.message) for w in first]
+
+
+def test_the_metrics_measured_in_parts_are_the_whole_measurement_key_for_key():
+    """The plan's and each baseline's metrics, measured as parts (surface measures,
+    motion, collisions, controller) and joined, equal one ``method_metrics`` call on the
+    same poses: the same values and the same key order (plan.json's bytes)."""
+    from orient_opt.feed import schedule_with_breaks
+    from orient_opt.planner import evaluate, run
+    from orient_opt.planner.frame import Frame
+    from orient_opt.planner.stages import operation_of_job
+    job = load_case_job(CASES[0], quick=True)
+    p, collider = run.plan_and_collider(job, workers=1)
+    op = operation_of_job(job, Frame.of_job(job))
+
+    def whole(poses_joints, tips, axes, breaks, toolpath, collision, schedule):
+        return evaluate.method_metrics(op, poses_joints, tips, axes, breaks, toolpath=toolpath,
+                                       collision=collision, schedule=schedule)
+
+    counts = {k: p.metrics[k] for k in ("collisions", "collision_moves", "min_clearance_mm")}
+    sched = schedule_with_breaks(op.machine, p.joints, p.tip, op.feed.feed_mm_min, p.retract_before)
+    tp = p.baseline_poses["normals"].toolpath               # the plan's CC toolpath (its poses densified)
+    expect = whole(p.joints, p.tip, p.tool_axes, p.retract_before, tp, counts, sched)
+    assert list(p.metrics.items()) == list(expect.items())
+    for name, poses in p.baseline_poses.items():
+        counts = evaluate._collision_counts(collider, poses)
+        sched = schedule_with_breaks(op.machine, poses.joints, poses.tips, op.feed.feed_mm_min, poses.breaks)
+        expect = whole(poses.joints, poses.tips, poses.tool_axes, poses.breaks, poses.toolpath, counts, sched)
+        assert list(p.baselines[name].items()) == list(expect.items()), name

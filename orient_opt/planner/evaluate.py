@@ -11,12 +11,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import OrientOptError
-from ..feed import schedule_with_breaks
 from ..toolpath import arc_length
 from .stages import Poses
 
-__all__ = ["Verified", "verify", "method_metrics", "measure_methods", "surface_measures_of", "start_surface_measures",
-           "feed_series", "rotary_series"]
+__all__ = ["Verified", "verify", "method_metrics", "motion_metrics", "with_collisions", "measure_methods",
+           "surface_measures_of", "start_surface_measures", "controller_metrics", "controller_model",
+           "controller_fields", "feed_series", "rotary_series"]
 
 
 @dataclass(frozen=True)
@@ -91,63 +91,104 @@ def feed_series(tips, sched, max_points: int = 2000) -> dict:
 
 def method_metrics(op, joints, tips, axes, breaks, *, toolpath, collision, schedule,
                    surface_measures=True) -> dict:
-    """DESIGN.md §8 metrics of one method's poses (``cc_points`` from its toolpath).
+    """DESIGN.md §8 metrics of one method's poses (``cc_points`` from its toolpath):
+    :func:`motion_metrics`, the surface measures and :func:`controller_metrics`.
 
     ``surface_measures``: True measures the chord error and the scallop here
     (:func:`surface_measures_of`); False skips them (they depend on the CC points only;
     the caller copies them from a method on the same toolpath, or from
     :func:`start_surface_measures`).
     """
-    from ..metrics import compute_metrics
-    met = compute_metrics(machine=op.machine, joints=joints, tip=tips, tool_axes=axes, s=arc_length(tips),
-                          feed_mm_min=op.feed.feed_mm_min, surface=None, toolpath=toolpath,
-                          tool=op.tool, collision=collision, breaks=breaks, schedule=schedule)
+    met = motion_metrics(op, joints, tips, axes, breaks, toolpath=toolpath, collision=collision, schedule=schedule)
     if surface_measures:
         met.update(surface_measures_of(op, toolpath))
-    met["cc_points"] = int(len(toolpath.cc_points))
     met.update(controller_metrics(op, joints, tips, axes, breaks, schedule, met))
     return met
 
 
-def surface_measures_of(op, toolpath) -> dict:
+def motion_metrics(op, joints, tips, axes, breaks, *, toolpath, collision, schedule) -> dict:
+    """:func:`orient_opt.metrics.compute_metrics` of one method's poses without the surface
+    measures, ``cc_points`` from its toolpath (``collision`` may be None: then
+    :func:`with_collisions` adds the counts later, to the same keys)."""
+    from ..metrics import compute_metrics
+    met = compute_metrics(machine=op.machine, joints=joints, tip=tips, tool_axes=axes, s=arc_length(tips),
+                          feed_mm_min=op.feed.feed_mm_min, surface=None, toolpath=toolpath,
+                          tool=op.tool, collision=collision, breaks=breaks, schedule=schedule)
+    met["cc_points"] = int(len(toolpath.cc_points))
+    return met
+
+
+def with_collisions(met: dict, collision: dict) -> dict:
+    """``met`` (of :func:`motion_metrics` without collisions) with the collision counts
+    set as :func:`~orient_opt.metrics.compute_metrics` sets them (the keys it already
+    has, so the order of the keys is the same)."""
+    from ..metrics.compute import _plain
+    for k in ("collisions", "collision_moves", "min_clearance_mm"):
+        if collision.get(k) is not None:
+            met[k] = _plain(collision[k])
+    return met
+
+
+_SURFACE_KEYS = {"chord": "chord_error_max_mm", "scallop": "scallop_max_mm"}
+
+
+def surface_measures_of(op, toolpath, which=("chord", "scallop")) -> dict:
     """``chord_error_max_mm`` and ``scallop_max_mm`` of ``toolpath`` on the operation's
-    surface, as :func:`orient_opt.metrics.compute_metrics` measures them (no scallop
-    for a flat-bottomed cutter), in chunks over the workers when the executor in use
-    is parallel (:mod:`orient_opt.parallel.work`: the serial values)."""
+    surface (``which``: the measures to take), as :func:`orient_opt.metrics.compute_metrics`
+    measures them (no scallop for a flat-bottomed cutter), in chunks over the workers
+    when the executor in use is parallel (:mod:`orient_opt.parallel.work`: the serial
+    values)."""
     from .. import parallel
     from ..metrics.compute import _flat_bottom, _max_of
     from ..parallel import work
     from ..toolpath import measure
     split = parallel.current().parallel
-    chord = (work if split else measure).measure_chord_error(op.surface, toolpath)
-    out = {"chord_error_max_mm": _max_of(chord), "scallop_max_mm": None}
-    if op.tool is not None and not _flat_bottom(op.tool):
-        out["scallop_max_mm"] = _max_of((work if split else measure).measure_scallop(op.surface, toolpath, op.tool))
+    out = {}
+    if "chord" in which:
+        out["chord_error_max_mm"] = _max_of((work if split else measure).measure_chord_error(op.surface, toolpath))
+    if "scallop" in which:
+        out["scallop_max_mm"] = None
+        if op.tool is not None and not _flat_bottom(op.tool):
+            out["scallop_max_mm"] = _max_of((work if split else measure).measure_scallop(op.surface, toolpath,
+                                                                                         op.tool))
     return out
 
 
 def _surface_task(item):
-    op, toolpath = item
-    return surface_measures_of(op, toolpath)
+    op, toolpath, which = item
+    return surface_measures_of(op, toolpath, which)
 
 
-def start_surface_measures(op, toolpath):
-    """:func:`surface_measures_of` the plan's CC toolpath as a task on the executor in use,
-    submitted once the toolpath exists (on a pool it runs beside the next stages)."""
+def start_surface_measures(op, toolpath) -> list:
+    """:func:`surface_measures_of` the plan's CC toolpath as tasks on the executor in use
+    (the scallop, then the chord error), submitted once the toolpath exists (on a pool
+    they run beside the next stages); their results joined in order make the dict."""
     from .. import parallel
-    return parallel.current().submit(_surface_task, (op, toolpath), label="surface measures")
+    ex = parallel.current()
+    return [ex.submit(_surface_task, (op, toolpath, (k,)), label=f"surface {k}") for k in ("scallop", "chord")]
 
 
 def controller_metrics(op, joints, tips, axes, breaks, schedule, met) -> dict:
     """``cycle_time_s`` of the program on the controller of the operation's dialect
     (:mod:`orient_opt.post.timing`), the path-exact schedule's as
     ``cycle_time_path_exact_s``, and the controller's predicted corner rounding."""
+    return controller_fields(met, controller_model(op, joints, tips, axes, breaks, schedule))
+
+
+def controller_model(op, joints, tips, axes, breaks, schedule) -> dict:
+    """The controller model's prediction (:func:`orient_opt.post.timing.predict`) of the
+    program of these poses: ``cycle_time_s``, ``corner_error_max_mm``."""
     from ..post.timing import predict
-    out = predict(op.machine, joints, tips, axes, np.asarray(schedule.block_times, float), breaks,
-                  op.feed.feed_mm_min, dialect=op.dialect, tool_length=float(op.tool.gauge_length),
-                  options=op.program)
-    ce = out["corner_error_max_mm"]
-    return {"cycle_time_path_exact_s": met.get("cycle_time_s"), "cycle_time_s": out["cycle_time_s"],
+    return predict(op.machine, joints, tips, axes, np.asarray(schedule.block_times, float), breaks,
+                   op.feed.feed_mm_min, dialect=op.dialect, tool_length=float(op.tool.gauge_length),
+                   options=op.program)
+
+
+def controller_fields(met: dict, model: dict) -> dict:
+    """The metrics of :func:`controller_metrics` from ``met`` (its path-exact
+    ``cycle_time_s``) and the :func:`controller_model` output."""
+    ce = model["corner_error_max_mm"]
+    return {"cycle_time_path_exact_s": met.get("cycle_time_s"), "cycle_time_s": model["cycle_time_s"],
             "corner_error_max_mm": ce if np.isfinite(ce) else None}
 
 
@@ -184,9 +225,10 @@ def measure_methods(op, joints, tips, axes, breaks, *, toolpath, collision, sche
 
     ``surface`` (:func:`start_surface_measures` of ``toolpath``) and ``baselines``
     (:func:`orient_opt.planner.baselines.start_baselines`) are tasks submitted
-    earlier; the plan's own metrics are one more, and every task no pool process has
-    started yet runs here (:meth:`~orient_opt.parallel.Executor.gather`). ``poses_out``
-    receives name -> poses of every baseline measured.
+    earlier; the plan's own metrics are two more (:func:`motion_metrics`, the
+    :func:`controller_model`), and every task no pool process has started yet runs
+    here (:meth:`~orient_opt.parallel.Executor.gather`). ``poses_out`` receives name ->
+    poses of every baseline measured.
 
     Returns
     -------
@@ -202,21 +244,31 @@ def measure_methods(op, joints, tips, axes, breaks, *, toolpath, collision, sche
     from .. import parallel
     from .baselines import collect_baselines
     ex = parallel.current()
-    own = ex.submit(_metrics_task, (op, joints, tips, axes, breaks, toolpath, collision, schedule, False),
-                    label="optimized")
+    item = (op, joints, tips, axes, breaks, toolpath, collision, schedule)
+    own = [ex.submit(_own_task, ("motion", *item), label="optimized motion"),
+           ex.submit(_own_task, ("controller", *item), label="optimized controller")]
     names = list(baselines)
-    results = ex.gather([surface, own, *baselines.values()], return_exceptions=True)
-    for name, res in zip(["surface measures", "optimized", *names], results):
+    pieces = [(name, piece) for name in names for piece in baselines[name]]
+    results = ex.gather([*surface, *own, *(baselines[n][p] for n, p in pieces)], return_exceptions=True)
+    for res in results[:len(surface) + 2]:
+        if isinstance(res, BaseException):
+            raise res
+    metrics = results[len(surface)]
+    metrics.update(controller_fields(metrics, results[len(surface) + 1]))
+    for res in results[:len(surface)]:
+        metrics.update(res)
+    by_name: dict = {name: {} for name in names}
+    for (name, piece), res in zip(pieces, results[len(surface) + 2:]):
         if isinstance(res, BaseException) and (name != "uniform" or not isinstance(res, OrientOptError)):
             raise res
-    metrics = results[1][0]
-    metrics.update(results[0])
+        by_name[name][piece] = res
     out, feeds, poses = {}, {}, {}
-    for name, res in zip(names, results[2:]):
-        if isinstance(res, BaseException):
-            out[name] = {"error": str(res)}
+    for name in names:
+        error = next((r for r in by_name[name].values() if isinstance(r, BaseException)), None)
+        if error is not None:
+            out[name] = {"error": str(error)}
             continue
-        poses[name], out[name], feeds[name] = collect_baselines(name, res, nominal)
+        poses[name], out[name], feeds[name] = collect_baselines(name, by_name[name], nominal)
         if poses[name].toolpath is nominal.toolpath:
             for k in ("chord_error_max_mm", "scallop_max_mm"):
                 out[name][k] = metrics.get(k)
@@ -227,15 +279,14 @@ def measure_methods(op, joints, tips, axes, breaks, *, toolpath, collision, sche
     return metrics, out, rotary, feeds
 
 
-def _metrics_task(item):
-    """One method's metrics (and, for a baseline, its feed schedule and feed series)."""
-    op, joints, tips, axes, breaks, toolpath, collision, schedule, surface = item
-    baseline = schedule is None
-    if baseline:
-        schedule = schedule_with_breaks(op.machine, joints, tips, op.feed.feed_mm_min, breaks)
-    met = method_metrics(op, joints, tips, axes, breaks, toolpath=toolpath, collision=collision,
-                         schedule=schedule, surface_measures=surface)
-    return met, (feed_series(tips, schedule) if baseline else None)
+def _own_task(item):
+    """A part of the plan's own metrics: ``motion`` (:func:`motion_metrics`) or
+    ``controller`` (:func:`controller_model`)."""
+    part, op, joints, tips, axes, breaks, toolpath, collision, schedule = item
+    if part == "motion":
+        return motion_metrics(op, joints, tips, axes, breaks, toolpath=toolpath, collision=collision,
+                              schedule=schedule)
+    return controller_model(op, joints, tips, axes, breaks, schedule)
 
 
 def rotary_series(machine, rotary) -> dict:
