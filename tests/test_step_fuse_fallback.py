@@ -1,5 +1,6 @@
 """A STEP part of overlapping solids whose OpenCascade fuse fails: the solids' meshes are
-united instead (containment stays right), or the job opts out with a warning in the plan."""
+united instead (containment stays right), a failure of that too names the job's opt-out,
+and a job that opts out gets a warning in the plan."""
 
 from __future__ import annotations
 
@@ -38,20 +39,99 @@ def two_solids(tmp_path_factory):
     return p
 
 
-def _failing_fuse(shape, path):
+#: inside both solids, inside only the cylinder, inside only the box, outside
+PROBES = np.array([[1.0, 1.0, 2.0], [-1.0, -1.0, 6.0], [8.0, 8.0, 2.0], [8.0, 8.0, 6.0]])
+
+
+def _failing_fuse(solids):
     raise step._FuseFailed("BRepAlgoAPI_Fuse of the 2 solids failed")
+
+
+def _read(path, **kwargs):
+    step._MESH_CACHE.clear()
+    return step.read_step_mesh(path, tol=0.02, **kwargs)
+
+
+def test_the_fuse_with_oriented_boxes_gives_the_mesh_of_the_plain_fuse(two_solids, monkeypatch):
+    from OCP.BRepAlgoAPI import BRepAlgoAPI_Fuse
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")             # the primary path: no warning
+        fused = _read(two_solids)
+    monkeypatch.setattr(BRepAlgoAPI_Fuse, "SetUseOBB", lambda self, flag: None)
+    plain = _read(two_solids)
+    np.testing.assert_array_equal(fused.vertices, plain.vertices)
+    np.testing.assert_array_equal(fused.faces, plain.faces)
+    assert fused.is_watertight and abs(fused.volume - UNION_VOLUME) < 0.01 * UNION_VOLUME
 
 
 def test_a_failed_fuse_falls_back_to_the_union_of_the_solids_meshes(two_solids, monkeypatch):
     monkeypatch.setattr(step, "_fuse_solids", _failing_fuse)
-    step._MESH_CACHE.clear()
     with pytest.warns(RuntimeWarning, match="meshes united"):
-        mesh = step.read_step_mesh(two_solids, tol=0.02)
-    assert mesh.is_watertight
+        mesh = _read(two_solids)
+    assert mesh.is_watertight and mesh.is_winding_consistent
+    assert mesh.body_count == 1
     assert abs(mesh.volume - UNION_VOLUME) < 0.01 * UNION_VOLUME
-    # inside both solids, inside only the cylinder, inside only the box, outside
-    inside = mesh.contains(np.array([[1.0, 1.0, 2.0], [-1.0, -1.0, 6.0], [8.0, 8.0, 2.0], [8.0, 8.0, 6.0]]))
-    assert inside.tolist() == [True, True, True, False]
+    assert mesh.contains(PROBES).tolist() == [True, True, True, False]
+
+
+def test_the_united_mesh_has_no_edge_shorter_than_the_simplify_tolerance(two_solids, monkeypatch):
+    # the boolean's needle triangles are collapsed, so vertex merging cannot pinch an edge
+    monkeypatch.setattr(step, "_fuse_solids", _failing_fuse)
+    with pytest.warns(RuntimeWarning, match="meshes united"):
+        mesh = _read(two_solids)
+    assert mesh.edges_unique_length.min() >= step._UNION_SIMPLIFY * 0.02
+
+
+def test_a_fuse_of_the_wrong_volume_falls_back_to_the_mesh_union(two_solids, monkeypatch):
+    real = step._volume
+    calls = []
+
+    def volume(shape):              # the fused shape's volume (the last call) reads 0
+        calls.append(shape)
+        return 0.0 if len(calls) == 5 else real(shape)
+    monkeypatch.setattr(step, "_volume", volume)
+    with pytest.warns(RuntimeWarning, match=r"gave volume 0 mm\^3.*meshes united"):
+        mesh = _read(two_solids)
+    assert abs(mesh.volume - UNION_VOLUME) < 0.01 * UNION_VOLUME
+
+
+def test_a_solid_that_does_not_mesh_closed_ends_in_the_opt_out_error(two_solids, monkeypatch):
+    real, calls = step._mesh_shape, []
+
+    def holed(shape, path, tol, angular_tol):      # the first solid's mesh loses a triangle
+        m = real(shape, path, tol, angular_tol)
+        calls.append(1)
+        return type(m)(m.vertices, m.faces[1:], process=False) if len(calls) == 1 else m
+    monkeypatch.setattr(step, "_fuse_solids", _failing_fuse)
+    monkeypatch.setattr(step, "_mesh_shape", holed)
+    with pytest.raises(StepFileError, match=r"solid\(s\) \[0\] do not mesh closed.*collision\.fuse = false"):
+        _read(two_solids)
+
+
+def test_a_union_of_the_wrong_volume_ends_in_the_opt_out_error(two_solids, monkeypatch):
+    import manifold3d
+    real = manifold3d.Manifold
+
+    class OnlyTheCylinder:          # a "union" that lost the box: below the largest solid
+        def __new__(cls, mesh):
+            return real(mesh)
+
+        @staticmethod
+        def batch_boolean(parts, op):
+            return real.batch_boolean(parts[1:], op)
+    monkeypatch.setattr(step, "_fuse_solids", _failing_fuse)
+    monkeypatch.setattr(manifold3d, "Manifold", OnlyTheCylinder)
+    with pytest.raises(StepFileError, match=r"not a closed solid of volume within.*collision\.fuse = false"):
+        _read(two_solids)
+
+
+def test_without_manifold3d_a_failed_fuse_names_the_step_extra(two_solids, monkeypatch):
+    import sys
+    from orient_opt.errors import MissingDependencyError
+    monkeypatch.setattr(step, "_fuse_solids", _failing_fuse)
+    monkeypatch.setitem(sys.modules, "manifold3d", None)        # import raises ImportError
+    with pytest.raises(MissingDependencyError, match="manifold3d.*step"):
+        _read(two_solids)
 
 
 def test_the_unfused_mesh_gets_containment_wrong_where_the_solids_overlap(two_solids):
@@ -61,12 +141,15 @@ def test_the_unfused_mesh_gets_containment_wrong_where_the_solids_overlap(two_so
 
 
 def test_when_the_mesh_union_fails_too_the_error_names_the_job_opt_out(two_solids, monkeypatch):
-    import trimesh
+    import manifold3d
+
+    class Refusing:
+        def __new__(cls, mesh):
+            raise manifold3d.ManifoldError("not an oriented 2-manifold (planted)")
     monkeypatch.setattr(step, "_fuse_solids", _failing_fuse)
-    monkeypatch.setattr(trimesh.boolean, "union", lambda *a, **k: (_ for _ in ()).throw(ValueError("no")))
-    step._MESH_CACHE.clear()
-    with pytest.raises(StepFileError, match=r"collision\.fuse = false"):
-        step.read_step_mesh(two_solids, tol=0.02)
+    monkeypatch.setattr(manifold3d, "Manifold", Refusing)
+    with pytest.raises(StepFileError, match=r"mesh union failed too.*planted.*collision\.fuse = false"):
+        _read(two_solids)
 
 
 def test_a_job_can_opt_out_of_the_fuse_and_the_plan_and_report_say_so(two_solids, tmp_path):

@@ -1,6 +1,6 @@
-"""read_step_mesh(fuse=True): the solids of a STEP file are united (BRepAlgoAPI_Fuse)
-before meshing, so overlapping bodies give one watertight solid whose containment
-answers match independent oracles (hand-computed union volume, OCP's GProp volume,
+"""read_step_mesh(fuse=True): the solids of a STEP file are meshed as their union (each
+solid's mesh, united by manifold3d), so overlapping bodies give one watertight solid whose
+containment answers match independent oracles (hand-computed union volume, OCP's GProp volume,
 OCP's solid classifier on the original bodies, trimesh's signed distance)."""
 
 from __future__ import annotations
@@ -148,7 +148,7 @@ def test_impeller_mesh_volume_matches_the_occ_fused_volume(impeller_mesh, impell
     v_fused = vol(op.Shape())
     v_sum = sum(vol(s) for s in impeller_solids)
     assert v_fused < 0.99 * v_sum                        # the bodies really overlap
-    assert impeller_mesh.volume == pytest.approx(v_fused, rel=0.01)
+    assert impeller_mesh.volume == pytest.approx(v_fused, rel=1e-3)
 
 
 def test_impeller_containment_matches_occ_classifier_on_the_original_bodies(

@@ -14,21 +14,25 @@ OCP is imported inside the functions so that ``import orient_opt`` stays fast.
 Notes on multi-body parts (``read_step_mesh(..., fuse=True)``)
 --------------------------------------------------------------
 Many STEP exports hold a part as several overlapping solids (the impeller: a hub,
-10 blades whose roots run into it, and a 1.7e-4 mm^3 sliver).  Meshing the faces as
+9 blades whose roots run into it, and a 1.7e-4 mm^3 sliver).  Meshing the faces as
 stored gives a self-overlapping mesh on which ray-parity containment is wrong (a
 point inside two bodies counts as outside; 37 % vs 14 % "inside" for the ball centres
 of impeller face 0).  ``read_step_mesh`` therefore unites the solids first with one
-General-Fuse ``BRepAlgoAPI_Fuse`` (serial, fuzzy 0.01 mm, no ``SimplifyResult``;
-both choices were needed for a hole-free BRepMesh, see ``_FUSE_FUZZY``), after
-dropping slivers (< 1e-6 of the largest solid's volume, with a warning).  When that
-fuse fails (or gives a volume outside [largest solid, sum of the solids]) each solid is
-meshed on its own and the closed meshes are united by manifold3d's mesh boolean (with
-a warning), so containment stays right; only when that fails too is
-:class:`StepFileError` raised (never a silent fall-back to the unsafe unfused mesh);
-``fuse=False`` (the job's ``collision.fuse = false``) meshes the faces as stored.  On the impeller the fuse
-is the slowest part of a STEP read, so the mesh is kept in memory and on disk
-(:mod:`orient_opt.disk_cache`, keyed by the file's content and the settings); it is
-watertight, one body, volume within 0.1 % of OCP's GProp volume of the fused shape.
+General-Fuse ``BRepAlgoAPI_Fuse`` (serial, fuzzy 0.01 mm, oriented bounding boxes, no
+``SimplifyResult``; both the fuzzy value and no simplification were needed for a
+hole-free BRepMesh, see ``_FUSE_FUZZY``), after dropping slivers (< 1e-6 of the largest
+solid's volume, with a warning).  When that fuse fails (or gives a volume outside
+[largest solid, sum of the solids]) each solid is meshed on its own and the closed
+meshes are united by manifold3d's mesh boolean (with a warning), so containment stays
+right; only when that fails too is :class:`StepFileError` raised (never a silent
+fall-back to the unsafe unfused mesh); ``fuse=False`` (the job's
+``collision.fuse = false``) meshes the faces as stored.  The mesh union would be far
+cheaper than the fuse as the primary path, but its tessellation differs (each solid's
+faces meshed whole instead of the fused shape's split faces) and so do the plans made
+on it.  The fuse is the slowest part of a STEP read, so the mesh is kept in memory and
+on disk (:mod:`orient_opt.disk_cache`, keyed by the file's content and the settings);
+it is watertight, one body, volume within 0.1 % of OCP's GProp volume of the fused
+shape.
 """
 
 from __future__ import annotations
@@ -521,14 +525,20 @@ def _read_step_uncached(path, faces: str) -> list[StepFace]:
 
 _MESH_CACHE: dict = {}
 _MESH_CACHE_SIZE = 8
+#: what a step-mesh entry holds; bumped when the same settings give another mesh
+_MESH_FORMAT = 2
 #: solids with a volume below this fraction of the largest solid's are dropped before
 #: the fuse (STEP export slivers such as the impeller's 0.2 mm, 1.7e-4 mm^3 solid)
 _SLIVER_FRACTION = 1e-6
-#: fuzzy value (mm) of the boolean union: coincident faces of separately modelled
-#: bodies (blade roots on the hub) are merged within this distance.  On the impeller,
-#: 1e-5 leaves 0.007 mm edges where each blade's trailing edge meets the hub's bottom
-#: face, and BRepMesh then leaves small holes there (at tol 0.05, angular 0.3); 0.01
-#: merges them and the mesh is watertight at every tested tolerance (0.01-0.1 mm).
+#: edges of the mesh union (the fallback) shorter than this fraction of ``tol`` are collapsed
+#: (manifold3d's ``simplify``): the exact boolean leaves needle triangles where two
+#: solids' tessellations cross, and vertices a few 1e-9 mm apart that trimesh's vertex
+#: merge would fuse into non-manifold edges.  The shape moves by at most this much.
+_UNION_SIMPLIFY = 1e-3
+#: fuzzy value (mm) of the OpenCascade fuse: coincident faces of
+#: separately modelled bodies (blade roots on the hub) are merged within this distance.
+#: On the impeller, 1e-5 leaves 0.007 mm edges where each blade's trailing edge meets
+#: the hub's bottom face, and BRepMesh then leaves small holes there; 0.01 merges them.
 _FUSE_FUZZY = 1e-2
 
 
@@ -537,17 +547,20 @@ def read_step_mesh(path, tol: float = 0.05, angular_tol: float = 0.3, fuse: bool
 
     With ``fuse=True`` (the default) every solid of the file is first united into one
     with OpenCascade's boolean union (``BRepAlgoAPI_Fuse``, all solids as arguments
-    and tools of one General-Fuse operation, fuzzy value 0.01 mm; ``SimplifyResult``
-    is deliberately not called: its merged faces mesh with holes), so a part modelled as
-    several overlapping bodies (hub + blades) becomes one non-self-overlapping
-    solid whose mesh answers inside/outside queries correctly.  Sliver solids (volume
-    below 1e-6 of the largest solid) are dropped with a :class:`RuntimeWarning`.
+    and tools of one General-Fuse operation, serial, fuzzy value 0.01 mm, oriented
+    bounding boxes; ``SimplifyResult`` is deliberately not called: its merged faces
+    mesh with holes), so a part modelled as several overlapping bodies (hub + blades)
+    becomes one non-self-overlapping solid whose mesh answers inside/outside queries
+    correctly.  Should the fuse fail, each solid is meshed on its own and the closed
+    meshes are united by manifold3d's exact mesh boolean, with a
+    :class:`RuntimeWarning`.  Sliver solids (volume below 1e-6 of the largest solid)
+    are dropped with a :class:`RuntimeWarning`.
 
     Results are cached in memory per (resolved path, size, mtime, tol, angular_tol,
     fuse) and on disk per (file content, tol, angular_tol, fuse, reader and package
-    versions) (:mod:`orient_opt.disk_cache`: a new part pays the fuse once, later
-    runs read the mesh back); a cached read warns as the first read did, and a copy of
-    the cached mesh is returned on every call.
+    versions) (:mod:`orient_opt.disk_cache`: a new part pays the read once, later runs
+    read the mesh back); a cached read warns as the first read did, and a copy of the
+    cached mesh is returned on every call.
 
     Parameters
     ----------
@@ -557,9 +570,9 @@ def read_step_mesh(path, tol: float = 0.05, angular_tol: float = 0.3, fuse: bool
     angular_tol : float
         Angular deflection (rad).
     fuse : bool
-        Unite the solids before meshing.  ``False`` meshes every face of the file as
-        stored: overlapping bodies then give a self-overlapping mesh on which
-        ray-parity containment tests are wrong.
+        Unite the solids.  ``False`` meshes every face of the file as stored:
+        overlapping bodies then give a self-overlapping mesh on which ray-parity
+        containment tests are wrong.
 
     Returns
     -------
@@ -587,7 +600,8 @@ def read_step_mesh(path, tol: float = 0.05, angular_tol: float = 0.3, fuse: bool
         if hit is None and disk_cache.enabled():
             disk_key = disk_cache.make_key(_MESH_KIND, _reader_settings(
                 p, {"tol": tol, "angular_tol": angular_tol, "fuse": bool(fuse),
-                    "sliver_fraction": _SLIVER_FRACTION, "fuse_fuzzy": _FUSE_FUZZY},
+                    "sliver_fraction": _SLIVER_FRACTION, "union_simplify": _UNION_SIMPLIFY,
+                    "fuse_fuzzy": _FUSE_FUZZY, "mesh_format": _MESH_FORMAT},
                 packages=("cadquery-ocp", "trimesh", "manifold3d")))
             entry = disk_cache.load(_MESH_KIND, disk_key)
             hit = _mesh_from_entry(entry, path) if entry is not None else None
@@ -632,25 +646,34 @@ def _solids(shape) -> list:
     return out
 
 
-def _fuse_solids(shape, path):
-    """Boolean union of every solid of ``shape`` (``BRepAlgoAPI_Fuse``).
-
-    Shapes with fewer than two solids (or only surfaces) are returned unchanged.
-    """
-    import warnings
-
-    solids = _solids(shape)
-    if len(solids) < 2:
-        return shape
+def _drop_slivers(solids: list, path) -> list:
+    """``solids`` without those below ``_SLIVER_FRACTION`` of the largest one's volume
+    (with a warning naming their volumes)."""
     vols = np.array([abs(_volume(s)) for s in solids])
     keep = vols >= _SLIVER_FRACTION * vols.max()
     if not keep.all():
         warnings.warn(f"{str(path)!r}: dropped {int((~keep).sum())} sliver solid(s) of "
                       f"volume {np.round(vols[~keep], 9).tolist()} mm^3 before the fuse",
                       RuntimeWarning, stacklevel=4)
-    solids = [s for s, k in zip(solids, keep) if k]
-    if len(solids) == 1:
-        return solids[0]
+    return [s for s, k in zip(solids, keep) if k]
+
+
+class _FuseFailed(Exception):
+    """OpenCascade's boolean union failed (the reason); the mesh union is tried next."""
+
+
+_OPT_OUT = ("; set collision.fuse = false in the job (or fuse=False) to mesh the solids as "
+            "stored: containment tests are then wrong where they overlap")
+
+
+def _fuse_solids(solids: list):
+    """OpenCascade's boolean union of ``solids`` (one General-Fuse ``BRepAlgoAPI_Fuse``:
+    serial, fuzzy ``_FUSE_FUZZY``, oriented bounding boxes for the interference filter;
+    ``SimplifyResult`` is not called: its merged faces mesh with holes).
+
+    Raises _FuseFailed (the reason) when it fails or gives a volume outside [largest
+    solid, sum of the solids].
+    """
     from OCP.BRepAlgoAPI import BRepAlgoAPI_Fuse
     from OCP.collections import List_TopoDS_Shape
 
@@ -662,78 +685,81 @@ def _fuse_solids(shape, path):
     op.SetArguments(args)
     op.SetTools(tools)
     op.SetRunParallel(False)
+    # OBBs of the blades around a hub overlap far less than their AABBs: fewer face
+    # pairs reach the exact intersection; the result is the same shape
+    op.SetUseOBB(True)
     op.SetFuzzyValue(_FUSE_FUZZY)
     op.Build()
     if not op.IsDone():
         raise _FuseFailed(f"BRepAlgoAPI_Fuse of the {len(solids)} solids failed")
+    vols = [abs(_volume(s)) for s in solids]
     out = op.Shape()
     v_out = abs(_volume(out)) if not out.IsNull() else float("nan")
-    if out.IsNull() or not (0.999 * vols[keep].max() <= v_out <= 1.001 * vols[keep].sum()):
+    if out.IsNull() or not (0.999 * max(vols) <= v_out <= 1.001 * sum(vols)):
         raise _FuseFailed(f"BRepAlgoAPI_Fuse of the {len(solids)} solids gave volume {v_out:.6g} "
-                          f"mm^3, outside [largest solid {vols[keep].max():.6g}, sum "
-                          f"{vols[keep].sum():.6g}]")
+                          f"mm^3, outside [largest solid {max(vols):.6g}, sum {sum(vols):.6g}]")
     return out
 
 
-class _FuseFailed(Exception):
-    """OpenCascade's boolean union failed (the reason); the mesh union is tried next."""
+def _mesh_union(solids: list, path, tol: float, angular_tol: float, reason: str):
+    """Fallback of a failed OpenCascade fuse: each solid meshed on its own, the closed
+    meshes united by manifold3d's exact mesh boolean (``Manifold.batch_boolean``,
+    float64 vertices), so containment stays right.
 
-
-def _kept_solids(shape) -> list:
-    solids = _solids(shape)
-    if len(solids) < 2:
-        return solids
-    vols = np.array([abs(_volume(s)) for s in solids])
-    return [s for s, v in zip(solids, vols) if v >= _SLIVER_FRACTION * vols.max()]
-
-
-def _mesh_union(shape, path, tol: float, angular_tol: float, reason: str):
-    """Fallback of a failed OpenCascade fuse: each solid meshed on its own, the meshes
-    united by manifold3d's exact mesh boolean, so containment stays right.
-
-    Raises StepFileError when a solid's mesh is not closed or the union fails (then only
+    Raises StepFileError when a solid's mesh is not closed or the union fails or is not
+    a closed mesh of a volume within [largest solid, sum of the solids] (then only
     ``fuse=False`` remains, with containment wrong where the solids overlap).
     """
-    import warnings
-
     import trimesh
-    meshes = [_mesh_shape(s, path, tol, angular_tol) for s in _kept_solids(shape)]
-    opt_out = ("; set collision.fuse = false in the job (or fuse=False) to mesh the solids as "
-               "stored: containment tests are then wrong where they overlap")
+    meshes = [_mesh_shape(s, path, tol, angular_tol) for s in solids]
     open_ = [i for i, m in enumerate(meshes) if not m.is_watertight]
     if open_:
         raise StepFileError(f"{str(path)!r}: {reason}, and solid(s) {open_} do not mesh closed (tol "
-                            f"{tol}), so their meshes cannot be united either{opt_out}")
+                            f"{tol}), so their meshes cannot be united either{_OPT_OUT}")
     try:
-        import manifold3d  # noqa: F401
+        import manifold3d
     except ImportError:
         raise MissingDependencyError(f"{str(path)!r}: {reason}; uniting the solids' meshes instead needs "
                                      "manifold3d: install the 'step' extra: pip install "
                                      "'orient_opt[step]'") from None
     try:
-        union = trimesh.boolean.union(meshes, engine="manifold")
+        parts = [manifold3d.Manifold(manifold3d.Mesh64(
+            vert_properties=np.ascontiguousarray(m.vertices, dtype=np.float64),
+            tri_verts=np.ascontiguousarray(m.faces, dtype=np.uint64))) for m in meshes]
+        union = manifold3d.Manifold.batch_boolean(parts, manifold3d.OpType.Add)
+        status = union.status()
+        if status != manifold3d.Error.NoError:
+            raise RuntimeError(str(status))
+        out = union.simplify(_UNION_SIMPLIFY * tol).to_mesh64()
     except Exception as exc:  # noqa: BLE001 - any failure of the mesh boolean ends here
-        raise StepFileError(f"{str(path)!r}: {reason}, and the mesh union failed too ({exc}){opt_out}") \
+        raise StepFileError(f"{str(path)!r}: {reason}, and the mesh union failed too ({exc}){_OPT_OUT}") \
             from None
+    mesh = trimesh.Trimesh(vertices=np.asarray(out.vert_properties, dtype=np.float64)[:, :3],
+                           faces=np.asarray(out.tri_verts, dtype=np.int64), process=True)
     vols = [abs(m.volume) for m in meshes]
-    if not (union.is_watertight and 0.999 * max(vols) <= abs(union.volume) <= 1.001 * sum(vols)):
+    if not (len(mesh.faces) and mesh.is_watertight
+            and 0.999 * max(vols) <= abs(mesh.volume) <= 1.001 * sum(vols)):
         raise StepFileError(f"{str(path)!r}: {reason}, and the mesh union is not a closed solid of "
-                            f"volume within [{max(vols):.6g}, {sum(vols):.6g}] mm^3{opt_out}")
+                            f"volume within [{max(vols):.6g}, {sum(vols):.6g}] mm^3{_OPT_OUT}")
     warnings.warn(f"{str(path)!r}: {reason}; the {len(meshes)} solids were meshed one by one and their "
                   f"meshes united (manifold3d) instead", RuntimeWarning, stacklevel=4)
-    return union
+    return mesh
 
 
 def _read_step_mesh_uncached(path, tol: float, angular_tol: float, fuse: bool):
     _, shape = _load_shape(path)
-    if fuse:
-        try:
-            shape = _fuse_solids(shape, path)
-        except _FuseFailed as exc:
-            return _mesh_union(shape, path, tol, angular_tol, str(exc))
+    solids = _solids(shape) if fuse else []
+    if len(solids) >= 2:
+        solids = _drop_slivers(solids, path)
+        if len(solids) == 1:
+            shape = solids[0]
+        else:
+            try:
+                shape = _fuse_solids(solids)
+            except _FuseFailed as exc:
+                return _mesh_union(solids, path, tol, angular_tol, str(exc))
     mesh = _mesh_shape(shape, path, tol, angular_tol)
     if fuse and not mesh.is_watertight:
-        import warnings
         _, counts = np.unique(mesh.edges_sorted, axis=0, return_counts=True)
         warnings.warn(f"the mesh of the fused {str(path)!r} (tol {tol}, angular_tol "
                       f"{angular_tol}) is not watertight ({int((counts != 2).sum())} edges "
