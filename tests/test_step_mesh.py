@@ -194,3 +194,28 @@ def test_impeller_contains_agrees_with_signed_distance(impeller_mesh):
     far = np.abs(sd) > 1e-3
     inside = impeller_mesh.contains(pts)
     assert np.mean(inside[far] != (sd[far] > 0)) == 0.0
+
+
+def test_a_faces_read_then_a_mesh_read_read_the_file_once(two_boxes, monkeypatch):
+    from orient_opt.io import step
+    real, calls = step._read_shape, []
+    monkeypatch.setattr(step, "_read_shape", lambda p: calls.append(p) or real(p))
+    for memo in (step._SHAPE, step._CACHE, step._MESH_CACHE):
+        memo.clear()
+    step.read_step(two_boxes, faces="all")
+    step.read_step_mesh(two_boxes, tol=0.1)
+    assert len(calls) == 1
+
+
+def test_the_mesh_read_after_a_faces_read_equals_a_fresh_one_and_is_not_kept(two_boxes):
+    # the fuse may modify the shape it unites: the mesh read takes the kept shape over
+    from orient_opt.io import step
+    for memo in (step._SHAPE, step._CACHE, step._MESH_CACHE):
+        memo.clear()
+    fresh = read_step_mesh(two_boxes, tol=0.1)
+    step._MESH_CACHE.clear()
+    step.read_step(two_boxes, faces="all")
+    after = read_step_mesh(two_boxes, tol=0.1)
+    assert step._SHAPE == []
+    np.testing.assert_array_equal(after.vertices, fresh.vertices)
+    np.testing.assert_array_equal(after.faces, fresh.faces)

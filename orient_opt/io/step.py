@@ -124,7 +124,10 @@ def _require_ocp_found():
         raise MissingDependencyError(_NO_OCP)
 
 
-def _load_shape(path):
+def _load_shape(path, keep: bool = False):
+    """``(reader, shape)`` of a STEP file, checked.  ``keep``: the caller only reads the
+    shape, so it stays for the next call; otherwise the caller may modify it (the fuse
+    does), so it is handed over and not kept."""
     _require_ocp()
     p = Path(path)
     if not p.is_file():
@@ -136,10 +139,17 @@ def _load_shape(path):
             f"{str(p)!r} is not a STEP file (no 'ISO-10303-21' header); pass a STEP "
             f"(.step/.stp, AP203/AP214/AP242) file")
     _probe(p)
-    return _read_shape(p)
+    st = p.stat()
+    key = (str(p.resolve()), st.st_size, st.st_mtime_ns)
+    read = _SHAPE[1] if _SHAPE[:1] == [key] else _read_shape(p)
+    _SHAPE[:] = [key, read] if keep else []
+    return read
 
 
 _PROBED: dict = {}
+#: ``[key, (reader, shape)]`` of the last file read for its faces: a plan reads a part's
+#: faces and then its mesh from the same file, and the read is a large part of each
+_SHAPE: list = []
 
 
 def _probe(p: Path) -> None:
@@ -202,11 +212,9 @@ def _bspline_to_nurbs(bs):
     if b.IsVPeriodic():
         b.SetVNotPeriodic()
     nu, nv = b.NbUPoles(), b.NbVPoles()
-    cp = np.empty((nu, nv, 3))
-    for i in range(1, nu + 1):
-        for j in range(1, nv + 1):
-            pt = b.Pole(i, j)
-            cp[i - 1, j - 1] = (pt.X(), pt.Y(), pt.Z())
+    # one call per pole for its three coordinates (OCP has no array export)
+    cp = np.array([b.Pole(i, j).Coord() for i in range(1, nu + 1) for j in range(1, nv + 1)],
+                  dtype=np.float64).reshape(nu, nv, 3)
     weights = None
     if b.IsURational() or b.IsVRational():
         weights = np.array([[b.Weight(i, j) for j in range(1, nv + 1)] for i in range(1, nu + 1)])
@@ -233,10 +241,7 @@ def _sample_edge_2d(edge, face, reversed_edge: bool) -> np.ndarray:
     else:
         n = 48
     ts = np.linspace(t0, t1, n)
-    pts = np.empty((n, 2))
-    for k, t in enumerate(ts):
-        q = c.Value(float(t))
-        pts[k] = (q.X(), q.Y())
+    pts = np.array([c.Value(t).Coord() for t in ts.tolist()], dtype=np.float64).reshape(n, 2)
     return pts[::-1] if reversed_edge else pts
 
 
@@ -460,7 +465,7 @@ def _mesh_from_entry(entry, path):
 
 
 def _read_step_uncached(path, faces: str) -> list[StepFace]:
-    reader, shape = _load_shape(path)
+    reader, shape = _load_shape(path, keep=True)
     from OCP.BRep import BRep_Tool
     from OCP.BRepBuilderAPI import BRepBuilderAPI_NurbsConvert
     from OCP.BRepTools import BRepTools
