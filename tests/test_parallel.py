@@ -216,6 +216,39 @@ def test_prefetched_adaptive_toolpath_equals_the_serial_one(saddle_toolpath, poo
     assert got.info["gap_scallop"] == ref.info["gap_scallop"]
 
 
+def test_prefetch_submits_the_next_window_while_the_search_uses_one(saddle_toolpath, pool, monkeypatch):
+    from orient_opt.parallel import toolpath as ptp
+    from orient_opt.toolpath import isoparametric
+    surface, tool, ref = saddle_toolpath
+    made = []
+
+    def capture():
+        made.append(ptp.PassPrefetch(parallel.current(), 2, per_task=2))
+        return made[-1]
+
+    monkeypatch.setattr(ptp, "prefetcher", capture)
+    with parallel.use(pool):
+        got = isoparametric(surface, tool, chord_tol=0.01, scallop_height=0.01)
+    np.testing.assert_array_equal(got.cc_points, ref.cc_points)
+    assert got.info["gap_scallop"] == ref.info["gap_scallop"]
+    pf, = made
+    assert pf.windows > 3 and pf.ahead_used >= pf.windows // 2     # most windows were ready ahead
+
+
+def test_a_cancelled_task_that_has_not_started_never_runs():
+    import os
+
+    from orient_opt.parallel import ProcessExecutor
+    with ProcessExecutor(2) as ex:
+        busy = ex.submit(_pid_after, 0.5)
+        queued = ex.submit(_pid_after, 0.0)
+        queued.cancel()
+        busy.cancel()                                   # running: left to finish
+        assert busy.result() != os.getpid()
+        with pytest.raises(RuntimeError, match="cancelled"):
+            queued.result()
+
+
 def test_chunked_scallop_and_chord_equal_the_serial_measurement(saddle_toolpath, pool, monkeypatch):
     from orient_opt.parallel import work
     from orient_opt.toolpath.measure import measure_chord_error, measure_scallop

@@ -271,6 +271,12 @@ class Task:
     def done(self) -> bool:
         return self._call is None and (self._future is None or self._future.done())
 
+    def cancel(self) -> None:
+        """Drop the call if no process has started it (its result is then an error); a
+        call already running or done is left as it is, its result never asked for."""
+        if self._executor._claim(self) is not None:
+            self._outcome = RuntimeError(f"{self.name}: cancelled before it ran")
+
     def run_here(self) -> None:
         """Run the call in this process (serial inside) if no process has started it."""
         call = self._executor._claim(self)

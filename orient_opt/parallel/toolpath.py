@@ -8,8 +8,11 @@ chain ``w_(k+1) = w_k + min(est(w_k) corr, span)`` predicts the next passes. The
 prefetcher computes a window of those candidate passes, then their gaps, as parallel
 tasks, and hands them to the serial search as ready answers for exactly those
 ``(previous pass, w)`` pairs; the search runs unchanged and asks for anything else
-itself. A pass and a gap are deterministic functions of their inputs, so the
-toolpath is the serial one.
+itself. While the search works through a window, the tasks of the window after it
+(the chain continued from the window's end) are already submitted, so the other
+workers do not wait for the search between windows; they are used if the search
+arrives where the chain said, else dropped. A pass and a gap are deterministic
+functions of their inputs, so the toolpath is the serial one.
 """
 
 from __future__ import annotations
@@ -42,17 +45,22 @@ def _segment_task(item):
 class PassPrefetch:
     """``prefetch(builder, prev, w, corr)`` hook of the adaptive search (see the module
     docstring): windows of ``segments`` tasks of ``per_task`` consecutive candidate
-    passes each (a task rebuilds the pass before its segment rather than wait for it)."""
+    passes each (a task rebuilds the pass before its segment rather than wait for it),
+    the next window submitted while the search uses the current one."""
 
-    def __init__(self, executor, segments: int, per_task: int = 8):
+    def __init__(self, executor, segments: int, per_task: int = 8, lookahead: bool = True):
         self.executor = executor
         self.segments = int(segments)
         self.per_task = int(per_task)
+        self.lookahead = bool(lookahead)     # False: no window submitted ahead (benchmarks)
         self.windows = 0
         self.prefetched = 0
+        self.ahead_used = 0              # windows whose tasks were submitted one window ahead
+        self._next = None                # (pairs, tasks) of the window submitted ahead
 
     def chain(self, builder, w, corr, n):
-        """Predicted ``[(w_prev, w_next), ...]`` (up to ``n``) if every first candidate is taken."""
+        """Predicted ``[(w_prev, w_next), ...]`` (up to ``n``) if every first candidate is
+        taken, and the correction after the last of them."""
         span = builder.w1 - builder.w0
         out = []
         for _ in range(n):
@@ -64,21 +72,35 @@ class PassPrefetch:
             out.append((w, wn))
             corr = step / est if est > 0 else 1.0
             w = wn
-        return out
+        return out, corr
+
+    def _submit(self, light, first, pairs):
+        """Tasks of the window ``pairs``; ``first``: the pass before it, or its ``w``."""
+        per = max(1, -(-len(pairs) // self.segments))
+        return [self.executor.submit(_segment_task, (light, first if a == 0 else pairs[a][0],
+                                                     [wn for _, wn in pairs[a:a + per]]), label="passes")
+                for a in range(0, len(pairs), per)]
 
     def __call__(self, builder, prev, w, corr):
-        nxt = self.chain(builder, w, corr, self.segments * self.per_task)
+        n = self.segments * self.per_task
+        nxt, corr_end = self.chain(builder, w, corr, n)
         if not nxt or (prev.w, nxt[0][1]) in builder.ahead:
             return
         builder.ahead.clear()                     # answers of a chain the search left
         light = _light(builder)
-        per = max(1, -(-len(nxt) // self.segments))
-        items = []
-        for a in range(0, len(nxt), per):
-            seg = nxt[a:a + per]
-            items.append((light, prev if a == 0 else seg[0][0], [wn for _, wn in seg]))
+        pending, self._next = self._next, None
+        if pending is not None and pending[0] == nxt:
+            tasks = pending[1]
+            self.ahead_used += 1
+        else:
+            for t in pending[1] if pending is not None else ():
+                t.cancel()
+            tasks = self._submit(light, prev, nxt)
+        following, _ = self.chain(builder, nxt[-1][1], corr_end, n) if self.lookahead else ([], corr_end)
+        if following:                             # queued behind this window's tasks
+            self._next = (following, self._submit(light, following[0][0], following))
         before = prev
-        for (_, _, ws), (cands, gaps) in zip(items, self.executor.map(_segment_task, items)):
+        for cands, gaps in self.executor.gather(tasks):
             for cand, hm in zip(cands, gaps):
                 builder.ahead[(before.w, cand.w)] = (cand, hm)
                 before = cand
