@@ -371,7 +371,7 @@ def scaling_model(run: dict, workers=(1, 2, 4, 8, 16, 32, 64)) -> dict:
     walls = [steps.get(k, 0.0) for k in ("write: program", "write: toolpath.csv", "write: plan.json text")]
     total = next((e["end"] - e["start"] for e in ev if e["kind"] == "run" and e["name"] == "write"), sum(walls))
     program, texts, encode = (w * x / total if total > 0 else 0.0 for x in walls)
-    out, split = {}, {}
+    out, split, ideal = {}, {}, {}
     segments = max(1, int(run.get("retract_segments") or 1))
     for n in workers:
         def par(st):
@@ -392,7 +392,10 @@ def scaling_model(run: dict, workers=(1, 2, 4, 8, 16, 32, 64)) -> dict:
         out[str(n)] = round(total(cpu.get("smoothing", 0.0)), 2)
         # not built: the smoothing solved per run between retracts, the runs over the workers
         split[str(n)] = round(total(cpu.get("smoothing", 0.0) / min(n, segments)), 2)
-    return {"predicted_s": out, "predicted_s_smoothing_split_at_retracts": split, "retract_segments": segments,
+        # not built: the smoothing solve split evenly over the workers (a bound on any split)
+        ideal[str(n)] = round(total(cpu.get("smoothing", 0.0) / n), 2)
+    return {"predicted_s": out, "predicted_s_smoothing_split_at_retracts": split,
+            "predicted_s_smoothing_split_evenly": ideal, "retract_segments": segments,
             "serial_stages_cpu_s": {k: round(cpu.get(k, 0.0), 2) for k in ("surface", "axes", "kinematics",
                                                                             "smoothing", "feed")},
             "task_cpu_s": {k: round(v, 2) for k, v in task.items()}, "between_stages_cpu_s": round(other, 2),
