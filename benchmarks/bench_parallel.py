@@ -392,7 +392,8 @@ def scaling_model(run: dict, workers=(1, 2, 4, 8, 16, 32, 64)) -> dict:
         out[str(n)] = round(total(cpu.get("smoothing", 0.0)), 2)
         # not built: the smoothing solved per run between retracts, the runs over the workers
         split[str(n)] = round(total(cpu.get("smoothing", 0.0) / min(n, segments)), 2)
-        # not built: the smoothing solve split evenly over the workers (a bound on any split)
+        # not built: the smoothing solve split evenly over the workers, its other parts on
+        # lanes counted as free (a bound on any split)
         ideal[str(n)] = round(total(cpu.get("smoothing", 0.0) / n), 2)
     return {"predicted_s": out, "predicted_s_smoothing_split_at_retracts": split,
             "predicted_s_smoothing_split_evenly": ideal, "retract_segments": segments,
