@@ -302,6 +302,18 @@ def test_a_large_result_comes_back_through_a_file_that_is_removed_once_read():
     assert not os.path.exists(folder)                   # close() removes what is left
 
 
+def test_a_large_result_comes_back_through_the_pipe_when_its_file_cannot_be_written():
+    import shutil
+
+    from orient_opt.parallel import ProcessExecutor, executors
+    n = executors.SPILL_BYTES // 4
+    with ProcessExecutor(2) as ex:
+        ex.map(_big, [1])                               # the pool and its folder exist
+        shutil.rmtree(ex._spill)                        # gone: every spill fails
+        pid, arr, text = ex.submit(_big, n).result()
+        assert np.array_equal(arr, np.arange(n, dtype=float)) and text == "x" * n
+
+
 def test_write_with_two_workers_writes_the_same_files(demo_plan, tmp_path, monkeypatch):
     import importlib
     plan_module = importlib.import_module("orient_opt.planner.plan")

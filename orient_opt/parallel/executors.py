@@ -82,15 +82,22 @@ class _Spilled:
 
 def _run_pooled(spill, fn, handle, item):
     """:func:`_run` in a pool process; a result that pickles to ``SPILL_BYTES`` or more is
-    written to a file in the folder ``spill`` and handed back as a :class:`_Spilled`."""
+    written to a file in the folder ``spill`` and handed back as a :class:`_Spilled`
+    (through the pipe after all when the file cannot be written: a full or missing folder)."""
     value, pid, cpu, t0, _ = _run(fn, handle, item)
     if spill is not None:
         data = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
         if len(data) >= SPILL_BYTES:
-            fd, path = tempfile.mkstemp(dir=spill, suffix=".pickle")
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
-            value = _Spilled(path)
+            path = None
+            try:
+                fd, path = tempfile.mkstemp(dir=spill, suffix=".pickle")
+                with os.fdopen(fd, "wb") as fh:
+                    fh.write(data)
+                value = _Spilled(path)
+            except OSError:
+                if path is not None:
+                    with contextlib.suppress(OSError):
+                        os.unlink(path)
     return value, pid, cpu, t0, _timeline.clock()
 
 
