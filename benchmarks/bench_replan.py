@@ -349,13 +349,18 @@ def _joint_speed(q: np.ndarray, window_ms: int = 10) -> list | None:
     return [float(x) for x in v.max(axis=0)]
 
 
+#: A joint step over this many times the joint's velocity limit times the servo period is a jump.
+JUMP_FACTOR = 3.0
+
+
 def executed_joint_excursions(samples: Path, machine, window_ms: int = 10, margin: float = 0.02) -> dict | None:
     """Where the executed joints leave ``machine``'s limits: each joint's travel (min, max
     against the position limits, mm / deg) and the stretches where its speed (over
     ``window_ms`` windows) exceeds its velocity limit by more than ``margin``: joint, start
     (s after the first motion), duration (s), peak speed; the stretches' total seconds per
-    joint. Under TCP kinematics LinuxCNC 2.9 limits the world axes only, so the joints
-    can exceed their own limits."""
+    joint; and the servo periods in which a joint jumped (moved more than :data:`JUMP_FACTOR`
+    times its limit: no motion, a step of the controller's output). Under TCP kinematics
+    LinuxCNC 2.9 limits the world axes only, so the joints can exceed their own limits."""
     if not samples.is_file():
         return None
     q = np.loadtxt(samples)
@@ -376,7 +381,11 @@ def executed_joint_excursions(samples: Path, machine, window_ms: int = 10, margi
                          "peak": float(v[a:b, j].max()), "limit": float(vmax[j])})
         seconds[names[j]] = sum(o["duration_s"] for o in over if o["joint"] == names[j])
     over.sort(key=lambda o: o["start_s"])
-    return {"travel": {n: [float(q[:, j].min()), float(q[:, j].max())] for j, n in enumerate(names)},
+    # a joint moving over JUMP_FACTOR times its limit within one servo period did not move: it jumped
+    step = np.abs(np.diff(q, axis=0)) / (vmax * 1e-3)
+    jumps = np.flatnonzero((step > JUMP_FACTOR).any(axis=1))
+    return {"jumps": [{"start_s": (int(i) - t0) * 1e-3, "step": [float(x) for x in np.abs(q[i + 1] - q[i])]}
+                      for i in jumps[:10]], "jump_count": int(jumps.size),"travel": {n: [float(q[:, j].min()), float(q[:, j].max())] for j, n in enumerate(names)},
             "travel_limits": {n: [float(a), float(b)] for n, a, b in zip(names, machine.position_min_deg,
                                                                        machine.position_max_deg)},
             "position_ok": bool(np.all(q >= machine.position_min_deg) and np.all(q <= machine.position_max_deg)),
@@ -803,7 +812,8 @@ def _over_s(run) -> str:
     if not ex:
         return "–"
     sec = ex["over_speed_s"]
-    return " ".join(f"{sec.get(k, 0):.2f}" for k in ("X", "Y", "Z")) + ("" if ex["position_ok"] else " (travel left)")
+    return (" ".join(f"{sec.get(k, 0):.2f}" for k in ("X", "Y", "Z")) + ("" if ex["position_ok"] else " (travel left)")
+            + (f" (jumped {ex['jump_count']})" if ex.get("jump_count") else ""))
 
 
 def _whole_rows(s: dict) -> list[str]:
@@ -838,7 +848,18 @@ def _whole_rows(s: dict) -> list[str]:
             "| | cutting part alone (first to last source tip), same runs | "
             + f"{ct('source_f1000')} / " + " / ".join(ct(n) for n, _, _ in ran) + " s ("
             + ", ".join(x(cr, f"{key}_vs_source") + "×" for _, _, key in ran) + ") | ≤ 0.8× |"]
-    if "source_f1000_like" in b:
+    jumped = lambda k: ((b.get(k, {}).get("joint_excursions") or {}).get("jump_count") or 0)  # noqa: E731
+    if "source_f1000_like" in b and jumped("source_f1000_like"):
+        like, src0 = b["source_f1000_like"], b.get("source_f1000", {})
+        composed = src0["runtime_s"] - src0["before_cut_s"] + like["before_cut_s"]
+        rows.append(
+            "| | **like for like**: the source with its rapid from home in joint space as ours (as is it runs the "
+            f"Y Z joints at {sp('source_f1000')} mm/s, limit 20): that run's joints jumped at its end "
+            f"({jumped('source_f1000_like')} servo periods, the last `G0 A0 C0`: RUNTIME {rt('source_f1000_like')} s is "
+            f"no measurement of it), so its start ({like['before_cut_s']:.1f} s to the first tip, as is "
+            f"{src0['before_cut_s']:.1f}) with the as-is run's cut and end: {composed:.1f} s; re-opt, same cones | "
+            + ", ".join(_f(b[n]["runtime_s"] / composed, "{:.3f}") + "×" for n, _, _ in ran) + " | ≤ 0.8× |")
+    elif "source_f1000_like" in b:
         rows.append(
             "| | **like for like**: the source with its rapid from home in joint space as ours (as is it runs the "
             f"Y Z joints at {sp('source_f1000')} mm/s, limit 20; both end as written): source / re-opt, same cones | "
@@ -872,7 +893,8 @@ def _whole_rows(s: dict) -> list[str]:
             "| | executed tips vs the source's: " + ", ".join(runs) + " | "
             + " / ".join(_f(b[k].get("executed_tip_deviation_max_mm"), "{:.4f}") for k in runs) + " mm | – |",
             "| | joint speed over its limit (by > 2 %, 10 ms windows; LinuxCNC 2.9 limits world axes only under TCP): "
-            "seconds X Y Z, same runs | " + " / ".join(_over_s(b[k]) for k in runs) + " | 0 |",
+            "seconds X Y Z (servo periods a joint jumped), same runs | " + " / ".join(_over_s(b[k]) for k in runs)
+            + " | 0 |",
             "| | before the first tip / after the last, same runs | "
             + " / ".join(f"{_f(b[k].get('before_cut_s'), '{:.1f}')}, {_f(b[k].get('after_cut_s'), '{:.1f}')}"
                          for k in runs) + " s | – |",

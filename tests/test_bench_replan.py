@@ -29,7 +29,7 @@ def recorded():
 
 def test_the_whole_source_run_with_freely_rounded_corners_is_complete(recorded):
     d = recorded["full"]
-    # without G64 P LinuxCNC rounds three G0 -> G1 corners of operation 3 just past the threshold
+    # without G64 P LinuxCNC rounds three plunge -> cut corners of operation 3 just past the threshold
     assert d.max() > br.INCOMPLETE_MM and np.count_nonzero(d > br.INCOMPLETE_MM) == 3
     complete, why = br.run_complete(402.301, False, d)
     assert complete, why
