@@ -22,18 +22,34 @@ case = next(c for c in load_suite() if Path(c["job"]).stem == "demo_saddle_ac")
 job = load_case_job(case, quick=True)
 import orient_opt
 plan = orient_opt.plan(job, workers=1)
-print(json.dumps({"status": plan.status, "modules": sorted(sys.modules)}))
+planned = sorted(sys.modules)
+import tempfile
+with tempfile.TemporaryDirectory() as d:
+    plan.write(Path(d) / "out", report=True)
+print(json.dumps({"status": plan.status, "modules": planned, "written": sorted(sys.modules)}))
 """
 
 
 @pytest.fixture(scope="module")
-def demo_modules() -> set:
+def demo_record() -> dict:
     env = dict(os.environ, PYTHONPATH=str(ROOT), ORIENT_OPT_WORKERS="1")
     out = subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True, env=env,
                          cwd=str(ROOT), check=True).stdout
     rec = json.loads(out.strip().splitlines()[-1])
     assert rec["status"] == "ok"
-    return set(rec["modules"])
+    return rec
+
+
+@pytest.fixture(scope="module")
+def demo_modules(demo_record) -> set:
+    """Modules imported once the demo is planned (before writing)."""
+    return set(demo_record["modules"])
+
+
+@pytest.fixture(scope="module")
+def written_modules(demo_record) -> set:
+    """Modules imported once the demo's plan folder, report included, is written."""
+    return set(demo_record["written"])
 
 
 def _top(modules: set) -> set:
@@ -74,3 +90,8 @@ def test_densification_does_not_import_scipy_interpolate(demo_modules):
 def test_the_distance_field_of_an_open_surface_does_not_import_scipy_ndimage(demo_modules):
     # collision._edt is the exact transform; labels are needed only inside a closed mesh
     assert "scipy.ndimage" not in demo_modules
+
+
+def test_a_surface_jobs_report_is_written_without_trimesh(written_modules):
+    # report.geometry decimates, merges and revolves on the arrays (fast_simplification alone)
+    assert not {"trimesh", "networkx", "shapely", "rtree"} & _top(written_modules)

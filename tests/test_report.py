@@ -327,13 +327,61 @@ def test_plotly_bundle_is_inlined_once_and_no_network():
     assert not re.search(r"(src|href)=['\"]https?:", rest)
 
 
+def test_decimation_gives_the_arrays_trimesh_simplify_quadric_decimation_gives():
+    import trimesh
+
+    from orient_opt.report.geometry import decimate
+
+    mesh = trimesh.creation.icosphere(subdivisions=5, radius=30.0)
+    for n in (777, 5000):
+        ref = mesh.simplify_quadric_decimation(face_count=n)
+        if len(ref.faces) > n:
+            ref = ref.simplify_quadric_decimation(face_count=int(n * 0.95))
+        ours = decimate(mesh, n)
+        np.testing.assert_array_equal(ours.vertices, ref.vertices)
+        np.testing.assert_array_equal(ours.faces, ref.faces)
+
+
+def test_merge_vertices_gives_trimesh_constructions_order():
+    import trimesh
+
+    from orient_opt.report.geometry import merge_vertices
+
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(300, 3)) * 40.0
+    v = np.vstack([v, v[:50] + 1e-10, rng.normal(size=(10, 3))])     # duplicates, unreferenced
+    f = rng.integers(0, 350, size=(500, 3))
+    ref = trimesh.Trimesh(v, f)
+    mv, mf = merge_vertices(v, f)
+    assert len(mv) < 350
+    np.testing.assert_array_equal(mv, ref.vertices)
+    np.testing.assert_array_equal(mf, ref.faces)
+
+
+@pytest.mark.parametrize("sections", [16, 32])
+def test_revolve_gives_trimesh_creation_revolves_mesh(sections):
+    import trimesh
+
+    from orient_opt.report.geometry import revolve
+
+    t = np.linspace(-np.pi / 2, 0.0, 9)
+    ball = np.c_[3 * np.cos(t), 3 + 3 * np.sin(t)]
+    ball[0, 0] = 0.0
+    for profile in (np.array([[0, 0], [3, 0], [3, 20], [0, 20.0]]), np.vstack([ball, [3, 25], [0, 25]])):
+        ref = trimesh.creation.revolve(profile, sections=sections)
+        ref.merge_vertices()
+        v, f = revolve(profile, sections=sections)
+        np.testing.assert_array_equal(v, ref.vertices)
+        np.testing.assert_array_equal(f, ref.faces)
+
+
 def test_decimation_keeps_the_surface_not_a_subset_of_triangles():
     import trimesh
 
     from orient_opt.report.geometry import decimate
 
     mesh = trimesh.creation.icosphere(subdivisions=6, radius=20.0)       # 81 920 triangles
-    small = decimate(mesh, 5000)
+    small = decimate(mesh, 5000).to_trimesh()
     assert 4000 <= len(small.faces) <= 5000
     # every point of the decimated surface lies near the sphere, and it still covers it
     pts = small.sample(4000, seed=1) if "seed" in small.sample.__code__.co_varnames else small.sample(4000)

@@ -357,8 +357,8 @@ def from_plan(plan, plan_data: dict | None = None, options: ReportOptions | None
         lo, hi = centre - half, centre + half
         cv, cf = geometry.crop(V, F, lo, hi)
         if len(cf) > opt.max_closeup_faces:
-            import trimesh
-            sub = geometry.decimate(trimesh.Trimesh(cv, cf, process=False), opt.max_closeup_faces)
+            from ..collision.mesh import TriangleMesh
+            sub = geometry.decimate(TriangleMesh(vertices=cv, faces=cf), opt.max_closeup_faces)
             cv, cf = np.asarray(sub.vertices), np.asarray(sub.faces)
         A[f"close.{j}.v"] = _f32(cv)
         A[f"close.{j}.f"] = np.asarray(cf, np.int32)

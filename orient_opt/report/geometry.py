@@ -2,7 +2,7 @@
 tool assembly as a surface of revolution, and the nearest points of a tool body and
 the part.
 
-Pure functions on arrays and :class:`trimesh.Trimesh`; everything in the frame of the
+Pure functions on arrays (and meshes with ``vertices``/``faces``); everything in the frame of the
 part mesh handed in (the planner's workpiece/table frame).
 """
 
@@ -10,15 +10,62 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["decimate", "crop", "tool_meshes", "axis_frame", "place", "nearest_points", "contacts"]
+__all__ = ["merge_vertices", "revolve", "decimate", "crop", "tool_meshes", "axis_frame", "place", "nearest_points", "contacts"]
+
+
+def merge_vertices(vertices: np.ndarray, faces: np.ndarray, digits: int = 8):
+    """Vertices equal to ``digits`` decimals merged, unreferenced ones dropped.
+
+    The merge ``trimesh.Trimesh(vertices, faces)`` does on construction (positions
+    scaled by ``10**digits`` and rounded, the first occurrence of each kept, in order of
+    first occurrence among the referenced vertices), written on the arrays so the
+    report does not import trimesh for it; the report's bytes depend on this order.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float
+    faces : (F, 3) int
+
+    Returns
+    -------
+    vertices (V', 3) float64, faces (F, 3) int64
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    if len(v) == 0:
+        return v, f
+    referenced = np.zeros(len(v), dtype=bool)
+    if len(f):
+        referenced[f] = True
+    else:
+        referenced[:] = True
+    keys = (v * (10 ** digits)).round().astype(np.int64)[referenced]
+    rows = np.ascontiguousarray(keys).view(np.dtype((np.void, keys.itemsize * 3))).reshape(-1)
+    _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
+    order = first.argsort()
+    inverse_all = np.zeros(len(v), dtype=np.int64)
+    inverse_all[referenced] = order.argsort()[inverse.reshape(-1)]
+    keep = np.nonzero(referenced)[0][first[order]]
+    return v[keep], inverse_all[f.reshape(-1)].reshape(-1, 3)
+
+
+def _simplify(vertices: np.ndarray, faces: np.ndarray, face_count: int):
+    """``fast_simplification.simplify`` to ``face_count`` faces, vertices merged after
+    (what ``trimesh.Trimesh.simplify_quadric_decimation`` returns)."""
+    from fast_simplification import simplify
+
+    v, f = simplify(points=np.asarray(vertices, dtype=np.float64),
+                    triangles=np.asarray(faces, dtype=np.int64), target_count=int(face_count))
+    return merge_vertices(v, f)
 
 
 def decimate(mesh, max_faces: int):
     """The part mesh reduced to at most ``max_faces`` triangles.
 
-    Quadric-error decimation (``trimesh.Trimesh.simplify_quadric_decimation``, the
-    ``fast-simplification`` library): the surface keeps its shape and extent, unlike a
-    subset of triangles.  A mesh already within the budget is returned unchanged.
+    Quadric-error decimation (the ``fast-simplification`` library, as
+    ``trimesh.Trimesh.simplify_quadric_decimation`` calls it): the surface keeps its
+    shape and extent, unlike a subset of triangles.  A mesh already within the budget
+    is returned unchanged.
 
     Parameters
     ----------
@@ -27,16 +74,17 @@ def decimate(mesh, max_faces: int):
 
     Returns
     -------
-    trimesh.Trimesh or TriangleMesh
-        ``mesh`` itself when within the budget.
+    TriangleMesh
+        or ``mesh`` itself when within the budget.
     """
     if len(mesh.faces) <= max_faces:
         return mesh
-    from ..collision.mesh import as_trimesh
-    out = as_trimesh(mesh).simplify_quadric_decimation(face_count=int(max_faces))
-    if len(out.faces) > max_faces:      # the library may stop a little above the target
-        out = out.simplify_quadric_decimation(face_count=int(max_faces * 0.95))
-    return out
+    from ..collision.mesh import TriangleMesh
+
+    v, f = _simplify(mesh.vertices, mesh.faces, max_faces)
+    if len(f) > max_faces:      # the library may stop a little above the target
+        v, f = _simplify(v, f, int(max_faces * 0.95))
+    return TriangleMesh(vertices=v, faces=f)
 
 
 def crop(vertices: np.ndarray, faces: np.ndarray, lo: np.ndarray, hi: np.ndarray):
@@ -79,11 +127,40 @@ def _profile(c, n_arc: int = 9) -> np.ndarray:
     return np.array([[0.0, z0], [r0, z0], [r1, z1], [0.0, z1]])
 
 
+def revolve(profile: np.ndarray, sections: int = 32):
+    """A closed (r, z) ``profile (m, 2)`` revolved a full turn about +Z.
+
+    ``sections`` slices of ``2 (m - 1)`` triangles each, zero-area ones (on the axis)
+    dropped, vertices merged: the mesh ``trimesh.creation.revolve`` builds, on the
+    arrays so the report does not import trimesh for it.
+
+    Returns
+    -------
+    vertices (V, 3) float64, faces (F, 3) int64
+    """
+    line = np.asarray(profile, dtype=np.float64)
+    theta = np.linspace(0, np.pi * 2.0, sections + 1)
+    points = np.column_stack((np.cos(theta), np.sin(theta)))
+    per = len(line)
+    vertices = np.column_stack((np.tile(points, (1, per)).reshape((-1, 2))
+                                * np.tile(line[:, 0], len(points)).reshape((-1, 1)),
+                                np.tile(line[:, 1], len(points))))[:-per]
+    single = np.tile(np.array([0, per, 1, 1, per, per + 1]), per - 1).reshape((-1, 3))
+    single += np.tile(np.arange(per - 1), (2, 1)).T.reshape((-1, 1))
+    tri = vertices[single]
+    edges = tri[:, 1:, :] - tri[:, :2, :]
+    area = np.sqrt((np.cross(edges[:, 0], edges[:, 1]) ** 2).sum(axis=1)) / 2.0
+    single = single[area > 1e-8]
+    offset = np.tile(np.arange(sections) * per, (len(single), 1)).T.reshape((-1, 1))
+    faces = (np.tile(single.ravel(), sections).reshape((-1, 3)) + offset) % len(vertices)
+    return merge_vertices(vertices, faces)
+
+
 def tool_meshes(tool, sections: int = 32) -> list:
     """The tool assembly's components as triangle meshes in the tool frame.
 
-    Revolved (r, z) outlines (``trimesh.creation.revolve``) for cylinders, cones, ball
-    and bull-nose ends; a ``mesh`` holder is loaded as it is.
+    Revolved (r, z) outlines (:func:`revolve`) for cylinders, cones, ball and
+    bull-nose ends; a ``mesh`` holder is loaded as it is (trimesh's loaders).
 
     Parameters
     ----------
@@ -96,18 +173,16 @@ def tool_meshes(tool, sections: int = 32) -> list:
     list of (name, vertices (V, 3), faces (F, 3))
         Tip at the origin, +Z toward the spindle.
     """
-    import trimesh
-
     comps = tool.components() if hasattr(tool, "components") else list(tool)
     out = []
     for c in comps:
         if c.kind == "mesh":
+            import trimesh
             m = trimesh.load(c.mesh, force="mesh")
             out.append((c.name, np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)))
             continue
-        m = trimesh.creation.revolve(_profile(c), sections=sections)
-        m.merge_vertices()
-        out.append((c.name, np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)))
+        v, f = revolve(_profile(c), sections=sections)
+        out.append((c.name, v, f))
     return out
 
 
