@@ -302,6 +302,26 @@ def test_a_large_result_comes_back_through_a_file_that_is_removed_once_read():
     assert not os.path.exists(folder)                   # close() removes what is left
 
 
+def test_the_spill_folder_of_a_process_that_died_is_removed_by_the_next_pool():
+    import os
+    import subprocess
+    import sys
+
+    from orient_opt.parallel import ProcessExecutor, executors
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True).stdout.strip()
+    with ProcessExecutor(2) as ex:
+        ex.map(len, [[1]])
+        root = os.path.dirname(ex._spill)
+    stale = os.path.join(root, f"{executors._SPILL_PREFIX}{dead}-test")
+    os.makedirs(stale)
+    open(os.path.join(stale, "left.pickle"), "wb").close()
+    with ProcessExecutor(2) as ex:
+        ex.map(len, [[1]])
+        assert not os.path.exists(stale)
+        assert os.path.basename(ex._spill).startswith(f"{executors._SPILL_PREFIX}{os.getpid()}-")
+
+
 def test_a_large_result_comes_back_through_the_pipe_when_its_file_cannot_be_written():
     import shutil
 

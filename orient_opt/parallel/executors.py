@@ -116,11 +116,31 @@ def _unspill(outcome):
     return outcome
 
 
+_SPILL_PREFIX = "orient-opt-results-"
+
+
 def _spill_folder() -> str:
     """A new folder for the spilled results of one pool: in ``/dev/shm`` (memory) when
-    it is a writable folder, else the system's temporary folder."""
-    root = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
-    return tempfile.mkdtemp(prefix="orient-opt-results-", dir=root)
+    it is a writable folder, else the system's temporary folder; named by this process,
+    so that the folders of processes that died without removing theirs (killed) are
+    removed here."""
+    root = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else tempfile.gettempdir()
+    with contextlib.suppress(OSError):
+        for name in os.listdir(root):
+            pid = name[len(_SPILL_PREFIX):].split("-", 1)[0]
+            if name.startswith(_SPILL_PREFIX) and pid.isdigit() and not _alive(int(pid)):
+                shutil.rmtree(os.path.join(root, name), ignore_errors=True)
+    return tempfile.mkdtemp(prefix=f"{_SPILL_PREFIX}{os.getpid()}-", dir=root)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:                 # another user's process
+        return True
+    return True
 
 
 def _task_name(fn, label, k=None) -> str:
