@@ -868,6 +868,12 @@ def _whole_rows(s: dict) -> list[str]:
     if "replan_own_tcp_home" in b or "source_own" in b:
         like = (f"; like for like {rt('source_own_like')} s ({x(r, 'own_feeds_tcp_home_vs_source_like')}×)"
                 if "source_own_like" in b else "")
+        if "source_own_like" in b and jumped("source_own_like") and b.get("replan_own_tcp_home"):
+            lk, s0 = b["source_own_like"], b["source_own"]
+            composed = s0["runtime_s"] - s0["before_cut_s"] + lk["before_cut_s"]
+            like = (f"; like for like (its start in joint space, {lk['before_cut_s']:.1f} s to the first tip; that "
+                    f"run's joints jumped at its end, RUNTIME {rt('source_own_like')} s; with the as-is cut and end) "
+                    f"{composed:.1f} s ({b['replan_own_tcp_home']['runtime_s'] / composed:.3f}×)")
         rows.append(
             f"| | source's own feeds as the cap (cone {s['own_feeds_home']['cone_deg']:g}°), re-opt TCP from home: "
             f"sim runtime source / re-opt, cutting part | {rt('source_own')} / {rt('replan_own_tcp_home')} s "
