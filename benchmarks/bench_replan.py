@@ -277,11 +277,8 @@ def executed_cut(samples: Path, machine, first_tip, last_tip) -> dict | None:
     closest approach to ``last_tip``, its seconds (1 ms samples) and largest joint
     speeds (:func:`executed_joint_speed` of that part); the seconds before and after
     it, and the largest joint speeds before it (the start)."""
-    if not samples.is_file():
-        return None
-    q = np.loadtxt(samples)
-    q = q[np.any(q != 0, axis=1)]
-    if len(q) < 2:
+    q = _recorded_joints(samples)
+    if q is None or len(q) < 2:
         return None
     qr = q.copy()
     qr[:, 3:] = np.radians(qr[:, 3:])
@@ -312,11 +309,8 @@ def executed_operation_times(samples: Path, machine, tips: np.ndarray, lines: np
     tip's (among its 8 nearest), so that a tip the path crosses again later keeps its
     first visit."""
     from scipy.spatial import cKDTree
-    if not samples.is_file():
-        return None
-    q = np.loadtxt(samples)
-    q = q[np.any(q != 0, axis=1)]
-    if len(q) < 2:
+    q = _recorded_joints(samples)
+    if q is None or len(q) < 2:
         return None
     q[:, 3:] = np.radians(q[:, 3:])
     _, idx = cKDTree(machine.forward(q)[0]).query(tips, k=min(8, len(q)))
@@ -336,10 +330,17 @@ def executed_operation_times(samples: Path, machine, tips: np.ndarray, lines: np
 def executed_joint_speed(samples: Path, window_ms: int = 10) -> list | None:
     """Largest speed of each joint (X Y Z mm/s, A C deg/s) over ``window_ms`` windows of
     the samples (the whole run: rapids, homing moves and the start included)."""
+    q = _recorded_joints(samples)
+    return None if q is None else _joint_speed(q, window_ms)
+
+
+def _recorded_joints(samples: Path) -> np.ndarray | None:
+    """The joints of a run's ``samples.txt`` ``(n, 5)``, the all-zero rows (the sampler's
+    before the machine is on) dropped; None without the file."""
     if not samples.is_file():
         return None
     q = np.loadtxt(samples)
-    return _joint_speed(q[np.any(q != 0, axis=1)], window_ms)
+    return q[np.any(q != 0, axis=1)]
 
 
 def _joint_speed(q: np.ndarray, window_ms: int = 10) -> list | None:
@@ -361,11 +362,8 @@ def executed_joint_excursions(samples: Path, machine, window_ms: int = 10, margi
     joint; and the servo periods in which a joint jumped (moved more than :data:`JUMP_FACTOR`
     times its limit: no motion, a step of the controller's output). Under TCP kinematics
     LinuxCNC 2.9 limits the world axes only, so the joints can exceed their own limits."""
-    if not samples.is_file():
-        return None
-    q = np.loadtxt(samples)
-    q = q[np.any(q != 0, axis=1)]
-    if len(q) < 2 * window_ms:
+    q = _recorded_joints(samples)
+    if q is None or len(q) < 2 * window_ms:
         return None
     moving = np.flatnonzero(np.any(np.abs(np.diff(q, axis=0)) > 1e-7, axis=1))
     t0 = int(moving[0]) if moving.size else 0
@@ -583,10 +581,8 @@ def executed_rotary_jerk(samples: Path, window_ms: int = 10) -> dict | None:
     """Largest A and C jerk (deg/s^3) of the executed motion: third differences of the
     1 ms samples averaged over ``window_ms`` (the servo's quantisation otherwise
     dominates)."""
-    if not samples.is_file():
-        return None
-    q = np.loadtxt(samples)
-    return _rotary_jerk(q[np.any(q != 0, axis=1)], window_ms)
+    q = _recorded_joints(samples)
+    return None if q is None else _rotary_jerk(q, window_ms)
 
 
 def _rotary_jerk(q: np.ndarray, window_ms: int = 10) -> dict | None:
