@@ -409,6 +409,10 @@ class ProcessExecutor(Executor):
             recipes = () if self.start_method == "fork" else tuple(_shared.recipes())
             self._pool = ProcessPoolExecutor(self._pool_size, mp_context=self._ctx, initializer=_init_worker,
                                              initargs=(recipes,))
+            # a fork pool forks all its processes at its first submit: do it here, in this
+            # thread, and not later in a done-callback's thread while this one may hold a
+            # lock the children then wait on forever (numba's compiler lock)
+            self._pool.submit(int)
         self._pool_version = v
         self.pool_starts += 1
         self.pool_start_s += time.perf_counter() - t
